@@ -1,0 +1,1 @@
+"""Navigation controllers: sensor fields, innate OA/TS modules, coordination, baselines."""

@@ -1,0 +1,97 @@
+"""The controller contract: what every navigation controller takes and gives.
+
+A controller is pure and deterministic: ``step(observation) -> Action`` once per SIP cycle,
+``learn(event)`` at collisions and captures, no I/O and no zenoh. Hyper-parameters are given at
+construction (scikit-learn style); learned state lives in named attributes.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+#: The paper's steering limit: each step the heading changes by at most 15 degrees.
+MAX_TURN = math.radians(15.0)
+
+
+@dataclass(slots=True)
+class Observation:
+    """What a controller sees in one cycle, built from a SIP and a range scan.
+
+    ``ranges``/``angles``: shape (N,), metres along beam angles in the robot frame (rad, CCW+);
+    a reading >= ``max_range`` means nothing seen. ``target_bearing`` is the target's direction
+    in the robot frame (rad, in (-pi, pi]) and ``target_distance`` its distance (m); both None
+    when there is no target. ``collision``/``capture`` are the paper's binary event sensors: true
+    in the cycle the event happened.
+    """
+
+    ranges: np.ndarray
+    angles: np.ndarray
+    max_range: float
+    target_bearing: float | None = None
+    target_distance: float | None = None
+    collision: bool = False
+    capture: bool = False
+    stall: bool = False
+
+
+@dataclass(slots=True)
+class Action:
+    """A steering decision: turn by ``dhead`` rad (clipped to +-MAX_TURN) and drive at ``vel`` m/s."""
+
+    dhead: float
+    vel: float
+    info: dict[str, float] = field(default_factory=dict)  # introspection, e.g. w_OA, w_TS
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """Every controller (OA, TS, blends, the coordination module, VFH) has this shape."""
+
+    name: str
+
+    def reset(self) -> None:
+        """Forget per-run transient state (not learned state)."""
+
+    def step(self, obs: Observation) -> Action:
+        """Decide one cycle's steering."""
+        ...
+
+    def learn(self, event: str, obs: Observation | None = None) -> None:
+        """Reinforce at an event ("collision" or "capture"); innate controllers ignore it."""
+
+    def introspect(self) -> dict[str, float]:
+        """Numbers for the dashboard and plots."""
+        ...
+
+
+def observation_from(
+    sip_pose: tuple[float, float, float],
+    target: tuple[float, float] | None,
+    ranges: np.ndarray,
+    angles: np.ndarray,
+    max_range: float,
+    collision: bool = False,
+    capture: bool = False,
+    stall: bool = False,
+) -> Observation:
+    """Build an Observation from a SIP's pose/target (same frame) and a scan."""
+    bearing = distance = None
+    if target is not None:
+        x, y, th = sip_pose
+        dx, dy = target[0] - x, target[1] - y
+        distance = math.hypot(dx, dy)
+        bearing = math.atan2(math.sin(math.atan2(dy, dx) - th), math.cos(math.atan2(dy, dx) - th))
+    return Observation(
+        ranges=ranges,
+        angles=angles,
+        max_range=max_range,
+        target_bearing=bearing,
+        target_distance=distance,
+        collision=collision,
+        capture=capture,
+        stall=stall,
+    )

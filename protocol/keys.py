@@ -1,0 +1,80 @@
+"""Zenoh key expressions: the one place that spells them.
+
+Robot ids and client names become one key chunk each, so they may not contain ``/``, ``*``, ``$``,
+``?``, ``#`` or whitespace, and may not start with ``@``.
+"""
+
+from __future__ import annotations
+
+import re
+
+PREFIX = "hsoc"
+_ID = re.compile(r"^[A-Za-z0-9_.\-]{1,64}$")
+
+
+def check_id(name: str, what: str = "robot id") -> str:
+    """Return ``name`` if it is usable as one key chunk, else raise ValueError saying why."""
+    if not _ID.match(name):
+        raise ValueError(
+            f"{what} {name!r} must be 1-64 characters of letters, digits, '_', '-' or '.'"
+        )
+    return name
+
+
+def robot(rid: str) -> str:
+    return f"{PREFIX}/robot/{check_id(rid)}"
+
+
+def sip(rid: str) -> str:
+    return f"{robot(rid)}/sip"
+
+
+def ranges(rid: str, device: str = "*") -> str:
+    return f"{robot(rid)}/ranges/{device}"
+
+
+def event(rid: str) -> str:
+    return f"{robot(rid)}/event"
+
+
+def cmd(rid: str) -> str:
+    return f"{robot(rid)}/cmd"
+
+
+def info(rid: str) -> str:
+    return f"{robot(rid)}/info"
+
+
+def world(rid: str) -> str:
+    return f"{robot(rid)}/world"
+
+
+def alive(rid: str) -> str:
+    """Liveliness token of a robot server."""
+    return f"@{PREFIX}/robot/{check_id(rid)}"
+
+
+ALL_ROBOTS_ALIVE = f"@{PREFIX}/robot/*"
+
+
+def control(rid: str, client: str = "*") -> str:
+    """Liveliness token of the client that holds control of a robot."""
+    c = client if client == "*" else check_id(client, "client name")
+    return f"@{PREFIX}/robot/{check_id(rid)}/control/{c}"
+
+
+def client(name: str) -> str:
+    return f"{PREFIX}/client/{check_id(name, 'client name')}"
+
+
+def client_alive(name: str = "*") -> str:
+    n = name if name == "*" else check_id(name, "client name")
+    return f"@{PREFIX}/client/{n}"
+
+
+def robot_id_of(key: str) -> str | None:
+    """The robot id in a robot key or liveliness key, or None."""
+    parts = key.split("/")
+    if len(parts) >= 3 and parts[0] in (PREFIX, "@" + PREFIX) and parts[1] == "robot":
+        return parts[2]
+    return None
