@@ -64,7 +64,7 @@ class _Reader:
             return None if default is ... else default
         raise self.fail(key, "is missing")
 
-    def int(self, key: str, default: Any = ..., lo: int | None = None) -> int:
+    def integer(self, key: str, default: Any = ..., lo: int | None = None) -> int:
         v = self.raw(key, default)
         if isinstance(v, bool) or not isinstance(v, int):
             raise self.fail(key, f"must be an integer, got {_tname(v)}")
@@ -72,17 +72,17 @@ class _Reader:
             raise self.fail(key, f"must be >= {lo}, got {v}")
         return v
 
-    def float(self, key: str, default: Any = ..., lo: float | None = None) -> float:
+    def number(self, key: str, default: Any = ..., lo: float | None = None) -> float:
         v = self.raw(key, default)
         return _finite(v, lambda r: self.fail(key, r), lo)
 
-    def bool(self, key: str, default: Any = ...) -> bool:
+    def flag(self, key: str, default: Any = ...) -> bool:
         v = self.raw(key, default)
         if not isinstance(v, bool):
             raise self.fail(key, f"must be true or false, got {_tname(v)}")
         return v
 
-    def str(self, key: str, default: Any = ..., nonempty: bool = True) -> str:
+    def text(self, key: str, default: Any = ..., nonempty: bool = True) -> str:
         v = self.raw(key, default)
         if not isinstance(v, str):
             raise self.fail(key, f"must be a string, got {_tname(v)}")
@@ -90,7 +90,7 @@ class _Reader:
             raise self.fail(key, "must not be empty")
         return v
 
-    def opt_str(self, key: str) -> str | None:
+    def opt_text(self, key: str) -> str | None:
         v = self.raw(key, optional=True)
         if v is None:
             return None
@@ -114,7 +114,7 @@ class _Reader:
             raise self.fail(key, f"has {len(v) // 4} values, more than {MAX_BEAMS}")
         return np.frombuffer(v, dtype=_F32).astype(np.float32)
 
-    def list(self, key: str, default: Any = ...) -> list[Any]:
+    def items(self, key: str, default: Any = ...) -> list[Any]:
         v = self.raw(key, default)
         if not isinstance(v, list):
             raise self.fail(key, f"must be a list, got {_tname(v)}")
@@ -171,21 +171,21 @@ def _dec_sip(r: _Reader) -> Sip:
     v, w = r.vec("vel", 2)
     tgt = r.vec("target", 2, optional=True)
     return Sip(
-        seq=r.int("seq", lo=0),
-        t=r.float("t"),
+        seq=r.integer("seq", lo=0),
+        t=r.number("t"),
         x=x,
         y=y,
         th=th,
         v=v,
         w=w,
-        stall=r.bool("stall"),
-        bumpers=r.int("bump", lo=0),
-        motors=r.bool("motors"),
-        battery=r.float("batt"),
+        stall=r.flag("stall"),
+        bumpers=r.integer("bump", lo=0),
+        motors=r.flag("motors"),
+        battery=r.number("batt"),
         target=None if tgt is None else (tgt[0], tgt[1]),
-        captures=r.int("caps", 0, lo=0),
-        collisions=r.int("cols", 0, lo=0),
-        controller=r.opt_str("ctl"),
+        captures=r.integer("caps", 0, lo=0),
+        collisions=r.integer("cols", 0, lo=0),
+        controller=r.opt_text("ctl"),
     )
 
 
@@ -210,12 +210,12 @@ def _dec_ranges(r: _Reader) -> RangeScan:
     if not np.all(np.isfinite(angles)):
         raise r.fail("angles", "must be finite")
     return RangeScan(
-        seq=r.int("seq", lo=0),
-        t=r.float("t"),
-        device=r.str("dev"),
+        seq=r.integer("seq", lo=0),
+        t=r.number("t"),
+        device=r.text("dev"),
         ranges=ranges,
         angles=angles,
-        max_range=r.float("max", lo=0.0),
+        max_range=r.number("max", lo=0.0),
     )
 
 
@@ -224,7 +224,7 @@ def _enc_event(p: Event) -> dict[str, Any]:
 
 
 def _dec_event(r: _Reader) -> Event:
-    kind = r.str("kind")
+    kind = r.text("kind")
     try:
         k = EventKind(kind)
     except ValueError:
@@ -233,7 +233,7 @@ def _dec_event(r: _Reader) -> Event:
     data = r.raw("data", {})
     if not isinstance(data, dict):
         raise r.fail("data", f"must be a map, got {_tname(data)}")
-    return Event(seq=r.int("seq", lo=0), t=r.float("t"), kind=k, data=data)
+    return Event(seq=r.integer("seq", lo=0), t=r.number("t"), kind=k, data=data)
 
 
 def _enc_cmd(p: Command) -> dict[str, Any]:
@@ -248,7 +248,7 @@ def _dec_cmd(r: _Reader) -> Command:
     except (KeyError, ValueError):
         raise r.fail("cmd", f"is {raw!r}, not a known command name or number") from None
     arg = _check_arg(cmd, r.raw("arg", None), lambda why: r.fail("arg", f"of {cmd.name} {why}"))
-    return Command(cmd=cmd, arg=arg, client=r.str("client", "", nonempty=False), n=r.int("n", 0))
+    return Command(cmd=cmd, arg=arg, client=r.text("client", "", nonempty=False), n=r.integer("n", 0))
 
 
 def _check_arg(
@@ -303,11 +303,11 @@ def _dec_geometry(m: object, i: int) -> SensorGeometry:
     if not np.all(np.isfinite(angles)):
         raise r.fail("angles", "must be finite")
     return SensorGeometry(
-        device=r.str("dev"),
+        device=r.text("dev"),
         angles=tuple(float(a) for a in angles),
-        max_range=r.float("max", lo=0.0),
+        max_range=r.number("max", lo=0.0),
         mount=r.vec("mount", 3),
-        cone=r.float("cone", 0.0, lo=0.0),
+        cone=r.number("cone", 0.0, lo=0.0),
     )
 
 
@@ -331,31 +331,31 @@ def _enc_info(p: RobotInfo) -> dict[str, Any]:
 
 
 def _one_of(r: _Reader, key: str, allowed: tuple[str, ...]) -> str:
-    v = r.str(key)
+    v = r.text(key)
     if v not in allowed:
         raise r.fail(key, f"is {v!r}, not one of: {', '.join(allowed)}")
     return v
 
 
 def _dec_info(r: _Reader) -> RobotInfo:
-    cycle = r.float("cycle", lo=0.0)
+    cycle = r.number("cycle", lo=0.0)
     if cycle <= 0:
         raise r.fail("cycle", "must be positive")
     return RobotInfo(
-        name=r.str("name"),
+        name=r.text("name"),
         kind=_one_of(r, "kind", ("sim", "pioneer")),
-        robot_class=r.str("class"),
-        subclass=r.str("subclass", nonempty=False),
+        robot_class=r.text("class"),
+        subclass=r.text("subclass", nonempty=False),
         cycle=cycle,
-        radius=r.float("radius", lo=0.0),
-        max_vel=r.float("max_vel", lo=0.0),
-        max_rvel=r.float("max_rvel", lo=0.0),
-        sensors=tuple(_dec_geometry(g, i) for i, g in enumerate(r.list("sensors"))),
+        radius=r.number("radius", lo=0.0),
+        max_vel=r.number("max_vel", lo=0.0),
+        max_rvel=r.number("max_rvel", lo=0.0),
+        sensors=tuple(_dec_geometry(g, i) for i, g in enumerate(r.items("sensors"))),
         clock=_one_of(r, "clock", ("realtime", "lockstep")),
-        model=r.str("model"),
-        world=r.opt_str("world"),
-        watchdog=r.float("watchdog", lo=0.0),
-        protocol=r.int("protocol", lo=1),
+        model=r.text("model"),
+        world=r.opt_text("world"),
+        watchdog=r.number("watchdog", lo=0.0),
+        protocol=r.integer("protocol", lo=1),
     )
 
 
@@ -372,33 +372,31 @@ def _enc_world(p: WorldDescription) -> dict[str, Any]:
     }
 
 
+def _failer(r: _Reader, key: str) -> Callable[[str], ProtocolError]:
+    return lambda why: r.fail(key, why)
+
+
 def _dec_world(r: _Reader) -> WorldDescription:
     obstacles = []
-    for i, poly in enumerate(r.list("obstacles")):
+    for i, poly in enumerate(r.items("obstacles")):
         if not isinstance(poly, list) or len(poly) < 3:
             raise r.fail(f"obstacles[{i}]", "must be a list of at least 3 points")
-        obstacles.append(
-            tuple(
-                _vec(pt, 2, lambda why, i=i: r.fail(f"obstacles[{i}]", f"point {why}"))
-                for pt in poly
-            )
-        )
+        obstacles.append(tuple(_vec(pt, 2, _failer(r, f"obstacles[{i}]")) for pt in poly))
     targets = tuple(
-        _vec(t, 2, lambda why, j=j: r.fail(f"targets[{j}]", why))
-        for j, t in enumerate(r.list("targets"))
+        _vec(t, 2, _failer(r, f"targets[{j}]")) for j, t in enumerate(r.items("targets"))
     )
     w, h = r.vec("size", 2)
     if w <= 0 or h <= 0:
         raise r.fail("size", f"must be positive, got [{w}, {h}]")
     return WorldDescription(
-        name=r.str("name"),
+        name=r.text("name"),
         size=(w, h),
         obstacles=tuple(obstacles),  # type: ignore[arg-type]
         targets=targets,  # type: ignore[arg-type]
-        target_radius=r.float("target_radius", lo=0.0),
+        target_radius=r.number("target_radius", lo=0.0),
         robot_start=r.vec("robot_start", 3),
-        robot_radius=r.float("robot_radius", lo=0.0),
-        target_index=r.int("target_index", 0, lo=0),
+        robot_radius=r.number("robot_radius", lo=0.0),
+        target_index=r.integer("target_index", 0, lo=0),
     )
 
 
@@ -478,7 +476,8 @@ def decode(data: bytes | bytearray | memoryview, expect: type[P] | None = None) 
     if expect is not None and cls is not expect:
         raise ProtocolError(f"expected a {_ENCODERS[expect][0]} packet, got {tname}")
     try:
-        return dec(_Reader(obj, tname))  # type: ignore[no-any-return]
+        packet: Packet = dec(_Reader(obj, tname))
+        return packet
     except ProtocolError:
         raise
     except (TypeError, ValueError, OverflowError) as e:  # e.g. an unhashable key inside data

@@ -1,9 +1,9 @@
 """Robot commands: Pioneer command numbers and names, plus the simulator's own.
 
 Numbers are those of ARIA ``ArCommands.h`` / the Pioneer manuals (see
-``PIONEER-SICK-PROTOCOL.md`` section 3); SIM_SET_POSE and SIM_RESET use MobileSim's numbers, SIM_STEP
-is old SRIsim's STEP (64). Commands on zenoh carry **SI units** (m, m/s, rad, rad/s): Pioneer units
-(mm, degrees) live only in ``protocol.pioneer`` and the bridge.
+``PIONEER-SICK-PROTOCOL.md`` section 3); SIM_SET_POSE and SIM_RESET use MobileSim's numbers,
+SIM_STEP is old SRIsim's STEP (64). Commands on zenoh carry **SI units** (m, m/s, rad, rad/s):
+Pioneer units (mm, degrees) live only in ``protocol.pioneer`` and the bridge.
 """
 
 from __future__ import annotations

@@ -1,0 +1,218 @@
+"""The client daemon's sync loop: one controller decision per SIP, as Saphira's sync loop.
+
+Each cycle, in order (ARIA's task list): read the SIP and its scan and events (packet handlers) ->
+build the controller's observation (sensor interpretation) -> learn at collisions/captures ->
+decide (action resolution) -> send DHEAD and VEL (state reflection) -> in lockstep, SIM_STEP.
+A vanished server pauses the run; when the server is back, the loop takes control again and goes
+on. ::
+
+    result = run_controller(robot, ObstacleAvoidance(), RunConfig(steps=5000))
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+
+from client.robot import Back, ClientError, Lost, RobotClient, Update
+from controller.base import Controller, observation_from
+from protocol import Cmd, EventKind, RangeScan
+
+log = logging.getLogger(__name__)
+
+#: Without a SIP for this long (and no liveliness loss seen), the loop re-sends its last step.
+SIP_TIMEOUT_S = 1.0
+
+
+@dataclass(slots=True)
+class RunConfig:
+    steps: int = 5000  # decision budget; 0 = until the target sequence is done
+    seed: int | None = 0  # SIM_RESET with this seed first (simulators only); None = no reset
+    until_done: bool = True  # stop when the server reports the target sequence exhausted
+    device: str | None = None  # which ranger feeds the controller; default: the robot's first
+    wait_server: float = 30.0  # how long to wait for a vanished server before giving up
+
+
+@dataclass(slots=True)
+class RunResult:
+    captures: int = 0
+    collisions: int = 0
+    steps: int = 0
+    targets_total: int | None = None
+    done: bool = False
+    interrupted: bool = False
+    server_losses: int = 0
+    refused: int = 0
+    watchdog_stops: int = 0
+    elapsed_s: float = 0.0
+    controller: str = ""
+    robot: str = ""
+    seed: int | None = None
+    curve: list[tuple[int, int, int]] = field(default_factory=list)  # (step, captures, collisions)
+
+    def summary(self) -> dict[str, object]:
+        d = asdict(self)
+        d.pop("curve")
+        d["steps_per_s"] = round(self.steps / self.elapsed_s, 1) if self.elapsed_s > 0 else None
+        return d
+
+
+class _Counter:
+    """Counts collisions/captures from SIP counters, robust to a server restart (counters reset)."""
+
+    __slots__ = ("base", "last", "total")
+
+    def __init__(self) -> None:
+        self.total = 0
+        self.last = 0
+
+    def update(self, value: int) -> int:
+        """Feed the server's running count; return how many new events it shows."""
+        new = value - self.last if value >= self.last else value
+        self.last = value
+        self.total += new
+        return new
+
+
+def _scan_for(update: Update, device: str | None) -> RangeScan | None:
+    if device is not None:
+        return update.scans.get(device)
+    return next(iter(update.scans.values()), None)
+
+
+def _start(robot: RobotClient, seed: int | None, timeout: float = 5.0) -> Update:
+    """Take control (and reset a simulator with ``seed``); return the update to decide on first.
+
+    Waiting for that update keeps exactly one lockstep step in flight from the start, so a run
+    is the same sequence of states and decisions in one process and across processes.
+    """
+    robot.take_control()
+    if seed is not None:
+        robot.send(Cmd.SIM_RESET, seed)
+    robot.send(Cmd.ENABLE, 1)
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        u = robot.next_update(timeout=deadline - time.monotonic())
+        if isinstance(u, Update) and (
+            seed is None or any(e.kind == EventKind.RESET for e in u.events)
+        ):
+            return u
+    raise ClientError(f"robot {robot.robot_id!r}: no state after taking control")
+
+
+def run_controller(
+    robot: RobotClient,
+    controller: Controller,
+    config: RunConfig,
+    on_progress: Callable[[RunResult], None] | None = None,
+    should_stop: Callable[[], bool] = lambda: False,
+) -> RunResult:
+    """Drive ``robot`` with ``controller`` until the budget, DONE, or ``should_stop()``."""
+    info = robot.info or robot.wait_info()
+    lockstep = info.clock == "lockstep"
+    device = config.device or (info.sensors[0].device if info.sensors else None)
+    result = RunResult(controller=controller.name, robot=robot.robot_id, seed=config.seed)
+    collisions, captures = _Counter(), _Counter()
+    started = time.monotonic()
+    controller.reset()
+    reset = config.seed is not None and info.kind == "sim"
+    pending: Update | None = _start(robot, config.seed if reset else None)
+    if info.kind == "sim":
+        try:
+            result.targets_total = len(robot.world().targets)
+        except ClientError as e:
+            log.warning("no world description: %s", e)
+    last_seq = -1
+    last_vel: float | None = None
+    waiting_since: float | None = None
+    try:
+        while not should_stop():
+            if config.steps and result.steps >= config.steps:
+                break
+            u: Update | Lost | Back | None
+            if pending is not None:
+                u, pending = pending, None
+            else:
+                u = robot.next_update(timeout=SIP_TIMEOUT_S, latest=not lockstep)
+            if isinstance(u, Lost):
+                result.server_losses += 1
+                waiting_since = time.monotonic()
+                log.warning("robot %s: server lost; waiting for it to return", robot.robot_id)
+                continue
+            if isinstance(u, Back):
+                log.warning("robot %s: server is back; taking control again", robot.robot_id)
+                waiting_since = None
+                robot.info = None
+                info = robot.wait_info()
+                pending = _start(robot, None)
+                last_vel = None
+                last_seq = -1
+                continue
+            if u is None:
+                if waiting_since is not None or not robot.alive:
+                    if waiting_since is None:
+                        waiting_since = time.monotonic()
+                    if time.monotonic() - waiting_since > config.wait_server:
+                        raise ClientError(
+                            f"robot {robot.robot_id!r}: server gone for {config.wait_server:.0f} s"
+                        )
+                continue
+            sip = u.sip
+            for ev in u.events:
+                if ev.kind == EventKind.REFUSED and ev.data.get("client") == robot.name:
+                    result.refused += 1
+                    log.warning("command refused: %s", ev.data.get("reason"))
+                elif ev.kind == EventKind.WATCHDOG:
+                    result.watchdog_stops += 1
+                elif ev.kind == EventKind.DONE:
+                    result.done = True
+            if sip.seq == last_seq:
+                continue  # a repeated state (control grant, reset): already decided on it
+            last_seq = sip.seq
+            new_col = collisions.update(sip.collisions)
+            new_cap = captures.update(sip.captures)
+            result.collisions, result.captures = collisions.total, captures.total
+            scan = _scan_for(u, device)
+            if scan is None:
+                if lockstep:
+                    robot.send(Cmd.SIM_STEP)
+                continue
+            obs = observation_from(
+                (sip.x, sip.y, sip.th),
+                sip.target,
+                scan.ranges,
+                scan.angles,
+                scan.max_range,
+                collision=new_col > 0,
+                capture=new_cap > 0,
+                stall=sip.stall,
+            )
+            if new_col:
+                controller.learn("collision", obs)
+            if new_cap:
+                controller.learn("capture", obs)
+            if new_col or new_cap:
+                result.curve.append((result.steps, result.captures, result.collisions))
+            if result.done and config.until_done:
+                break
+            act = controller.step(obs)
+            robot.send(Cmd.DHEAD, act.dhead)
+            if act.vel != last_vel:
+                robot.send(Cmd.VEL, act.vel)
+                last_vel = act.vel
+            if lockstep:
+                robot.send(Cmd.SIM_STEP)
+            result.steps += 1
+            if on_progress is not None:
+                on_progress(result)
+    except KeyboardInterrupt:
+        result.interrupted = True
+    finally:
+        result.elapsed_s = time.monotonic() - started
+        try:
+            robot.release_control()
+        except Exception as e:  # the session may be closing; the run record still counts
+            log.warning("could not release control: %s", e)
+    return result

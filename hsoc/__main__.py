@@ -1,0 +1,3 @@
+from hsoc.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,303 @@
+"""The ``hsoc`` command: servers, clients, the embedded default, benchmarks.
+
+::
+
+    hsoc up                                   # simulator + controller client on loopback
+    hsoc server sim --robot r1 --world table1 --ranger laser --model ideal --clock realtime
+    hsoc client --robot r1 --controller oa --steps 5000 --json
+    hsoc bench perf --json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import signal
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from types import FrameType
+
+from hsoc.zconf import DEFAULT_ENDPOINT, ZenohOptions, add_zenoh_args, open_session
+
+log = logging.getLogger("hsoc")
+
+DEFAULT_ROBOT = "r1"
+DEFAULT_WORLD = "table1"
+
+
+def _setup_logging(level: str) -> None:
+    logging.basicConfig(
+        level=getattr(logging, level.upper(), logging.INFO),
+        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+        stream=sys.stderr,
+    )
+
+
+def _stop_on_signals(stop: threading.Event) -> None:
+    """SIGTERM/SIGINT set ``stop`` so sessions close in ``finally`` (never a hang at exit)."""
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGTERM, handler)
+    signal.signal(signal.SIGINT, handler)
+
+
+# ---------------------------------------------------------------- server sim
+
+
+def _add_sim_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--robot", default=DEFAULT_ROBOT, help="robot id (default r1)")
+    p.add_argument("--world", default=DEFAULT_WORLD, help="shipped world name or a TOML path")
+    p.add_argument("--ranger", choices=["laser", "sonar", "ideal"], default="laser")
+    p.add_argument("--model", choices=["ideal", "realistic"], default="ideal")
+    p.add_argument("--clock", choices=["realtime", "lockstep"], default="realtime")
+    p.add_argument("--speedup", type=float, default=1.0, help="realtime speed-up factor")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--cycle", type=float, default=0.1, help="seconds per SIP cycle")
+    p.add_argument("--watchdog", type=float, default=2.0, help="seconds; 0 disables")
+    p.add_argument("--step-budget", type=int, default=None, help="steps before DONE")
+
+
+def _make_sim_server(args: argparse.Namespace, session: object) -> object:
+    from server.core import RobotServer
+    from server.sim import Simulator, WorldError, load_world
+    from server.simbackend import SimBackend
+
+    try:
+        world = load_world(args.world)
+    except WorldError as e:
+        raise SystemExit(f"hsoc: {e}") from None
+    sim = Simulator(
+        world,
+        ranger=args.ranger,
+        model=args.model,
+        seed=args.seed,
+        cycle=args.cycle,
+        step_budget=args.step_budget,
+    )
+    return RobotServer(
+        session,  # type: ignore[arg-type]
+        args.robot,
+        SimBackend(sim),
+        clock=args.clock,
+        speedup=args.speedup,
+        watchdog=args.watchdog,
+    )
+
+
+def cmd_server_sim(args: argparse.Namespace) -> int:
+    stop = threading.Event()
+    _stop_on_signals(stop)
+    session = open_session(ZenohOptions.from_args(args, "server"))
+    try:
+        server = _make_sim_server(args, session)
+        print(
+            f"hsoc: robot {args.robot} ({args.world}, {args.ranger}, {args.model}, "
+            f"{args.clock}) serving",
+            flush=True,
+        )
+        server.run(stop)  # type: ignore[attr-defined]
+    finally:
+        session.close()
+    return 0
+
+
+# ---------------------------------------------------------------- client
+
+
+def _add_client_args(p: argparse.ArgumentParser) -> None:
+    from controller import registry
+
+    p.add_argument("--robot", default=DEFAULT_ROBOT, help="robot id (default r1)")
+    p.add_argument("--controller", choices=registry.names(), default="blend")
+    p.add_argument("--steps", type=int, default=5000, help="decision budget; 0 = until done")
+    p.add_argument("--seed", type=int, default=0, help="reset a simulator with this seed first")
+    p.add_argument("--no-reset", action="store_true", help="do not reset a simulator first")
+    p.add_argument("--name", default=None, help="client name (default: random)")
+    p.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the server")
+    p.add_argument("--json", action="store_true", help="print the result as one JSON line")
+
+
+def _run_client(args: argparse.Namespace, session: object, stop: threading.Event) -> int:
+    from client.daemon import RunConfig, RunResult, run_controller
+    from client.robot import ClientError, RobotClient
+    from controller import registry
+
+    robot = RobotClient(session, args.robot, name=args.name)  # type: ignore[arg-type]
+    try:
+        try:
+            info = robot.wait_info(timeout=args.timeout)
+        except ClientError as e:
+            print(f"hsoc: {e}", file=sys.stderr)
+            return 2
+        if not args.json:
+            print(f"hsoc: connected to {info.name} ({info.kind}, {info.clock}, world {info.world})")
+        progress = _Progress(enabled=not args.json)
+        cfg = RunConfig(
+            steps=args.steps,
+            seed=None if args.no_reset else args.seed,
+        )
+        try:
+            result: RunResult = run_controller(
+                robot,
+                registry.make(args.controller),
+                cfg,
+                on_progress=progress,
+                should_stop=stop.is_set,
+            )
+        except ClientError as e:
+            print(f"\nhsoc: {e}", file=sys.stderr)
+            return 3
+        progress.finish(result)
+        summary = result.summary()
+        if args.json:
+            print(json.dumps(summary), flush=True)
+        return 0
+    finally:
+        robot.close()
+
+
+class _Progress:
+    """A one-line, once-a-second progress report on the terminal."""
+
+    def __init__(self, enabled: bool, interval: float = 1.0) -> None:
+        self.enabled = enabled
+        self.interval = interval
+        self._next = 0.0
+        self.tty = sys.stdout.isatty()
+
+    def __call__(self, r: object) -> None:
+        now = time.monotonic()
+        if not self.enabled or now < self._next:
+            return
+        self._next = now + self.interval
+        self._print(r, final=False)
+
+    def _print(self, r: object, final: bool) -> None:
+        total = getattr(r, "targets_total", None)
+        caps = f"{r.captures}/{total}" if total else f"{r.captures}"  # type: ignore[attr-defined]
+        line = (
+            f"step {r.steps:6d}  captures {caps:>7}  "  # type: ignore[attr-defined]
+            f"collisions {r.collisions:4d}"  # type: ignore[attr-defined]
+        )
+        if self.tty and not final:
+            print("\r" + line, end="", flush=True)
+        else:
+            print(line, flush=True)
+
+    def finish(self, r: object) -> None:
+        if self.enabled:
+            if self.tty:
+                print()
+            self._print(r, final=True)
+
+
+def cmd_client(args: argparse.Namespace) -> int:
+    stop = threading.Event()
+    _stop_on_signals(stop)
+    session = open_session(ZenohOptions.from_args(args, "client"))
+    try:
+        return _run_client(args, session, stop)
+    finally:
+        session.close()
+
+
+# ---------------------------------------------------------------- up
+
+
+def cmd_up(args: argparse.Namespace) -> int:
+    """The embedded default: a simulator and a controller client sharing one zenoh session."""
+    stop = threading.Event()
+    _stop_on_signals(stop)
+    session = open_session(ZenohOptions.from_args(args, "server"))
+    server_stop = threading.Event()
+    try:
+        server = _make_sim_server(args, session)
+        t = threading.Thread(target=server.run, args=(server_stop,), name="robot-server")  # type: ignore[attr-defined]
+        t.start()
+        where = ", ".join(args.listen or [DEFAULT_ENDPOINT])
+        print(
+            f"hsoc up: robot {args.robot} in world {args.world} ({args.ranger}, {args.model}), "
+            f"controller {args.controller}; zenoh on {where}",
+            flush=True,
+        )
+        print("hsoc up: Ctrl-C to stop", flush=True)
+        try:
+            rc = 0
+            while not stop.is_set():
+                rc = _run_client(args, session, stop)
+                if args.once or rc != 0:
+                    break
+                args.seed += 1
+                print(f"hsoc up: next run, seed {args.seed}", flush=True)
+            return rc
+        finally:
+            server_stop.set()
+            t.join(timeout=5)
+    finally:
+        session.close()
+
+
+# ---------------------------------------------------------------- bench
+
+
+def cmd_bench_perf(args: argparse.Namespace) -> int:
+    from hsoc.bench import run_perf
+
+    figures = run_perf(quick=args.quick, out=None if args.json else sys.stdout)
+    if args.json:
+        print(json.dumps(figures))
+    return 0
+
+
+# ---------------------------------------------------------------- main
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="hsoc", description=__doc__.split("\n\n")[0])
+    p.add_argument(
+        "--log-level", default=os.environ.get("HSOC_LOG", "warning"), help="debug|info|warning"
+    )
+    sub = p.add_subparsers(dest="command", required=True)
+
+    up = sub.add_parser("up", help="simulator + controller client on loopback (the default job)")
+    _add_sim_args(up)
+    _add_client_args(up)
+    up.add_argument("--once", action="store_true", help="exit after one run")
+    up.set_defaults(func=cmd_up, speedup=1.0)
+    add_zenoh_args(up)
+
+    srv = sub.add_parser("server", help="a robot server")
+    srv_sub = srv.add_subparsers(dest="backend", required=True)
+    sim = srv_sub.add_parser("sim", help="a simulated robot")
+    _add_sim_args(sim)
+    add_zenoh_args(sim)
+    sim.set_defaults(func=cmd_server_sim)
+
+    cl = sub.add_parser("client", help="the controller client daemon for one robot")
+    _add_client_args(cl)
+    add_zenoh_args(cl)
+    cl.set_defaults(func=cmd_client)
+
+    bench = sub.add_parser("bench", help="benchmarks")
+    bench_sub = bench.add_subparsers(dest="bench", required=True)
+    perf = bench_sub.add_parser("perf", help="simulator, controller and zenoh loop figures")
+    perf.add_argument("--json", action="store_true")
+    perf.add_argument("--quick", action="store_true", help="fewer steps (a smoke run)")
+    perf.set_defaults(func=cmd_bench_perf)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    _setup_logging(args.log_level)
+    return int(args.func(args))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

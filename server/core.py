@@ -1,0 +1,401 @@
+"""The robot server core: puts any robot backend on zenoh.
+
+Every cycle it publishes the backend's events, range scans and SIP (in that order: the SIP closes
+the cycle, so a client that has a SIP already has that cycle's scan and events). It takes commands
+from the one client holding control, answers the ``info`` and ``world`` queryables, declares the
+robot's liveliness token, and runs the watchdog: with no valid command from the controlling client
+for ``watchdog`` seconds, the robot stops and a WATCHDOG event is published; the next command
+resumes. Bad payloads are counted, logged and refused with an event; nothing a client sends can
+stop the loop. ::
+
+    server = RobotServer(session, "r1", SimBackend(sim), clock="lockstep")
+    server.run(stop_event)      # until stop_event is set; close the session afterwards
+
+Zenoh callbacks only copy bytes into a queue; all work happens on the loop thread.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import zenoh
+
+from protocol import (
+    SHARED_COMMANDS,
+    SIM_COMMANDS,
+    Cmd,
+    Command,
+    Event,
+    EventKind,
+    ProtocolError,
+    RangeScan,
+    RobotInfo,
+    Sip,
+    WorldDescription,
+    decode,
+    encode,
+    keys,
+)
+
+log = logging.getLogger(__name__)
+
+#: Longest a lockstep loop waits on its queue before it re-checks the watchdog and stop flag.
+IDLE_POLL_S = 0.05
+#: A realtime loop this far behind schedule re-bases its clock instead of running to catch up.
+MAX_LAG_CYCLES = 5
+
+
+_WORLD_CHANGING = frozenset({Cmd.SIM_LOAD_WORLD, Cmd.SIM_RESET, Cmd.SIM_SET_POSE, Cmd.GOAL})
+
+
+class StepResult(Protocol):
+    sip: Sip
+    scans: list[RangeScan]
+    events: list[Event]
+    done: bool
+
+
+class Backend(Protocol):
+    """What a robot server needs from a robot (simulated or real)."""
+
+    kind: str  # "sim" | "pioneer"
+
+    def info(self, name: str, clock: str) -> RobotInfo: ...
+    def world(self) -> WorldDescription | None: ...
+    def apply(self, cmd: Command) -> None: ...  # ValueError with a message to refuse
+    def step(self) -> StepResult: ...
+    def observe(self) -> StepResult: ...  # the current state without advancing (+ pending events)
+    def stop(self) -> None: ...
+    def resume(self) -> None: ...
+    def close(self) -> None: ...
+
+
+@dataclass(slots=True)
+class ServerStats:
+    """Counters a person (or the dashboard) can read to see what happened."""
+
+    steps: int = 0
+    commands: int = 0
+    bad_packets: int = 0
+    refused: int = 0
+    watchdog_stops: int = 0
+    last_bad: str = ""
+    by_cmd: dict[str, int] = field(default_factory=dict)
+
+
+class RobotServer:
+    """One robot on zenoh. Not thread-safe: call :meth:`run` from one thread."""
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        robot_id: str,
+        backend: Backend,
+        clock: str = "realtime",
+        speedup: float = 1.0,
+        watchdog: float = 2.0,
+        cycle: float | None = None,
+        on_step: Callable[[StepResult], None] | None = None,
+    ) -> None:
+        if clock not in ("realtime", "lockstep"):
+            raise ValueError(f"clock must be realtime or lockstep, got {clock!r}")
+        if clock == "lockstep" and backend.kind != "sim":
+            raise ValueError("only a simulator can run in lockstep")
+        if speedup <= 0:
+            raise ValueError(f"speedup must be positive, got {speedup}")
+        self.session = session
+        self.robot_id = keys.check_id(robot_id)
+        self.backend = backend
+        self.clock = clock
+        self.speedup = speedup
+        self.watchdog = watchdog
+        self.on_step = on_step
+        self.stats = ServerStats()
+        self.holder: str | None = None
+        self._inbox: queue.SimpleQueue[tuple[str, Any]] = queue.SimpleQueue()
+        self._last_cmd = time.monotonic()
+        self._tripped = False
+        self._event_seq = 0
+        info = backend.info(robot_id, clock)
+        self.cycle = cycle if cycle is not None else info.cycle
+        self._info_bytes = b""
+        self._world_bytes: bytes | None = None
+        self._refresh_descriptions()
+        self._entities: list[Any] = []
+        self._last_sip: Sip | None = None
+
+    # ------------------------------------------------------------ zenoh plumbing
+
+    def _declare(self) -> None:
+        s, rid = self.session, self.robot_id
+        telemetry_cc = (
+            zenoh.CongestionControl.BLOCK
+            if self.clock == "lockstep"
+            else zenoh.CongestionControl.DROP
+        )
+        self._pub_sip = s.declare_publisher(
+            keys.sip(rid), congestion_control=telemetry_cc, express=True
+        )
+        self._pub_ranges: dict[str, Any] = {}
+        self._telemetry_cc = telemetry_cc
+        self._pub_event = s.declare_publisher(
+            keys.event(rid), congestion_control=zenoh.CongestionControl.BLOCK, express=True
+        )
+        inbox = self._inbox
+
+        def on_cmd(sample: zenoh.Sample) -> None:
+            inbox.put(("cmd", sample.payload.to_bytes()))
+
+        def on_control(sample: zenoh.Sample) -> None:
+            inbox.put(("control", (str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)))
+
+        self._entities = [
+            self._pub_sip,
+            self._pub_event,
+            s.declare_subscriber(keys.cmd(rid), on_cmd),
+            s.liveliness().declare_subscriber(keys.control(rid), on_control, history=True),
+            s.declare_queryable(keys.info(rid), self._on_info_query),
+            s.declare_queryable(keys.world(rid), self._on_world_query),
+        ]
+        self._token = s.liveliness().declare_token(keys.alive(rid))
+
+    def _undeclare(self) -> None:
+        for ent in [*self._entities, *self._pub_ranges.values(), getattr(self, "_token", None)]:
+            if ent is None:
+                continue
+            try:
+                ent.undeclare()
+            except Exception:  # the session may already be closed; nothing left to release
+                pass
+        self._entities = []
+        self._pub_ranges = {}
+
+    def _on_info_query(self, query: zenoh.Query) -> None:
+        query.reply(query.key_expr, self._info_bytes)
+
+    def _on_world_query(self, query: zenoh.Query) -> None:
+        data = self._world_bytes
+        if data is None:
+            query.reply_err(b"this robot has no world description (not a simulator)")
+        else:
+            query.reply(query.key_expr, data)
+
+    def _refresh_descriptions(self) -> None:
+        """Re-encode info/world; the queryable callbacks read these bytes (atomic swap)."""
+        self._info_bytes = encode(self.backend.info(self.robot_id, self.clock))
+        w = self.backend.world()
+        self._world_bytes = None if w is None else encode(w)
+
+    # ------------------------------------------------------------ publishing
+
+    def _publish(self, out: StepResult) -> None:
+        for ev in out.events:
+            self._pub_event.put(encode(ev))
+        for scan in out.scans:
+            pub = self._pub_ranges.get(scan.device)
+            if pub is None:
+                pub = self.session.declare_publisher(
+                    keys.ranges(self.robot_id, scan.device),
+                    congestion_control=self._telemetry_cc,
+                    express=True,
+                )
+                self._pub_ranges[scan.device] = pub
+            pub.put(encode(scan))
+        out.sip.controller = self.holder
+        self._pub_sip.put(encode(out.sip))
+        self._last_sip = out.sip
+
+    def _event(self, kind: EventKind, **data: object) -> None:
+        seq = self._last_sip.seq if self._last_sip is not None else 0
+        t = self._last_sip.t if self._last_sip is not None else 0.0
+        self._pub_event.put(encode(Event(seq=seq, t=t, kind=kind, data=dict(data))))
+
+    # ------------------------------------------------------------ commands
+
+    def _refuse(self, client: str, reason: str, cmd: str | None = None) -> None:
+        self.stats.refused += 1
+        log.info("refused %s from %r: %s", cmd or "payload", client, reason)
+        self._event(EventKind.REFUSED, client=client, cmd=cmd, reason=reason)
+
+    def _handle_payload(self, data: bytes) -> int:
+        """Handle one command payload; return how many SIM_STEP cycles it asks for."""
+        try:
+            c = decode(data, Command)
+        except ProtocolError as e:
+            self.stats.bad_packets += 1
+            self.stats.last_bad = str(e)
+            if self.stats.bad_packets <= 10 or self.stats.bad_packets % 1000 == 0:
+                log.warning("bad command payload #%d: %s", self.stats.bad_packets, e)
+            self._refuse("", f"bad command payload: {e}")
+            return 0
+        return self._handle_command(c)
+
+    def _handle_command(self, c: Command) -> int:
+        name = c.cmd.name
+        if c.cmd == Cmd.OPEN:
+            if self.holder in (None, c.client):
+                if not c.client:
+                    self._refuse(c.client, "OPEN needs a client name", name)
+                    return 0
+                self.holder = c.client
+                self._note_valid()
+                self._event(EventKind.CONTROL, client=c.client, granted=True)
+                self._publish(self.backend.observe())  # a fresh state for the new controller
+            else:
+                self._refuse(c.client, f"robot is controlled by {self.holder!r}", name)
+            return 0
+        if c.client != self.holder or self.holder is None:
+            if c.cmd in SHARED_COMMANDS:
+                return 0
+            why = (
+                "no client holds control: send OPEN first"
+                if self.holder is None
+                else f"robot is controlled by {self.holder!r}"
+            )
+            self._refuse(c.client, why, name)
+            return 0
+        if c.cmd == Cmd.CLOSE:
+            self._release("closed")
+            return 0
+        if c.cmd in SIM_COMMANDS and self.backend.kind != "sim":
+            self._refuse(c.client, f"{name} needs a simulator; this robot is a {self.backend.kind}")
+            return 0
+        self.stats.commands += 1
+        self.stats.by_cmd[name] = self.stats.by_cmd.get(name, 0) + 1
+        self._note_valid()
+        if c.cmd == Cmd.SIM_STEP:
+            if self.clock != "lockstep":
+                self._refuse(c.client, "SIM_STEP needs --clock lockstep", name)
+                return 0
+            return int(c.arg) if isinstance(c.arg, int) else 1
+        try:
+            self.backend.apply(c)
+        except ValueError as e:
+            self._refuse(c.client, str(e), name)
+            return 0
+        if c.cmd in _WORLD_CHANGING:
+            self._refresh_descriptions()
+            self._publish(self.backend.observe())  # the new state and its RESET/TARGET events
+        return 0
+
+    def _note_valid(self) -> None:
+        self._last_cmd = time.monotonic()
+        if self._tripped:
+            self._tripped = False
+            self.backend.resume()
+            self._event(EventKind.RESUME, client=self.holder)
+
+    def _release(self, reason: str) -> None:
+        who = self.holder
+        self.holder = None
+        self.backend.stop()
+        log.info("control released by %r (%s)", who, reason)
+        self._event(EventKind.CONTROL, client=who, granted=False, reason=reason)
+
+    def _handle_control(self, key: str, alive: bool) -> None:
+        client = key.rsplit("/", 1)[-1]
+        if not alive and client == self.holder:
+            self._release("client vanished")
+
+    def _drain(self, block: float | None = None) -> int:
+        """Handle everything queued; wait up to ``block`` s for the first item. Returns steps."""
+        steps = 0
+        try:
+            item = self._inbox.get(timeout=block) if block else self._inbox.get_nowait()
+        except queue.Empty:
+            return 0
+        while True:
+            kind, payload = item
+            try:
+                if kind == "cmd":
+                    steps += self._handle_payload(payload)
+                elif kind == "control":
+                    self._handle_control(*payload)
+            except Exception:  # a bug in a backend must not kill the robot loop
+                log.exception("error handling %s", kind)
+                self.stats.refused += 1
+            if steps:
+                return steps  # step now; later commands belong to the next cycle
+            try:
+                item = self._inbox.get_nowait()
+            except queue.Empty:
+                return steps
+
+    def _check_watchdog(self) -> None:
+        if self._tripped or self.watchdog <= 0:
+            return
+        if time.monotonic() - self._last_cmd > self.watchdog:
+            sip = self._last_sip
+            moving = self.holder is not None or (
+                sip is not None and (abs(sip.v) > 1e-6 or abs(sip.w) > 1e-6)
+            )
+            if moving:
+                self._tripped = True
+                self.stats.watchdog_stops += 1
+                self.backend.stop()
+                log.warning("watchdog: no command for %.1f s, robot stopped", self.watchdog)
+                self._event(EventKind.WATCHDOG, client=self.holder, period=self.watchdog)
+
+    def _step(self) -> None:
+        out = self.backend.step()
+        self.stats.steps += 1
+        self._publish(out)
+        if self.on_step is not None:
+            self.on_step(out)
+
+    # ------------------------------------------------------------ the loop
+
+    def run(self, stop: threading.Event) -> None:
+        """Serve until ``stop`` is set. Declares and undeclares its zenoh entities itself."""
+        self._declare()
+        log.info(
+            "robot %s (%s) serving, clock %s, cycle %.3f s",
+            self.robot_id,
+            self.backend.kind,
+            self.clock,
+            self.cycle,
+        )
+        try:
+            self._last_cmd = time.monotonic()
+            if self.clock == "lockstep":
+                self._run_lockstep(stop)
+            else:
+                self._run_realtime(stop)
+        finally:
+            self._undeclare()
+            log.info(
+                "robot %s stopped: %d steps, %d commands, %d bad packets, %d refused",
+                self.robot_id,
+                self.stats.steps,
+                self.stats.commands,
+                self.stats.bad_packets,
+                self.stats.refused,
+            )
+
+    def _run_realtime(self, stop: threading.Event) -> None:
+        period = self.cycle / self.speedup
+        next_t = time.monotonic()
+        while not stop.is_set():
+            self._drain()
+            self._check_watchdog()
+            self._step()
+            next_t += period
+            delay = next_t - time.monotonic()
+            if delay > 0:
+                stop.wait(delay)
+            elif delay < -MAX_LAG_CYCLES * period:
+                next_t = time.monotonic()
+
+    def _run_lockstep(self, stop: threading.Event) -> None:
+        self._publish(self.backend.observe())  # the initial state, for a client to decide on
+        while not stop.is_set():
+            n = self._drain(block=IDLE_POLL_S)
+            for _ in range(n):
+                self._step()
+            self._check_watchdog()
