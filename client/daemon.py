@@ -50,6 +50,7 @@ class RunResult:
     controller: str = ""
     robot: str = ""
     seed: int | None = None
+    final_pose: tuple[float, float, float] | None = None  # odometry pose at the last decision
     curve: list[tuple[int, int, int]] = field(default_factory=list)  # (step, captures, collisions)
 
     def summary(self) -> dict[str, object]:
@@ -197,6 +198,7 @@ def run_controller(
                 result.curve.append((result.steps, result.captures, result.collisions))
             if result.done and config.until_done:
                 break
+            result.final_pose = (sip.x, sip.y, sip.th)
             act = controller.step(obs)
             robot.send(Cmd.DHEAD, act.dhead)
             if act.vel != last_vel:

@@ -20,10 +20,12 @@ import logging
 import queue
 import time
 import uuid
+from collections import deque
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
+import msgpack
 import zenoh
 
 from protocol import (
@@ -42,6 +44,9 @@ from protocol import (
 )
 
 log = logging.getLogger(__name__)
+
+#: How long a SIP waits for the scan and events of its own cycle that are still in flight.
+COMPLETE_WAIT_S = 0.2
 
 
 class ClientError(RuntimeError):
@@ -95,6 +100,9 @@ class RobotClient:
         self._q: queue.SimpleQueue[tuple[str, Any]] = queue.SimpleQueue()
         self._scans: dict[str, RangeScan] = {}
         self._events: list[Event] = []
+        self._stash: deque[Sip | Lost | Back] = deque()
+        self._event_n = 0  # highest Event.n received
+        self._synced = False  # a SIP has been taken: later ones announce their events
         self._control_token: Any = None
         q = self._q
 
@@ -152,6 +160,13 @@ class RobotClient:
                 )
             time.sleep(0.1)
 
+    def stats(self, timeout: float = 2.0) -> dict[str, Any]:
+        """The server's counters (commands, bad packets, refusals, latency percentiles)."""
+        data = msgpack.unpackb(self._get_one(keys.stats(self.robot_id), timeout))
+        if not isinstance(data, dict):
+            raise ClientError(f"robot {self.robot_id!r}: stats reply is not a map")
+        return data
+
     def world(self, timeout: float = 2.0) -> WorldDescription:
         return decode(self._get_one(keys.world(self.robot_id), timeout), WorldDescription)
 
@@ -170,10 +185,9 @@ class RobotClient:
         """Send OPEN and wait for the grant; declare our control liveliness token."""
         self.send(Cmd.OPEN)
         deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            for ev in self._pump(deadline - time.monotonic(), want="event"):
-                if not isinstance(ev, Event):
-                    continue
+        seen = len(self._events)
+        while True:
+            for ev in self._events[seen:]:
                 mine = ev.data.get("client") == self.name
                 if ev.kind == EventKind.CONTROL and mine and ev.data.get("granted"):
                     self.in_control = True
@@ -184,7 +198,13 @@ class RobotClient:
                     return
                 if ev.kind == EventKind.REFUSED and mine:
                     raise ControlRefused(f"robot {self.robot_id!r}: {ev.data.get('reason')}")
-        raise NoServerError(f"robot {self.robot_id!r}: no answer to OPEN within {timeout:.1f} s")
+            seen = len(self._events)
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                raise NoServerError(
+                    f"robot {self.robot_id!r}: no answer to OPEN within {timeout:.1f} s"
+                )
+            self._take(remaining)
 
     def release_control(self) -> None:
         if self.in_control:
@@ -212,37 +232,33 @@ class RobotClient:
             log.warning("robot %s: bad %s packet: %s", self.robot_id, kind, e)
             return None
 
-    def _pump(self, timeout: float, want: str) -> Iterator[Any]:
-        """Take queue items until ``timeout``; keep scans/events; yield those of kind ``want``.
+    def _take(self, timeout: float) -> Sip | Event | RangeScan | Lost | Back | None:
+        """Take one item off the queue (waiting up to ``timeout``) and file it.
 
-        Lost/Back markers are always yielded: the caller must know at once.
+        Scans update :attr:`_scans`, events are appended to :attr:`_events`, SIPs and markers are
+        stashed for :meth:`next_update`. Returns what was taken, or None on timeout.
         """
-        deadline = time.monotonic() + max(0.0, timeout)
-        while True:
-            remaining = deadline - time.monotonic()
-            try:
-                if remaining > 0:
-                    kind, payload = self._q.get(timeout=remaining)
-                else:
-                    kind, payload = self._q.get_nowait()
-            except queue.Empty:
-                return
-            if kind == "alive":
-                marker = self._liveliness(payload)
-                if marker is not None:
-                    yield marker
-                continue
-            pkt = self._decode(kind, payload)
-            if pkt is None:
-                continue
-            if isinstance(pkt, RangeScan):
-                self._scans[pkt.device] = pkt
-            elif isinstance(pkt, Event):
-                self._events.append(pkt)
-                if want == "event":
-                    yield pkt
-            elif want == "sip":
-                yield pkt
+        try:
+            if timeout > 0:
+                kind, payload = self._q.get(timeout=timeout)
+            else:
+                kind, payload = self._q.get_nowait()
+        except queue.Empty:
+            return None
+        if kind == "alive":
+            marker = self._liveliness(payload)
+            if marker is not None:
+                self._stash.append(marker)
+            return marker
+        pkt = self._decode(kind, payload)
+        if isinstance(pkt, RangeScan):
+            self._scans[pkt.device] = pkt
+        elif isinstance(pkt, Event):
+            self._events.append(pkt)
+            self._event_n = max(self._event_n, pkt.n)
+        elif isinstance(pkt, Sip):
+            self._stash.append(pkt)
+        return pkt
 
     def _liveliness(self, alive: bool) -> Lost | Back | None:
         """Track the server's token; a marker only for a loss, or a return after a loss."""
@@ -251,6 +267,9 @@ class RobotClient:
         if was and not alive:
             self._lost = True
             self.in_control = False  # a restarted server knows nothing of our control
+            self._synced = False  # a new server counts its events and cycles from 0
+            self._event_n = 0
+            self._scans.clear()
             return Lost(self.robot_id)
         if alive and not was and self._lost:
             self._lost = False
@@ -262,20 +281,47 @@ class RobotClient:
     ) -> Update | Lost | Back | None:
         """The next SIP with its cycle's scans and events; a Lost/Back marker; or None on timeout.
 
-        With ``latest``, older SIPs already queued are skipped (realtime: decide on fresh data).
+        SIPs, scans and events arrive on different keys (and zenoh threads), so a SIP can overtake
+        its cycle's scan or events; the SIP says how many events precede it (``nev``) and the scan
+        carries the SIP's ``seq``, and this waits (briefly) until both are in. With ``latest``,
+        older SIPs already queued are skipped (realtime: decide on fresh data).
         """
-        sip: Sip | None = None
-        for item in self._pump(timeout, want="sip"):
-            if isinstance(item, Lost | Back):
-                return item
-            sip = item
-            if not latest or self._q.empty():
+        deadline = time.monotonic() + max(0.0, timeout)
+        while not self._stash:
+            if self._take(deadline - time.monotonic()) is None:
+                return None
+        if latest:
+            while self._take(0) is not None:  # drain what is queued: the freshest SIP wins
+                pass
+            st = self._stash
+            while len(st) > 1 and isinstance(st[0], Sip) and isinstance(st[1], Sip):
+                st.popleft()
+        first = self._stash.popleft()
+        if not isinstance(first, Sip):
+            return first
+        sip = first
+        complete_by = time.monotonic() + COMPLETE_WAIT_S
+        while not self._complete(sip):
+            if self._take(complete_by - time.monotonic()) is None:
+                log.debug("robot %s: SIP %d incomplete after wait", self.robot_id, sip.seq)
                 break
-        if sip is None:
-            return None
+        if not self._synced:  # events before our first SIP may predate our subscription
+            self._synced = True
+            self._event_n = max(self._event_n, sip.nev)
         events = self._events
         self._events = []
         return Update(sip=sip, scans=dict(self._scans), events=events)
+
+    def _complete(self, sip: Sip) -> bool:
+        """Have we the events announced by ``sip`` and each known ranger's scan of its cycle?"""
+        if self._synced and sip.nev > self._event_n:
+            return False
+        devices = [g.device for g in self.info.sensors] if self.info else list(self._scans)
+        for dev in devices:
+            scan = self._scans.get(dev)
+            if scan is None or scan.seq < sip.seq:
+                return False
+        return True
 
     def updates(self, timeout: float = 1.0, latest: bool = False) -> Iterator[Update | Lost | Back]:
         """Iterate updates forever (until the caller breaks); timeouts are skipped."""

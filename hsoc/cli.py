@@ -110,13 +110,15 @@ def cmd_server_sim(args: argparse.Namespace) -> int:
 # ---------------------------------------------------------------- client
 
 
-def _add_client_args(p: argparse.ArgumentParser) -> None:
+def _add_client_args(p: argparse.ArgumentParser, standalone: bool = True) -> None:
+    """Client options; ``standalone`` False when the simulator's options (robot, seed) are there."""
     from controller import registry
 
-    p.add_argument("--robot", default=DEFAULT_ROBOT, help="robot id (default r1)")
+    if standalone:
+        p.add_argument("--robot", default=DEFAULT_ROBOT, help="robot id (default r1)")
+        p.add_argument("--seed", type=int, default=0, help="reset a simulator with this seed")
     p.add_argument("--controller", choices=registry.names(), default="blend")
     p.add_argument("--steps", type=int, default=5000, help="decision budget; 0 = until done")
-    p.add_argument("--seed", type=int, default=0, help="reset a simulator with this seed first")
     p.add_argument("--no-reset", action="store_true", help="do not reset a simulator first")
     p.add_argument("--name", default=None, help="client name (default: random)")
     p.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the server")
@@ -267,7 +269,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     up = sub.add_parser("up", help="simulator + controller client on loopback (the default job)")
     _add_sim_args(up)
-    _add_client_args(up)
+    _add_client_args(up, standalone=False)
     up.add_argument("--once", action="store_true", help="exit after one run")
     up.set_defaults(func=cmd_up, speedup=1.0)
     add_zenoh_args(up)

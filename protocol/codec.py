@@ -163,6 +163,7 @@ def _enc_sip(p: Sip) -> dict[str, Any]:
         "caps": p.captures,
         "cols": p.collisions,
         "ctl": p.controller,
+        "nev": p.nev,
     }
 
 
@@ -186,6 +187,7 @@ def _dec_sip(r: _Reader) -> Sip:
         captures=r.integer("caps", 0, lo=0),
         collisions=r.integer("cols", 0, lo=0),
         controller=r.opt_text("ctl"),
+        nev=r.integer("nev", 0, lo=0),
     )
 
 
@@ -220,7 +222,7 @@ def _dec_ranges(r: _Reader) -> RangeScan:
 
 
 def _enc_event(p: Event) -> dict[str, Any]:
-    return {"seq": p.seq, "t": p.t, "kind": str(p.kind), "data": p.data}
+    return {"seq": p.seq, "t": p.t, "kind": str(p.kind), "data": p.data, "n": p.n}
 
 
 def _dec_event(r: _Reader) -> Event:
@@ -233,7 +235,9 @@ def _dec_event(r: _Reader) -> Event:
     data = r.raw("data", {})
     if not isinstance(data, dict):
         raise r.fail("data", f"must be a map, got {_tname(data)}")
-    return Event(seq=r.integer("seq", lo=0), t=r.number("t"), kind=k, data=data)
+    return Event(
+        seq=r.integer("seq", lo=0), t=r.number("t"), kind=k, data=data, n=r.integer("n", 0, lo=0)
+    )
 
 
 def _enc_cmd(p: Command) -> dict[str, Any]:
@@ -248,7 +252,9 @@ def _dec_cmd(r: _Reader) -> Command:
     except (KeyError, ValueError):
         raise r.fail("cmd", f"is {raw!r}, not a known command name or number") from None
     arg = _check_arg(cmd, r.raw("arg", None), lambda why: r.fail("arg", f"of {cmd.name} {why}"))
-    return Command(cmd=cmd, arg=arg, client=r.text("client", "", nonempty=False), n=r.integer("n", 0))
+    return Command(
+        cmd=cmd, arg=arg, client=r.text("client", "", nonempty=False), n=r.integer("n", 0)
+    )
 
 
 def _check_arg(

@@ -49,6 +49,11 @@ def world(rid: str) -> str:
     return f"{robot(rid)}/world"
 
 
+def stats(rid: str) -> str:
+    """Queryable: the server's counters (commands, bad packets, refusals, latency)."""
+    return f"{robot(rid)}/stats"
+
+
 def alive(rid: str) -> str:
     """Liveliness token of a robot server."""
     return f"@{PREFIX}/robot/{check_id(rid)}"

@@ -60,6 +60,7 @@ class Sip:
     captures: int = 0  # captures since the last reset
     collisions: int = 0  # collision episodes since the last reset
     controller: str | None = None  # the client holding control, if any
+    nev: int = 0  # number of the last event the server published (Event.n); 0 = none yet
 
 
 @dataclass(slots=True, eq=False)
@@ -93,6 +94,8 @@ class RangeScan:
 class Event:
     """Something that happened: a collision, a capture, a watchdog stop, ...
 
+    Events and SIPs travel on different keys, so a client may receive a cycle's SIP before that
+    cycle's events: ``Sip.nev`` and ``Event.n`` let it wait until it has them.
     ``data`` holds kind-specific fields (``pose``, ``target``, ``message``, ``client``, ...): plain
     msgpack values only.
     """
@@ -101,6 +104,7 @@ class Event:
     t: float
     kind: EventKind
     data: dict[str, object] = field(default_factory=dict)
+    n: int = 0  # the server's running event number (1, 2, ...): lets a client see it has all
 
 
 @dataclass(slots=True)

@@ -20,10 +20,12 @@ import logging
 import queue
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
+import msgpack
 import zenoh
 
 from protocol import (
@@ -49,6 +51,8 @@ log = logging.getLogger(__name__)
 IDLE_POLL_S = 0.05
 #: A realtime loop this far behind schedule re-bases its clock instead of running to catch up.
 MAX_LAG_CYCLES = 5
+#: SIP->command latencies kept for the stats queryable's percentiles.
+LATENCY_SAMPLES = 10_000
 
 
 _WORLD_CHANGING = frozenset({Cmd.SIM_LOAD_WORLD, Cmd.SIM_RESET, Cmd.SIM_SET_POSE, Cmd.GOAL})
@@ -121,7 +125,7 @@ class RobotServer:
         self._inbox: queue.SimpleQueue[tuple[str, Any]] = queue.SimpleQueue()
         self._last_cmd = time.monotonic()
         self._tripped = False
-        self._event_seq = 0
+        self._event_n = 0
         info = backend.info(robot_id, clock)
         self.cycle = cycle if cycle is not None else info.cycle
         self._info_bytes = b""
@@ -129,6 +133,9 @@ class RobotServer:
         self._refresh_descriptions()
         self._entities: list[Any] = []
         self._last_sip: Sip | None = None
+        self._sip_t = 0.0
+        self._awaiting_reply = False
+        self._latency: deque[float] = deque(maxlen=LATENCY_SAMPLES)
 
     # ------------------------------------------------------------ zenoh plumbing
 
@@ -150,7 +157,7 @@ class RobotServer:
         inbox = self._inbox
 
         def on_cmd(sample: zenoh.Sample) -> None:
-            inbox.put(("cmd", sample.payload.to_bytes()))
+            inbox.put(("cmd", (sample.payload.to_bytes(), time.perf_counter())))
 
         def on_control(sample: zenoh.Sample) -> None:
             inbox.put(("control", (str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)))
@@ -162,6 +169,7 @@ class RobotServer:
             s.liveliness().declare_subscriber(keys.control(rid), on_control, history=True),
             s.declare_queryable(keys.info(rid), self._on_info_query),
             s.declare_queryable(keys.world(rid), self._on_world_query),
+            s.declare_queryable(keys.stats(rid), self._on_stats_query),
         ]
         self._token = s.liveliness().declare_token(keys.alive(rid))
 
@@ -186,6 +194,36 @@ class RobotServer:
         else:
             query.reply(query.key_expr, data)
 
+    def _on_stats_query(self, query: zenoh.Query) -> None:
+        query.reply(query.key_expr, msgpack.packb(self.stats_snapshot()))
+
+    def stats_snapshot(self) -> dict[str, object]:
+        """Counters and SIP->command latency percentiles (µs), as plain values."""
+        st = self.stats
+        lat = sorted(self._latency)
+        pct = (
+            {
+                f"latency_p{p}_us": round(lat[min(len(lat) - 1, int(len(lat) * p / 100))] * 1e6, 1)
+                for p in (50, 90, 99)
+            }
+            if lat
+            else {}
+        )
+        return {
+            "v": 1,
+            "robot": self.robot_id,
+            "steps": st.steps,
+            "commands": st.commands,
+            "bad_packets": st.bad_packets,
+            "refused": st.refused,
+            "watchdog_stops": st.watchdog_stops,
+            "last_bad": st.last_bad,
+            "by_cmd": dict(st.by_cmd),
+            "holder": self.holder,
+            "latency_samples": len(lat),
+            **pct,
+        }
+
     def _refresh_descriptions(self) -> None:
         """Re-encode info/world; the queryable callbacks read these bytes (atomic swap)."""
         self._info_bytes = encode(self.backend.info(self.robot_id, self.clock))
@@ -196,7 +234,7 @@ class RobotServer:
 
     def _publish(self, out: StepResult) -> None:
         for ev in out.events:
-            self._pub_event.put(encode(ev))
+            self._put_event(ev)
         for scan in out.scans:
             pub = self._pub_ranges.get(scan.device)
             if pub is None:
@@ -208,13 +246,21 @@ class RobotServer:
                 self._pub_ranges[scan.device] = pub
             pub.put(encode(scan))
         out.sip.controller = self.holder
+        out.sip.nev = self._event_n
         self._pub_sip.put(encode(out.sip))
+        self._sip_t = time.perf_counter()
+        self._awaiting_reply = True
         self._last_sip = out.sip
+
+    def _put_event(self, ev: Event) -> None:
+        self._event_n += 1
+        ev.n = self._event_n
+        self._pub_event.put(encode(ev))
 
     def _event(self, kind: EventKind, **data: object) -> None:
         seq = self._last_sip.seq if self._last_sip is not None else 0
         t = self._last_sip.t if self._last_sip is not None else 0.0
-        self._pub_event.put(encode(Event(seq=seq, t=t, kind=kind, data=dict(data))))
+        self._put_event(Event(seq=seq, t=t, kind=kind, data=dict(data)))
 
     # ------------------------------------------------------------ commands
 
@@ -223,8 +269,11 @@ class RobotServer:
         log.info("refused %s from %r: %s", cmd or "payload", client, reason)
         self._event(EventKind.REFUSED, client=client, cmd=cmd, reason=reason)
 
-    def _handle_payload(self, data: bytes) -> int:
+    def _handle_payload(self, data: bytes, arrived: float) -> int:
         """Handle one command payload; return how many SIM_STEP cycles it asks for."""
+        if self._awaiting_reply:  # the first command after a SIP: the loop's latency
+            self._awaiting_reply = False
+            self._latency.append(arrived - self._sip_t)
         try:
             c = decode(data, Command)
         except ProtocolError as e:
@@ -314,7 +363,7 @@ class RobotServer:
             kind, payload = item
             try:
                 if kind == "cmd":
-                    steps += self._handle_payload(payload)
+                    steps += self._handle_payload(*payload)
                 elif kind == "control":
                     self._handle_control(*payload)
             except Exception:  # a bug in a backend must not kill the robot loop

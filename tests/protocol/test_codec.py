@@ -53,6 +53,7 @@ sips = st.builds(
     captures=small_int,
     collisions=small_int,
     controller=st.none() | name,
+    nev=small_int,
 )
 
 
@@ -73,7 +74,12 @@ data_maps = st.dictionaries(
     max_size=5,
 )
 events = st.builds(
-    Event, seq=small_int, t=finite, kind=st.sampled_from(list(EventKind)), data=data_maps
+    Event,
+    seq=small_int,
+    t=finite,
+    kind=st.sampled_from(list(EventKind)),
+    data=data_maps,
+    n=small_int,
 )
 
 

@@ -1,0 +1,179 @@
+"""``hsoc bench perf``: simulator, controller and zenoh-loop figures, measured in one run.
+
+Figures printed (and returned for ``--json``):
+- simulator steps/s with the 361-beam laser among 30 obstacles (and the brute-force ray caster as
+  the in-run baseline, so the ratio says what the culling buys);
+- controller decisions/s with the 361-beam laser field;
+- lockstep loop steps/s with server and client in one process (one shared session) and in two
+  processes over zenoh;
+- SIP->command latency p50/p99 between two processes (the server timestamps the SIP it publishes
+  and the first command that answers it).
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import threading
+import time
+from typing import IO, Any
+
+import numpy as np
+
+from hsoc.zconf import ZenohOptions, open_session
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def bench_controllers(decisions: int) -> dict[str, float]:
+    """Decisions per second of each innate controller on a 361-beam laser observation."""
+    from controller import registry
+    from controller.base import Observation
+
+    rng = np.random.default_rng(0)
+    angles = np.radians(np.linspace(-90, 90, 361)).astype(np.float32)
+    obs = [
+        Observation(
+            ranges=rng.uniform(0.3, 8.0, 361).astype(np.float32),
+            angles=angles,
+            max_range=50.0,
+            target_bearing=float(rng.uniform(-np.pi, np.pi)),
+            target_distance=float(rng.uniform(0, 10)),
+        )
+        for _ in range(64)
+    ]
+    out: dict[str, float] = {}
+    for name in registry.names():
+        ctl = registry.make(name)
+        for o in obs:
+            ctl.step(o)
+        t0 = time.perf_counter()
+        for i in range(decisions):
+            ctl.step(obs[i & 63])
+        dt = time.perf_counter() - t0
+        out[f"{name}_decisions_per_s"] = round(decisions / dt)
+        out[f"{name}_us_per_decision"] = round(dt / decisions * 1e6, 2)
+    return out
+
+
+def _loop(session: Any, robot: str, steps: int) -> tuple[float, dict[str, Any]]:
+    """Run OA for ``steps`` lockstep cycles; return steps/s and the server's stats."""
+    from client.daemon import RunConfig, run_controller
+    from client.robot import RobotClient
+    from controller.innate import ObstacleAvoidance
+
+    rc = RobotClient(session, robot, name="bench")
+    try:
+        rc.wait_info(timeout=20)
+        warm = run_controller(rc, ObstacleAvoidance(), RunConfig(steps=200, until_done=False))
+        assert warm.steps == 200
+        r = run_controller(rc, ObstacleAvoidance(), RunConfig(steps=steps, until_done=False))
+        stats = rc.stats()
+        return r.steps / r.elapsed_s, stats
+    finally:
+        rc.close()
+
+
+def bench_loop_in_process(steps: int, world: str = "clutter30") -> dict[str, float]:
+    from server.core import RobotServer
+    from server.sim import Simulator, load_world
+    from server.simbackend import SimBackend
+
+    port = _free_port()
+    session = open_session(ZenohOptions(listen=[f"tcp/127.0.0.1:{port}"], connect=[]))
+    stop = threading.Event()
+    try:
+        server = RobotServer(
+            session, "bench", SimBackend(Simulator(load_world(world))), clock="lockstep"
+        )
+        t = threading.Thread(target=server.run, args=(stop,), daemon=True)
+        t.start()
+        rate, stats = _loop(session, "bench", steps)
+        stop.set()
+        t.join(5)
+    finally:
+        session.close()
+    return {
+        "loop_in_process_steps_per_s": round(rate),
+        "latency_in_process_p50_us": stats.get("latency_p50_us", float("nan")),
+        "latency_in_process_p99_us": stats.get("latency_p99_us", float("nan")),
+    }
+
+
+def bench_loop_two_processes(steps: int, world: str = "clutter30") -> dict[str, float]:
+    port = _free_port()
+    server = subprocess.Popen(
+        [sys.executable, "-m", "hsoc", "server", "sim", "--robot", "bench", "--world", world,
+         "--clock", "lockstep", "--listen", f"tcp/127.0.0.1:{port}"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
+    session = open_session(ZenohOptions(listen=[], connect=[f"tcp/127.0.0.1:{port}"]))
+    try:
+        rate, stats = _loop(session, "bench", steps)
+    finally:
+        session.close()
+        server.terminate()
+        server.wait(10)
+    return {
+        "loop_two_processes_steps_per_s": round(rate),
+        "latency_p50_us": stats.get("latency_p50_us", float("nan")),
+        "latency_p99_us": stats.get("latency_p99_us", float("nan")),
+    }
+
+
+def bench_simulator(steps: int) -> dict[str, float]:
+    from server.sim.bench import bench_sim
+
+    out: dict[str, float] = {}
+    for ranger in ("laser", "sonar"):
+        for model in ("ideal", "realistic"):
+            r = bench_sim(world="clutter30", ranger=ranger, model=model, steps=steps)
+            out[f"sim_{ranger}_{model}_steps_per_s"] = round(r["steps_per_s"])
+    try:
+        r = bench_sim(world="clutter30", ranger="laser", model="ideal", steps=max(200, steps // 10),
+                      brute_force=True)  # type: ignore[call-arg]
+        out["sim_laser_ideal_brute_force_steps_per_s"] = round(r["steps_per_s"])
+    except TypeError:
+        pass
+    return out
+
+
+def run_perf(quick: bool = False, out: IO[str] | None = sys.stdout) -> dict[str, Any]:
+    """Measure everything; print a table to ``out`` (if given); return the figures."""
+    n_sim = 2000 if quick else 20000
+    n_ctl = 2000 if quick else 20000
+    n_loop = 1000 if quick else 10000
+    figures: dict[str, Any] = {"quick": quick}
+    sections = [
+        ("simulator (clutter30, 30 obstacles)", lambda: bench_simulator(n_sim)),
+        ("controllers (361-beam laser field)", lambda: bench_controllers(n_ctl)),
+        ("lockstep loop, one process", lambda: bench_loop_in_process(n_loop)),
+        ("lockstep loop, two processes over zenoh", lambda: bench_loop_two_processes(n_loop)),
+    ]
+    for title, fn in sections:
+        t0 = time.perf_counter()
+        res = fn()
+        figures.update(res)
+        if out is not None:
+            print(f"{title}  ({time.perf_counter() - t0:.1f} s)", file=out)
+            for k, v in res.items():
+                print(f"  {k:44s} {v:>12}", file=out)
+    a = figures.get("loop_in_process_steps_per_s")
+    b = figures.get("loop_two_processes_steps_per_s")
+    if a and b:
+        figures["two_processes_vs_in_process"] = round(b / a, 2)
+    brute = figures.get("sim_laser_ideal_brute_force_steps_per_s")
+    if brute:
+        figures["culled_vs_brute_force"] = round(figures["sim_laser_ideal_steps_per_s"] / brute, 2)
+    if out is not None:
+        for k in ("two_processes_vs_in_process", "culled_vs_brute_force"):
+            if k in figures:
+                print(f"  {k:44s} {figures[k]:>12}", file=out)
+    return figures

@@ -1,0 +1,110 @@
+"""The command-line contract: `hsoc up` and lockstep determinism in one process and across two."""
+
+from __future__ import annotations
+
+import subprocess
+import threading
+
+from zenoh_helpers import ROOT, endpoint, free_port, hsoc_cmd, run_client, start_server, stop
+
+from client.daemon import RunConfig, run_controller
+from client.robot import RobotClient
+from controller.innate import ObstacleAvoidance, TargetSeeking
+from hsoc.zconf import ZenohOptions, open_session
+from server.core import RobotServer
+from server.sim import Simulator, load_world
+from server.simbackend import SimBackend
+
+
+def test_up_runs_simulator_and_client_and_reports_progress() -> None:
+    port = free_port()
+    proc = subprocess.run(
+        hsoc_cmd(
+            "up",
+            "--once",
+            "--steps",
+            "150",
+            "--speedup",
+            "50",
+            "--controller",
+            "blend",
+            "--listen",
+            endpoint(port),
+        ),
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert proc.returncode == 0, proc.stderr
+    out = proc.stdout
+    assert "hsoc up: robot r1" in out
+    last = out.strip().splitlines()[-1]
+    assert last.startswith("step    150") and "captures" in last and "collisions" in last
+
+
+def test_client_without_server_fails_clearly() -> None:
+    port = free_port()
+    proc = subprocess.run(
+        hsoc_cmd("client", "--connect", endpoint(port), "--timeout", "1.5", "--steps", "10"),
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
+    assert proc.returncode == 2
+    assert "no server answered" in proc.stderr
+
+
+def test_bad_world_is_refused_with_file_and_reason(tmp_path: object) -> None:
+    bad = tmp_path / "bad.toml"  # type: ignore[operator]
+    bad.write_text('name = "bad"\nsize = [10, -1]\n')
+    proc = subprocess.run(
+        hsoc_cmd("server", "sim", "--world", str(bad), "--listen", endpoint(free_port())),
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
+    assert proc.returncode != 0
+    assert "bad.toml" in proc.stderr and "size" in proc.stderr
+
+
+def _in_process(world: str, ctl: str, steps: int, seed: int) -> dict[str, object]:
+    session = open_session(ZenohOptions(listen=[], connect=[]))
+    stop_ev = threading.Event()
+    try:
+        sim = Simulator(load_world(world), ranger="laser", model="realistic")
+        server = RobotServer(session, "r1", SimBackend(sim), clock="lockstep")
+        t = threading.Thread(target=server.run, args=(stop_ev,))
+        t.start()
+        try:
+            robot = RobotClient(session, "r1")
+            robot.wait_info()
+            controller = ObstacleAvoidance() if ctl == "oa" else TargetSeeking()
+            r = run_controller(robot, controller, RunConfig(steps=steps, seed=seed))
+            robot.close()
+        finally:
+            stop_ev.set()
+            t.join(5)
+    finally:
+        session.close()
+    return r.summary()
+
+
+def test_same_seed_same_numbers_in_one_process_and_across_two() -> None:
+    """Lockstep runs are deterministic: the transport does not change a single number."""
+    port = free_port()
+    proc = start_server(port, "--world", "table2", "--model", "realistic", "--clock", "lockstep")
+    try:
+        for seed in (3, 4):
+            a = _in_process("table2", "ts", 800, seed)
+            b = run_client(port, "--controller", "ts", "--steps", "800", "--seed", str(seed))
+            keys = ("captures", "collisions", "steps", "final_pose")
+            assert {k: a[k] for k in keys} == {
+                k: (tuple(b[k]) if k == "final_pose" else b[k])
+                for k in keys  # type: ignore[arg-type]
+            }
+            assert a["collisions"]  # the run did something worth comparing
+    finally:
+        stop(proc)

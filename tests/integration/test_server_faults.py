@@ -1,0 +1,221 @@
+"""Faults across processes: a killed client, a killed server, a silent client, bad payloads."""
+
+from __future__ import annotations
+
+import os
+import time
+
+import msgpack
+import pytest
+import zenoh
+from zenoh_helpers import (
+    endpoint,
+    free_port,
+    kill9,
+    session_to,
+    start,
+    start_server,
+    stop,
+    wait_until,
+)
+
+from client.robot import ControlRefused, RobotClient
+from protocol import Cmd, Command, EventKind, Sip, decode, encode, keys
+
+
+class Watcher:
+    """Collects the SIPs and events of robot r1 in the test process (callbacks copy only)."""
+
+    def __init__(self, session: zenoh.Session, robot: str = "r1") -> None:
+        self.sips: list[Sip] = []
+        self.events: list[tuple[float, object]] = []
+        self._subs = [
+            session.declare_subscriber(
+                keys.sip(robot), lambda s: self.sips.append(decode(s.payload.to_bytes(), Sip))
+            ),
+            session.declare_subscriber(
+                keys.event(robot),
+                lambda s: self.events.append((time.monotonic(), decode(s.payload.to_bytes()))),
+            ),
+        ]
+
+    def kinds(self) -> list[str]:
+        return [str(e.kind) for _, e in self.events]  # type: ignore[attr-defined]
+
+    def close(self) -> None:
+        for s in self._subs:
+            s.undeclare()
+
+
+@pytest.fixture
+def realtime_server() -> object:
+    port = free_port()
+    proc = start_server(
+        port, "--world", "table1", "--clock", "realtime", "--speedup", "2", "--watchdog", "2"
+    )
+    yield port, proc
+    stop(proc)
+
+
+def test_killing_the_client_stops_the_robot_within_the_watchdog_period(
+    realtime_server: tuple[int, object],
+) -> None:
+    port, _ = realtime_server
+    client = start(
+        "client",
+        "--connect",
+        endpoint(port),
+        "--controller",
+        "oa",
+        "--steps",
+        "0",
+        "--name",
+        "victim",
+    )
+    try:
+        with session_to(port) as s:
+            w = Watcher(s)
+            assert wait_until(lambda: len(w.sips) > 20 and w.sips[-1].v > 0.05, 15), (
+                "the robot never moved under the client"
+            )
+            assert w.sips[-1].controller == "victim"
+            kill9(client)
+            killed = time.monotonic()
+            assert wait_until(lambda: w.sips[-1].v == 0.0 and w.sips[-1].controller is None, 2.5)
+            stopped = time.monotonic()
+            assert stopped - killed <= 2.5
+            x = w.sips[-1].x, w.sips[-1].y
+            time.sleep(0.5)
+            assert (w.sips[-1].x, w.sips[-1].y) == x, "the robot kept moving"
+            assert "control" in w.kinds()
+            w.close()
+    finally:
+        if client.poll() is None:
+            kill9(client)
+
+
+def test_watchdog_stops_a_silent_client_and_the_next_command_resumes(
+    realtime_server: tuple[int, object],
+) -> None:
+    port, _ = realtime_server
+    with session_to(port) as s:
+        w = Watcher(s)
+        robot = RobotClient(s, "r1", name="quiet")
+        robot.wait_info()
+        robot.take_control()
+        robot.send(Cmd.VEL, 0.2)
+        assert wait_until(lambda: bool(w.sips) and w.sips[-1].v > 0.1, 3)
+        sent = time.monotonic()
+        assert wait_until(lambda: "watchdog" in w.kinds(), 4), w.kinds()
+        t_wd = next(t for t, e in w.events if str(e.kind) == "watchdog")  # type: ignore[attr-defined]
+        assert 1.9 <= t_wd - sent <= 3.0
+        assert wait_until(lambda: w.sips[-1].v == 0.0, 1)
+        robot.send(Cmd.PULSE)
+        assert wait_until(lambda: "resume" in w.kinds(), 2)
+        assert wait_until(lambda: w.sips[-1].v > 0.1, 2), "the setpoint was not resumed"
+        robot.close()
+        w.close()
+
+
+def test_control_is_refused_to_a_second_client(realtime_server: tuple[int, object]) -> None:
+    port, _ = realtime_server
+    with session_to(port) as s1, session_to(port) as s2:
+        a = RobotClient(s1, "r1", name="first")
+        b = RobotClient(s2, "r1", name="second")
+        a.wait_info()
+        b.wait_info()
+        a.take_control()
+        with pytest.raises(ControlRefused, match="controlled by 'first'"):
+            b.take_control()
+        w = Watcher(s2)
+        b.send(Cmd.VEL, 0.3)  # not in control: refused with an event naming the holder
+        assert wait_until(
+            lambda: any(
+                str(e.kind) == "refused"
+                and e.data.get("client") == "second"  # type: ignore[attr-defined]
+                and e.data.get("cmd") == "VEL"  # type: ignore[attr-defined]
+                for _, e in w.events
+            ),
+            2,
+        )
+        a.release_control()
+        b.take_control()  # free again
+        assert b.in_control
+        a.close()
+        b.close()
+        w.close()
+
+
+def test_garbage_on_the_command_key_is_counted_refused_and_the_server_keeps_stepping(
+    realtime_server: tuple[int, object],
+) -> None:
+    port, proc = realtime_server
+    with session_to(port) as s:
+        w = Watcher(s)
+        robot = RobotClient(s, "r1", name="fuzzer")
+        robot.wait_info()
+        pub = s.declare_publisher(keys.cmd("r1"), congestion_control=zenoh.CongestionControl.BLOCK)
+        bad = [
+            os.urandom(64),
+            b"",
+            b"\xc1\xc1",
+            msgpack.packb({"v": 1, "type": "cmd", "cmd": "DHEAD", "arg": "left"}),
+            msgpack.packb({"v": 7, "type": "cmd", "cmd": "STOP"}),
+            msgpack.packb([1, 2, 3]),
+            encode(Sip(seq=1, t=0, x=0, y=0, th=0)),  # a valid packet of the wrong type
+            msgpack.packb({"v": 1, "type": "cmd", "cmd": "FLY"}),
+        ] * 25
+        seq0 = w.sips[-1].seq if w.sips else 0
+        for b in bad:
+            pub.put(b)
+        assert wait_until(lambda: robot.stats()["bad_packets"] == len(bad), 5)
+        stats = robot.stats()
+        assert stats["refused"] >= len(bad)
+        assert wait_until(lambda: w.kinds().count("refused") >= len(bad), 3)
+        assert wait_until(lambda: w.sips[-1].seq > seq0 + 10, 3), "the server stopped stepping"
+        # and it still obeys a valid client
+        robot.take_control()
+        pub.put(encode(Command(Cmd.VEL, 0.2, client="fuzzer")))
+        assert wait_until(lambda: w.sips[-1].v > 0.1, 2)
+        assert proc.poll() is None  # type: ignore[attr-defined]
+        pub.undeclare()
+        robot.close()
+        w.close()
+
+
+def test_client_reports_a_lost_server_and_resumes_when_it_returns() -> None:
+    port = free_port()
+    args = ("--world", "table1", "--clock", "realtime", "--speedup", "5")
+    server = start_server(port, *args)
+    client = start(
+        "client",
+        "--connect",
+        endpoint(port),
+        "--controller",
+        "oa",
+        "--steps",
+        "600",
+        "--json",
+        "--timeout",
+        "20",
+    )
+    try:
+        with session_to(port) as s:
+            w = Watcher(s)
+            assert wait_until(lambda: len(w.sips) > 30 and w.sips[-1].controller, 20)
+            w.close()
+        kill9(server)
+        time.sleep(1.5)
+        server = start_server(port, *args)
+        out, err = client.communicate(timeout=90)
+        assert client.returncode == 0, err
+        import json
+
+        result = json.loads(out.strip().splitlines()[-1])
+        assert result["server_losses"] == 1
+        assert result["steps"] == 600
+        assert "server lost" in err and "server is back" in err
+    finally:
+        for p in (client, server):
+            if p.poll() is None:
+                kill9(p)
