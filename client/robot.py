@@ -196,7 +196,7 @@ class RobotClient:
                             keys.control(self.robot_id, self.name)
                         )
                     return
-                if ev.kind == EventKind.REFUSED and mine:
+                if ev.kind == EventKind.REFUSED and mine and ev.data.get("cmd") == "OPEN":
                     raise ControlRefused(f"robot {self.robot_id!r}: {ev.data.get('reason')}")
             seen = len(self._events)
             remaining = deadline - time.monotonic()

@@ -120,6 +120,11 @@ def _add_client_args(p: argparse.ArgumentParser, standalone: bool = True) -> Non
     p.add_argument("--controller", choices=registry.names(), default="blend")
     p.add_argument("--steps", type=int, default=5000, help="decision budget; 0 = until done")
     p.add_argument("--no-reset", action="store_true", help="do not reset a simulator first")
+    p.add_argument(
+        "--keep-going",
+        action="store_true",
+        help="run the whole step budget even after the target sequence is exhausted",
+    )
     p.add_argument("--name", default=None, help="client name (default: random)")
     p.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the server")
     p.add_argument("--json", action="store_true", help="print the result as one JSON line")
@@ -143,6 +148,7 @@ def _run_client(args: argparse.Namespace, session: object, stop: threading.Event
         cfg = RunConfig(
             steps=args.steps,
             seed=None if args.no_reset else args.seed,
+            until_done=not args.keep_going,
         )
         try:
             result: RunResult = run_controller(

@@ -36,7 +36,7 @@ def test_ts_captures_in_open_world(server: int) -> None:
 )
 def test_oa_explores_5000_steps_without_collision(server: int) -> None:
     """Table I: OA alone never collides (ideal and realistic models, laser and sonars)."""
-    r = run_client(server, "--controller", "oa", "--steps", "5000")
+    r = run_client(server, "--controller", "oa", "--steps", "5000", "--keep-going")
     assert r["steps"] == 5000
     assert r["collisions"] == 0
 

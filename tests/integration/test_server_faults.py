@@ -139,6 +139,7 @@ def test_control_is_refused_to_a_second_client(realtime_server: tuple[int, objec
             2,
         )
         a.release_control()
+        assert wait_until(lambda: w.sips[-1].controller is None, 2)
         b.take_control()  # free again
         assert b.in_control
         a.close()
