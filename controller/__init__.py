@@ -1,1 +1,49 @@
-"""Navigation controllers: sensor fields, innate OA/TS modules, coordination, baselines."""
+"""Navigation controllers: sensor fields, innate OA/TS modules, coordination, baselines.
+
+Pure numpy, no I/O: a controller maps an :class:`Observation` to an :class:`Action` once per SIP
+cycle (``controller.base``). ``controller.fields`` encodes what the robot senses as the paper's
+sensor fields; ``controller.innate`` holds the innate modules (OA, TS), which *propose*, and the
+output neuron (:func:`resolve`), which *resolves*.
+"""
+
+from .base import MAX_TURN, Action, Controller, Observation, observation_from
+from .fields import (
+    DEFAULT_D_MAX,
+    DEFAULT_REACH,
+    N_SENSORS,
+    decode_bearing,
+    decode_distance,
+    obstacle_field,
+    target_direction_field,
+    target_distance_field,
+)
+from .innate import (
+    DEFAULT_SPEED,
+    FixedBlend,
+    ObstacleAvoidance,
+    Proposal,
+    TargetSeeking,
+    resolve,
+)
+
+__all__ = [
+    "DEFAULT_D_MAX",
+    "DEFAULT_REACH",
+    "DEFAULT_SPEED",
+    "MAX_TURN",
+    "N_SENSORS",
+    "Action",
+    "Controller",
+    "FixedBlend",
+    "Observation",
+    "ObstacleAvoidance",
+    "Proposal",
+    "TargetSeeking",
+    "decode_bearing",
+    "decode_distance",
+    "observation_from",
+    "obstacle_field",
+    "resolve",
+    "target_direction_field",
+    "target_distance_field",
+]

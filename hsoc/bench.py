@@ -109,8 +109,21 @@ def bench_loop_in_process(steps: int, world: str = "clutter30") -> dict[str, flo
 def bench_loop_two_processes(steps: int, world: str = "clutter30") -> dict[str, float]:
     port = _free_port()
     server = subprocess.Popen(
-        [sys.executable, "-m", "hsoc", "server", "sim", "--robot", "bench", "--world", world,
-         "--clock", "lockstep", "--listen", f"tcp/127.0.0.1:{port}"],
+        [
+            sys.executable,
+            "-m",
+            "hsoc",
+            "server",
+            "sim",
+            "--robot",
+            "bench",
+            "--world",
+            world,
+            "--clock",
+            "lockstep",
+            "--listen",
+            f"tcp/127.0.0.1:{port}",
+        ],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
     )
@@ -137,8 +150,13 @@ def bench_simulator(steps: int) -> dict[str, float]:
             r = bench_sim(world="clutter30", ranger=ranger, model=model, steps=steps)
             out[f"sim_{ranger}_{model}_steps_per_s"] = round(r["steps_per_s"])
     try:
-        r = bench_sim(world="clutter30", ranger="laser", model="ideal", steps=max(200, steps // 10),
-                      brute_force=True)  # type: ignore[call-arg]
+        r = bench_sim(
+            world="clutter30",
+            ranger="laser",
+            model="ideal",
+            steps=max(200, steps // 10),
+            brute_force=True,
+        )  # type: ignore[call-arg]
         out["sim_laser_ideal_brute_force_steps_per_s"] = round(r["steps_per_s"])
     except TypeError:
         pass

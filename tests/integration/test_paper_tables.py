@@ -19,7 +19,7 @@ def server(request: pytest.FixtureRequest) -> object:
         port, "--world", world, "--ranger", ranger, "--model", model, "--clock", "lockstep"
     )
     yield port
-    out, err = stop(proc)
+    _out, err = stop(proc)
     assert proc.returncode == 0, err
 
 

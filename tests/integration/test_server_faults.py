@@ -20,7 +20,7 @@ from zenoh_helpers import (
 )
 
 from client.robot import ControlRefused, RobotClient
-from protocol import Cmd, Command, EventKind, Sip, decode, encode, keys
+from protocol import Cmd, Command, Sip, decode, encode, keys
 
 
 class Watcher:

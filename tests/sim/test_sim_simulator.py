@@ -487,6 +487,7 @@ def test_observe_reports_the_current_state_and_pending_events_once() -> None:
     assert now.sip.seq == 2  # no cycle advanced
     assert (now.sip.x, now.sip.y) == pytest.approx((5.0, 5.0))
     assert [e.kind for e in now.events] == [EventKind.TARGET]
-    assert not np.array_equal(now.scans[0].ranges, before.scans[0].ranges)  # re-read at the new pose
+    # the scan was re-read at the new pose
+    assert not np.array_equal(now.scans[0].ranges, before.scans[0].ranges)
     assert sim.observe().events == []  # pending events are reported once
     assert EventKind.TARGET not in [e.kind for e in sim.step().events]
