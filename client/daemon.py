@@ -200,12 +200,13 @@ def run_controller(
                 break
             result.final_pose = (sip.x, sip.y, sip.th)
             act = controller.step(obs)
-            robot.send(Cmd.DHEAD, act.dhead)
+            cycle: list[tuple[Cmd, float | None]] = [(Cmd.DHEAD, act.dhead)]
             if act.vel != last_vel:
-                robot.send(Cmd.VEL, act.vel)
+                cycle.append((Cmd.VEL, act.vel))
                 last_vel = act.vel
             if lockstep:
-                robot.send(Cmd.SIM_STEP)
+                cycle.append((Cmd.SIM_STEP, None))
+            robot.send_many(cycle)  # type: ignore[arg-type]
             result.steps += 1
             if on_progress is not None:
                 on_progress(result)

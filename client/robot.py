@@ -31,6 +31,7 @@ import zenoh
 from protocol import (
     Cmd,
     Command,
+    CommandBatch,
     Event,
     EventKind,
     ProtocolError,
@@ -45,8 +46,19 @@ from protocol import (
 
 log = logging.getLogger(__name__)
 
+#: zenoh "express" (send each message at once, no batching): measured slower here, both per put
+#: (10-30 us against 1-2 us) and for the lockstep loop, so off. See docs/PERFORMANCE.md.
+EXPRESS = False
+
 #: How long a SIP waits for the scan and events of its own cycle that are still in flight.
 COMPLETE_WAIT_S = 0.2
+#: Poll period while waiting on the channels (control grant, a late scan): rare paths only.
+POLL_S = 0.002
+#: Scans kept between two reads (a few cycles of every device); older ones are dropped.
+RANGES_RING = 16
+#: Events buffered between two reads. Full, it would stall this session's receive path, so it is
+#: generous: a client reads them every cycle.
+EVENTS_FIFO = 10_000
 
 
 class ClientError(RuntimeError):
@@ -109,23 +121,26 @@ class RobotClient:
         def on_sip(s: zenoh.Sample) -> None:
             q.put(("sip", s.payload.to_bytes()))
 
-        def on_ranges(s: zenoh.Sample) -> None:
-            q.put(("ranges", s.payload.to_bytes()))
-
-        def on_event(s: zenoh.Sample) -> None:
-            q.put(("event", s.payload.to_bytes()))
-
         def on_alive(s: zenoh.Sample) -> None:
             q.put(("alive", s.kind == zenoh.SampleKind.PUT))
 
         rid = self.robot_id
         self._pub = session.declare_publisher(
-            keys.cmd(rid), congestion_control=zenoh.CongestionControl.BLOCK, express=True
+            keys.cmd(rid), congestion_control=zenoh.CongestionControl.BLOCK, express=EXPRESS
+        )
+        # Scans and events go into channels that zenoh's receive task fills in arrival order, so
+        # by the time the SIP's callback has queued it, its cycle's scan and events are there:
+        # one thread wake-up per cycle. A ring keeps only fresh scans; events must not be lost.
+        self._ranges_ch = session.declare_subscriber(
+            keys.ranges(rid), zenoh.handlers.RingChannel(RANGES_RING)
+        )
+        self._events_ch = session.declare_subscriber(
+            keys.event(rid), zenoh.handlers.FifoChannel(EVENTS_FIFO)
         )
         self._entities: list[Any] = [
             session.declare_subscriber(keys.sip(rid), on_sip),
-            session.declare_subscriber(keys.ranges(rid), on_ranges),
-            session.declare_subscriber(keys.event(rid), on_event),
+            self._ranges_ch,
+            self._events_ch,
             session.liveliness().declare_subscriber(keys.alive(rid), on_alive, history=True),
             self._pub,
         ]
@@ -177,12 +192,22 @@ class RobotClient:
         self._n += 1
         self._pub.put(encode(Command(cmd=cmd, arg=arg, client=self.name, n=self._n)))
 
+    def send_many(
+        self, cmds: list[tuple[Cmd, float | int | str | tuple[float, ...] | None]]
+    ) -> None:
+        """Publish a cycle's commands as one message (applied in order by the server)."""
+        if len(cmds) == 1:
+            self.send(*cmds[0])
+            return
+        self._n += 1
+        self._pub.put(encode(CommandBatch(cmds=tuple(cmds), client=self.name, n=self._n)))
+
     @property
     def commands_sent(self) -> int:
         return self._n
 
     def take_control(self, timeout: float = 3.0) -> None:
-        """Send OPEN and wait for the grant; declare our control liveliness token."""
+        """Send OPEN and wait for the grant; declare our control liveliness token (once)."""
         self.send(Cmd.OPEN)
         deadline = time.monotonic() + timeout
         seen = len(self._events)
@@ -204,7 +229,7 @@ class RobotClient:
                 raise NoServerError(
                     f"robot {self.robot_id!r}: no answer to OPEN within {timeout:.1f} s"
                 )
-            self._take(remaining)
+            self._take(min(remaining, POLL_S))
 
     def release_control(self) -> None:
         if self.in_control:
@@ -214,9 +239,6 @@ class RobotClient:
             except zenoh.ZError:
                 pass
         self.in_control = False
-        if self._control_token is not None:
-            self._control_token.undeclare()
-            self._control_token = None
 
     # ------------------------------------------------------------ receiving
 
@@ -232,33 +254,42 @@ class RobotClient:
             log.warning("robot %s: bad %s packet: %s", self.robot_id, kind, e)
             return None
 
-    def _take(self, timeout: float) -> Sip | Event | RangeScan | Lost | Back | None:
-        """Take one item off the queue (waiting up to ``timeout``) and file it.
+    def _drain_channels(self) -> None:
+        """File every scan and event the channels hold."""
+        while (s := self._ranges_ch.try_recv()) is not None:
+            pkt = self._decode("ranges", s.payload.to_bytes())
+            if isinstance(pkt, RangeScan):
+                self._scans[pkt.device] = pkt
+        while (s := self._events_ch.try_recv()) is not None:
+            pkt = self._decode("event", s.payload.to_bytes())
+            if isinstance(pkt, Event):
+                self._events.append(pkt)
+                self._event_n = max(self._event_n, pkt.n)
 
-        Scans update :attr:`_scans`, events are appended to :attr:`_events`, SIPs and markers are
-        stashed for :meth:`next_update`. Returns what was taken, or None on timeout.
+    def _take(self, timeout: float) -> Sip | Lost | Back | None:
+        """Wait up to ``timeout`` for a SIP or a liveliness change and file it (scans and events
+        that came before it are filed too). Returns what was taken, or None on timeout.
         """
+        self._drain_channels()
         try:
             if timeout > 0:
                 kind, payload = self._q.get(timeout=timeout)
             else:
                 kind, payload = self._q.get_nowait()
         except queue.Empty:
+            self._drain_channels()
             return None
+        self._drain_channels()
         if kind == "alive":
             marker = self._liveliness(payload)
             if marker is not None:
                 self._stash.append(marker)
             return marker
         pkt = self._decode(kind, payload)
-        if isinstance(pkt, RangeScan):
-            self._scans[pkt.device] = pkt
-        elif isinstance(pkt, Event):
-            self._events.append(pkt)
-            self._event_n = max(self._event_n, pkt.n)
-        elif isinstance(pkt, Sip):
+        if isinstance(pkt, Sip):
             self._stash.append(pkt)
-        return pkt
+            return pkt
+        return None
 
     def _liveliness(self, alive: bool) -> Lost | Back | None:
         """Track the server's token; a marker only for a loss, or a return after a loss."""
@@ -288,11 +319,13 @@ class RobotClient:
         """
         deadline = time.monotonic() + max(0.0, timeout)
         while not self._stash:
-            if self._take(deadline - time.monotonic()) is None:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
                 return None
+            self._take(remaining)
         if latest:
-            while self._take(0) is not None:  # drain what is queued: the freshest SIP wins
-                pass
+            while not self._q.empty():  # take what is queued: the freshest SIP wins
+                self._take(0)
             st = self._stash
             while len(st) > 1 and isinstance(st[0], Sip) and isinstance(st[1], Sip):
                 st.popleft()
@@ -302,9 +335,10 @@ class RobotClient:
         sip = first
         complete_by = time.monotonic() + COMPLETE_WAIT_S
         while not self._complete(sip):
-            if self._take(complete_by - time.monotonic()) is None:
+            if time.monotonic() >= complete_by:
                 log.debug("robot %s: SIP %d incomplete after wait", self.robot_id, sip.seq)
                 break
+            self._take(POLL_S)
         if not self._synced:  # events before our first SIP may predate our subscription
             self._synced = True
             self._event_n = max(self._event_n, sip.nev)
@@ -334,6 +368,11 @@ class RobotClient:
 
     def close(self) -> None:
         self.release_control()
+        if self._control_token is not None:
+            # kept from the first grant until now: undeclaring it at each CLOSE would race a
+            # later OPEN (the server could see the DELETE after granting control again)
+            self._control_token.undeclare()
+            self._control_token = None
         for ent in self._entities:
             try:
                 ent.undeclare()

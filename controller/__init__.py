@@ -13,9 +13,12 @@ from .fields import (
     N_SENSORS,
     decode_bearing,
     decode_distance,
+    direction_centres,
+    distance_centres,
     obstacle_field,
     target_direction_field,
     target_distance_field,
+    wrap_angle,
 )
 from .innate import (
     DEFAULT_SPEED,
@@ -41,9 +44,12 @@ __all__ = [
     "TargetSeeking",
     "decode_bearing",
     "decode_distance",
+    "direction_centres",
+    "distance_centres",
     "observation_from",
     "obstacle_field",
     "resolve",
     "target_direction_field",
     "target_distance_field",
+    "wrap_angle",
 ]

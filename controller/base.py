@@ -40,7 +40,7 @@ class Observation:
 
 @dataclass(slots=True)
 class Action:
-    """A steering decision: turn by ``dhead`` rad (clipped to +-MAX_TURN) and drive at ``vel`` m/s."""
+    """A steering decision: turn by ``dhead`` rad (within +-MAX_TURN), drive at ``vel`` m/s."""
 
     dhead: float
     vel: float

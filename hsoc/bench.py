@@ -144,22 +144,17 @@ def bench_loop_two_processes(steps: int, world: str = "clutter30") -> dict[str, 
 def bench_simulator(steps: int) -> dict[str, float]:
     from server.sim.bench import bench_sim
 
+    def rate(**kw: object) -> int:
+        r = bench_sim(world="clutter30", **kw)  # type: ignore[arg-type]
+        return round(float(r["steps_per_s"]))  # type: ignore[arg-type]
+
     out: dict[str, float] = {}
     for ranger in ("laser", "sonar"):
         for model in ("ideal", "realistic"):
-            r = bench_sim(world="clutter30", ranger=ranger, model=model, steps=steps)
-            out[f"sim_{ranger}_{model}_steps_per_s"] = round(r["steps_per_s"])
-    try:
-        r = bench_sim(
-            world="clutter30",
-            ranger="laser",
-            model="ideal",
-            steps=max(200, steps // 10),
-            brute_force=True,
-        )  # type: ignore[call-arg]
-        out["sim_laser_ideal_brute_force_steps_per_s"] = round(r["steps_per_s"])
-    except TypeError:
-        pass
+            out[f"sim_{ranger}_{model}_steps_per_s"] = rate(ranger=ranger, model=model, steps=steps)
+    out["sim_laser_ideal_brute_force_steps_per_s"] = rate(
+        ranger="laser", model="ideal", steps=max(200, steps // 10), caster="brute"
+    )
     return out
 
 

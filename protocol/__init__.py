@@ -10,6 +10,7 @@ from .errors import ProtocolError
 from .packets import (
     PROTOCOL_VERSION,
     Command,
+    CommandBatch,
     Event,
     EventKind,
     Packet,
@@ -26,6 +27,7 @@ __all__ = [
     "SIM_COMMANDS",
     "Cmd",
     "Command",
+    "CommandBatch",
     "Event",
     "EventKind",
     "Packet",

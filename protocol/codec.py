@@ -24,6 +24,7 @@ from .errors import ProtocolError
 from .packets import (
     PROTOCOL_VERSION,
     Command,
+    CommandBatch,
     Event,
     EventKind,
     Packet,
@@ -245,15 +246,41 @@ def _enc_cmd(p: Command) -> dict[str, Any]:
     return {"cmd": p.cmd.name, "arg": arg, "client": p.client, "n": p.n}
 
 
-def _dec_cmd(r: _Reader) -> Command:
-    raw = r.raw("cmd")
+def _cmd_arg(r: _Reader, raw: object, arg: object, where: str = "") -> tuple[Cmd, Any]:
     try:
         cmd = parse_cmd(raw)
     except (KeyError, ValueError):
-        raise r.fail("cmd", f"is {raw!r}, not a known command name or number") from None
-    arg = _check_arg(cmd, r.raw("arg", None), lambda why: r.fail("arg", f"of {cmd.name} {why}"))
+        raise r.fail(f"{where}cmd", f"is {raw!r}, not a known command name or number") from None
+    return cmd, _check_arg(cmd, arg, lambda why: r.fail(f"{where}arg", f"of {cmd.name} {why}"))
+
+
+def _dec_cmd(r: _Reader) -> Command:
+    cmd, arg = _cmd_arg(r, r.raw("cmd"), r.raw("arg", None))
     return Command(
         cmd=cmd, arg=arg, client=r.text("client", "", nonempty=False), n=r.integer("n", 0)
+    )
+
+
+#: The most commands one batch may carry; a cycle needs a handful.
+MAX_BATCH = 64
+
+
+def _enc_cmds(p: CommandBatch) -> dict[str, Any]:
+    cmds = [[c.name, list(a) if isinstance(a, tuple) else a] for c, a in p.cmds]
+    return {"cmds": cmds, "client": p.client, "n": p.n}
+
+
+def _dec_cmds(r: _Reader) -> CommandBatch:
+    items = r.items("cmds")
+    if not 1 <= len(items) <= MAX_BATCH:
+        raise r.fail("cmds", f"must hold 1 to {MAX_BATCH} commands, got {len(items)}")
+    cmds = []
+    for i, item in enumerate(items):
+        if not isinstance(item, list) or len(item) != 2:
+            raise r.fail(f"cmds[{i}]", f"must be a [command, argument] pair, got {_tname(item)}")
+        cmds.append(_cmd_arg(r, item[0], item[1], f"cmds[{i}]."))
+    return CommandBatch(
+        cmds=tuple(cmds), client=r.text("client", "", nonempty=False), n=r.integer("n", 0)
     )
 
 
@@ -411,6 +438,7 @@ _ENCODERS: dict[type, tuple[str, Callable[[Any], dict[str, Any]]]] = {
     RangeScan: ("ranges", _enc_ranges),
     Event: ("event", _enc_event),
     Command: ("cmd", _enc_cmd),
+    CommandBatch: ("cmds", _enc_cmds),
     RobotInfo: ("info", _enc_info),
     WorldDescription: ("world", _enc_world),
 }
@@ -419,6 +447,7 @@ _DECODERS: dict[str, tuple[type, Callable[[_Reader], Any]]] = {
     "ranges": (RangeScan, _dec_ranges),
     "event": (Event, _dec_event),
     "cmd": (Command, _dec_cmd),
+    "cmds": (CommandBatch, _dec_cmds),
     "info": (RobotInfo, _dec_info),
     "world": (WorldDescription, _dec_world),
 }

@@ -63,7 +63,11 @@ ALL_ROBOTS_ALIVE = f"@{PREFIX}/robot/*"
 
 
 def control(rid: str, client: str = "*") -> str:
-    """Liveliness token of the client that holds control of a robot."""
+    """Liveliness token of a client that has taken control of a robot (kept until it closes).
+
+    When the token of the client holding control vanishes, the server stops the robot and
+    releases control.
+    """
     c = client if client == "*" else check_id(client, "client name")
     return f"@{PREFIX}/robot/{check_id(rid)}/control/{c}"
 

@@ -122,6 +122,21 @@ class Command:
 
 
 @dataclass(slots=True)
+class CommandBatch:
+    """Several commands of one cycle in one message, applied in order (ARIA's state reflection
+    sends a cycle's commands together). In lockstep, ``[DHEAD, SIM_STEP]`` is one message per
+    step instead of two. ``client`` and ``n`` apply to the batch.
+    """
+
+    cmds: tuple[tuple[Cmd, float | int | str | tuple[float, ...] | None], ...]
+    client: str = ""
+    n: int = 0
+
+    def commands(self) -> list[Command]:
+        return [Command(c, a, self.client, self.n) for c, a in self.cmds]
+
+
+@dataclass(slots=True)
 class SensorGeometry:
     """Where a ranger looks: beam angles in the robot frame and its range."""
 
@@ -166,4 +181,4 @@ class WorldDescription:
     target_index: int = 0  # index of the current target in ``targets``
 
 
-Packet = Sip | RangeScan | Event | Command | RobotInfo | WorldDescription
+Packet = Sip | RangeScan | Event | Command | CommandBatch | RobotInfo | WorldDescription

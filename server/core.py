@@ -33,6 +33,7 @@ from protocol import (
     SIM_COMMANDS,
     Cmd,
     Command,
+    CommandBatch,
     Event,
     EventKind,
     ProtocolError,
@@ -46,6 +47,10 @@ from protocol import (
 )
 
 log = logging.getLogger(__name__)
+
+#: zenoh "express" (send each message at once, no batching): measured slower here, both per put
+#: (10-30 us against 1-2 us) and for the lockstep loop, so off. See docs/PERFORMANCE.md.
+EXPRESS = False
 
 #: Longest a lockstep loop waits on its queue before it re-checks the watchdog and stop flag.
 IDLE_POLL_S = 0.05
@@ -147,12 +152,12 @@ class RobotServer:
             else zenoh.CongestionControl.DROP
         )
         self._pub_sip = s.declare_publisher(
-            keys.sip(rid), congestion_control=telemetry_cc, express=True
+            keys.sip(rid), congestion_control=telemetry_cc, express=EXPRESS
         )
         self._pub_ranges: dict[str, Any] = {}
         self._telemetry_cc = telemetry_cc
         self._pub_event = s.declare_publisher(
-            keys.event(rid), congestion_control=zenoh.CongestionControl.BLOCK, express=True
+            keys.event(rid), congestion_control=zenoh.CongestionControl.BLOCK, express=EXPRESS
         )
         inbox = self._inbox
 
@@ -241,14 +246,15 @@ class RobotServer:
                 pub = self.session.declare_publisher(
                     keys.ranges(self.robot_id, scan.device),
                     congestion_control=self._telemetry_cc,
-                    express=True,
+                    express=EXPRESS,
                 )
                 self._pub_ranges[scan.device] = pub
             pub.put(encode(scan))
         out.sip.controller = self.holder
         out.sip.nev = self._event_n
-        self._pub_sip.put(encode(out.sip))
-        self._sip_t = time.perf_counter()
+        data = encode(out.sip)
+        self._sip_t = time.perf_counter()  # before put: a local subscriber may answer within it
+        self._pub_sip.put(data)
         self._awaiting_reply = True
         self._last_sip = out.sip
 
@@ -275,7 +281,9 @@ class RobotServer:
             self._awaiting_reply = False
             self._latency.append(arrived - self._sip_t)
         try:
-            c = decode(data, Command)
+            c = decode(data)
+            if not isinstance(c, Command | CommandBatch):
+                raise ProtocolError(f"expected a cmd or cmds packet, got {type(c).__name__}")
         except ProtocolError as e:
             self.stats.bad_packets += 1
             self.stats.last_bad = str(e)
@@ -283,7 +291,9 @@ class RobotServer:
                 log.warning("bad command payload #%d: %s", self.stats.bad_packets, e)
             self._refuse("", f"bad command payload: {e}")
             return 0
-        return self._handle_command(c)
+        if isinstance(c, Command):
+            return self._handle_command(c)
+        return sum(self._handle_command(one) for one in c.commands())
 
     def _handle_command(self, c: Command) -> int:
         name = c.cmd.name

@@ -1,0 +1,403 @@
+"""The innate modules OA and TS, the resolver that combines them, and the fixed-blend baseline.
+
+Calvo & Romero (section III.A): OA and TS are fixed ("innate") networks that do not learn. OA reads
+the obstacle sensors and alone "does not collide" but "does not reach targets"; TS reads the target
+direction sensors and alone reaches targets, but collides when an obstacle is in the way. The
+coordination module weighs them and the output neuron combines them (Fig. 2).
+
+The code keeps ARIA's split between *proposing* and *resolving* (STYLE.md): a module's
+``propose(obs)`` returns a :class:`Proposal` (a desired heading change and a strength, like an
+``ArAction``'s desired value and strength) and never looks at the other module; :func:`resolve`
+is the output neuron, combining proposals with weights. :class:`FixedBlend` is the untrained
+baseline, fixed equal weights; the coordination module will supply learned weights to the same
+:func:`resolve`.
+
+Typical use::
+
+    oa, ts = ObstacleAvoidance(), TargetSeeking()
+    p_oa, p_ts = oa.propose(obs), ts.propose(obs)
+    dhead = resolve((p_oa, p_ts), (w_oa, w_ts))
+    # or, as a whole controller:
+    act = FixedBlend().step(obs)       # Action(dhead=..., vel=0.3)
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .base import MAX_TURN, Action, Observation
+from .fields import DEFAULT_REACH, N_SENSORS, decode_bearing, target_direction_field
+
+#: The one constant speed every controller commands (m/s): the paper's robot "moves one constant
+#: distance unit" per step. 0.3 m/s is 3 cm per 0.1 s cycle: half a Pioneer 1's top speed, and
+#: slow enough that its tightest turn (radius 0.11 m at the ideal 15 deg a cycle, about 0.3 m
+#: through a Pioneer's heading loop) fits in a room of rectangles a metre apart.
+DEFAULT_SPEED = 0.3
+
+#: Pioneer 1 body radius (m), as in protocol.RobotInfo.
+DEFAULT_ROBOT_RADIUS = 0.25
+
+#: Lateral margin (m) beyond the body inside which an obstacle blocks the path: about one sigma
+#: of the PLS's error (0.044 m) and of a near sonar reading; a reading this close is not a miss.
+BODY_MARGIN = 0.05
+
+#: Width (m) of the band beyond the body (and its margin) in which an obstacle beside the path
+#: only *pushes* OA gently away. Turning hard to a side for a near miss is what collides: the
+#: turn swings the body toward the corner it was passing, so a near miss is steered clear of
+#: and a real block is turned from.
+DEFAULT_CLEARANCE = 0.2
+
+#: Forward free distance (m) at or under which OA turns at the full 15 deg: turning away through a
+#: Pioneer's heading loop (radius about 0.3 m, 0.3 s to spin up) takes about 0.65 m ahead.
+DEFAULT_FULL_TURN_DISTANCE = 1.0
+
+#: How much freer (in mean clearance, [0, 1]) the other side must look before OA abandons the side
+#: it is turning to; without it, it dithers left-right in front of a symmetric wall or in a corner.
+SIDE_SWITCH_MARGIN = 0.25
+
+#: Rotation rate (rad/s) assumed for the turning disk, ``turn_radius = speed / TURN_RATE``. The
+#: paper's ideal robot turns 15 deg per 0.1 s cycle (2.6 rad/s), but a Pioneer's heading loop asked
+#: for 15 deg at a time settles near 1 rad/s (gain 4/s x 15 deg): plan for the slower robot.
+TURN_RATE = 1.0
+
+#: Room (m) a turning disk must have beyond the body: sonar noise and odometry of a real turn.
+TURN_MARGIN = 0.05
+
+#: Beams with |angle| up to this (rad) are "ahead": going forward can only hit what is in front.
+FRONT_LIMIT = math.pi / 2 + 1e-6
+
+#: A beam stands for the directions half-way to its neighbours, but at most this wide on each side
+#: (rad): a Pioneer sonar's cone is 25-30 deg wide; wider gaps (the 60 deg between the front fan
+#: and the side sonars) stay blind gaps, which the turning-disk test covers from the side sonars.
+MAX_SECTOR_HALF = math.radians(15.0)
+
+
+#: Stand-in distance (m) for "nothing seen": finite, unlike inf, so that ``far * 0`` is 0, not NaN.
+_FAR = 1e6
+
+
+@dataclass(frozen=True, slots=True)
+class Proposal:
+    """What one behaviour wants: turn by ``dhead`` rad, with ``strength`` in [0, 1].
+
+    Strength 0 means "no opinion" (OA with nothing within reach, TS with no target): the resolver
+    then ignores the proposal, which is the output neuron's "w_OA = 0 when no obstacle is in range"
+    (CONTROLLER.md).
+    """
+
+    dhead: float
+    strength: float
+
+
+def resolve(proposals: Sequence[Proposal], weights: Sequence[float]) -> float:
+    """The output neuron: the strength-and-weight weighted mean of the proposals' dhead (rad).
+
+    ``dhead = sum(w_i s_i dhead_i) / sum(w_i s_i)``, clipped to +-MAX_TURN; 0 (straight on) when
+    no proposal has weight.
+    """
+    num = den = 0.0
+    for p, w in zip(proposals, weights, strict=True):
+        ws = w * p.strength
+        num += ws * p.dhead
+        den += ws
+    if den <= 0.0:
+        return 0.0
+    return min(max(num / den, -MAX_TURN), MAX_TURN)
+
+
+class _BeamGeometry:
+    """Per-geometry constants of OA, computed once per set of beam angles.
+
+    Each beam stands for a *sector* reaching half-way to each neighbour, at most MAX_SECTOR_HALF
+    either side: an obstacle a reading reports may be anywhere in it, so OA counts it at its most
+    dangerous place. ``front``: indices (M,) of the beams ahead; ``lat``/``fwd``: (M,) the sine and
+    cosine of the sector's direction nearest straight ahead (the smallest lateral and the largest
+    forward factor); ``sides``: (2, M) 1 for the left / right beams; ``w_sides``: (2, M) averaging
+    weights over each side's beams; ``sin_sides``: (2, M) the largest sine over each sector and
+    minus the smallest, which place the sector's point nearest to the left / right turning centre
+    (see ``ObstacleAvoidance``). Left first in every (2, M) pair, so one vectorised call does both.
+    """
+
+    def __init__(self, angles: np.ndarray) -> None:
+        phi = np.asarray(angles, dtype=np.float64)
+        front = np.flatnonzero(np.abs(phi) <= FRONT_LIMIT)
+        self.all_front = front.size == phi.size
+        self.front = front
+        f = phi[front]
+        lo, hi = self._sectors(f)
+        inner = np.where((lo <= 0.0) & (hi >= 0.0), 0.0, np.minimum(np.abs(lo), np.abs(hi)))
+        self.lat = np.sin(inner)
+        self.fwd = np.cos(inner)
+        left, right = f > 0.0, f < 0.0
+        self.sides = np.stack((left, right)).astype(np.float64)
+        self.w_sides = self.sides / np.maximum(self.sides.sum(axis=1, keepdims=True), 1.0)
+        self.sin_sides = np.stack(
+            (np.sin(np.clip(math.pi / 2, lo, hi)), -np.sin(np.clip(-math.pi / 2, lo, hi)))
+        )
+
+    @staticmethod
+    def _sectors(f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Each beam's sector ``[lo, hi]`` (rad), both (M,): half-way to the neighbours, capped."""
+        if f.size < 2:
+            return f - MAX_SECTOR_HALF, f + MAX_SECTOR_HALF
+        order = np.argsort(f)
+        half_gaps = np.minimum(np.diff(f[order]) / 2.0, MAX_SECTOR_HALF)
+        below = np.concatenate(([half_gaps[0]], half_gaps))  # the end beams mirror their one gap
+        above = np.concatenate((half_gaps, [half_gaps[-1]]))
+        lo, hi = np.empty_like(f), np.empty_like(f)
+        lo[order] = f[order] - below
+        hi[order] = f[order] + above
+        return lo, hi
+
+
+class ObstacleAvoidance:
+    """OA: turn away from what is in the robot's path, harder when closer, to the freer side.
+
+    CONTROLLER.md allows "a smooth weighted variant" of ``-sign(phi_k*) 15 deg o_k*``; ours looks
+    at the *corridor* the robot is about to sweep going straight on:
+
+    1. the free distance ``f`` is the nearest forward distance of an obstacle inside the body's
+       corridor (half-width ``robot_radius + BODY_MARGIN``); obstacles in the ``clearance`` band
+       beyond it only *push* the heading away from their side, more when nearer (laterally and
+       ahead), so OA passes a corner or runs along a wall without turning into either;
+    2. with a blocked corridor the turn magnitude ramps from 0 at ``f = reach`` to 15 deg at
+       ``f = full_turn_distance`` ("harder when closer");
+    3. the turn goes to the freer side. A side is *turnable* when the disk the robot sweeps turning
+       on the spot that way (centre ``turn_radius`` to that side, radius ``turn_radius +
+       robot_radius + TURN_MARGIN``) holds no reading; between two turnable (or two unturnable)
+       sides the larger mean clearance ``min(d, R)`` over that side's beams wins, a tie goes left;
+    4. the side is kept while the path stays blocked: it changes only if its turn disk (without
+       the margin) fills while the other's is empty, or, while the turn is still gentle
+       (``f > full_turn_distance``), if the other side is clearly freer (``SIDE_SWITCH_MARGIN``).
+       So a tie in front of a wall or in a corner is broken once, and the robot turns until it
+       faces free space instead of dithering.
+
+    With nothing within reach it goes straight (strength 0: no opinion), so alone it explores and
+    never seeks targets. Its only state is the committed side, which ``reset`` forgets. Sparse
+    rangers (7 sonars) are handled by letting each beam stand for its sector
+    (``MAX_SECTOR_HALF``) at its most dangerous; beams behind the robot are ignored.
+    """
+
+    name = "OA"
+
+    def __init__(
+        self,
+        speed: float = DEFAULT_SPEED,
+        reach: float = DEFAULT_REACH,
+        robot_radius: float = DEFAULT_ROBOT_RADIUS,
+        clearance: float = DEFAULT_CLEARANCE,
+        full_turn_distance: float = DEFAULT_FULL_TURN_DISTANCE,
+        turn_radius: float | None = None,
+    ) -> None:
+        if not 0.0 <= full_turn_distance < reach:
+            raise ValueError("need 0 <= full_turn_distance < reach")
+        if speed <= 0.0 or robot_radius <= 0.0 or clearance < 0.0:
+            raise ValueError("need speed > 0, robot_radius > 0 and clearance >= 0")
+        self.speed = speed
+        self.reach = reach
+        self.robot_radius = robot_radius
+        self.clearance = clearance
+        self.full_turn_distance = full_turn_distance
+        self.turn_radius = speed / TURN_RATE if turn_radius is None else turn_radius
+        self._body_width = robot_radius + BODY_MARGIN
+        self._half_width = self._body_width + clearance
+        self._band = max(clearance, 1e-9)
+        self._disk2 = (self.turn_radius + robot_radius + TURN_MARGIN) ** 2
+        self._body_disk2 = (self.turn_radius + robot_radius) ** 2
+        self._geom_angles: np.ndarray | None = None
+        self._geom: _BeamGeometry | None = None
+        self.reset()
+
+    def reset(self) -> None:
+        self._side = 0  # +1 turning left, -1 right, 0 not committed
+        self.last_free = math.inf
+        self.last_dhead = 0.0
+        self.last_in_reach = False
+
+    def _geometry(self, angles: np.ndarray) -> _BeamGeometry:
+        """The cached constants for ``angles``; recomputed only when the beam angles change."""
+        if self._geom is not None and self._geom_angles is not None:
+            if angles is self._geom_angles:
+                return self._geom
+            if angles.shape == self._geom_angles.shape and np.array_equal(
+                angles, self._geom_angles
+            ):
+                self._geom_angles = angles
+                return self._geom
+        self._geom = _BeamGeometry(angles)
+        self._geom_angles = angles
+        return self._geom
+
+    def propose(self, obs: Observation) -> Proposal:
+        """OA's heading change (rad, in +-MAX_TURN); strength 1 iff an obstacle is within reach."""
+        g = self._geometry(obs.angles)
+        d = obs.ranges if g.all_front else obs.ranges[g.front]
+        # nothing seen (>= max_range, NaN, inf) -> far: finite, so that far * 0 stays 0
+        d = np.where(d < obs.max_range, d, _FAR).astype(np.float64, copy=False)
+        in_reach = bool(d.size) and float(d.min()) < self.reach
+        self.last_in_reach = in_reach
+        if not in_reach:
+            self._side = 0
+            self.last_free, self.last_dhead = math.inf, 0.0
+            return Proposal(0.0, 0.0)
+        # 1. the free distance along the body's corridor; what is only beside it pushes
+        lateral, forward = d * g.lat, d * g.fwd
+        blocking = lateral < self._body_width
+        free = float(np.where(blocking, forward, np.inf).min())
+        self.last_free = free
+        beside = (lateral < self._half_width) & ~blocking & (forward < self.reach)
+        push = 0.0
+        if beside.any():
+            near = np.where(
+                beside,
+                (self._half_width - lateral) / self._band * (1.0 - forward / self.reach),
+                0.0,
+            )
+            near_left, near_right = (near * g.sides).max(axis=1)
+            push = MAX_TURN * float(near_right - near_left)
+        if free >= self.reach:
+            self._side = 0
+            self.last_dhead = push
+            return Proposal(push, 1.0)
+        # 2. how hard to turn
+        magnitude = MAX_TURN * min(
+            1.0, (self.reach - free) / (self.reach - self.full_turn_distance)
+        )
+        # 3.-4. which way
+        self._side = self._choose_side(d, g, free)
+        dhead = self._side * magnitude
+        if push * dhead > 0.0 and abs(push) > abs(dhead):
+            dhead = push
+        self.last_dhead = dhead
+        return Proposal(dhead, 1.0)
+
+    def _choose_side(self, d: np.ndarray, g: _BeamGeometry, free: float) -> int:
+        """+1 (left) or -1 (right): steps 3 and 4 of the class docstring."""
+        rho = self.turn_radius
+        # squared distance of each reading's nearest sector point to the turning centres (0, +-rho)
+        rooms = (d * d + rho * rho - (2.0 * rho) * d * g.sin_sides).min(axis=1)
+        room_left, room_right = float(rooms[0]), float(rooms[1])
+        ok_left, ok_right = room_left > self._disk2, room_right > self._disk2
+        clears = g.w_sides @ np.minimum(d, self.reach)
+        left, right = float(clears[0]), float(clears[1])
+        side = self._side
+        if side == 0:
+            if ok_left != ok_right:
+                return 1 if ok_left else -1
+            return 1 if left >= right else -1
+        room_here, ok_there = (room_left, ok_right) if side > 0 else (room_right, ok_left)
+        if room_here < self._body_disk2 and ok_there:  # hysteresis: TURN_MARGIN against noise
+            return -side
+        if free > self.full_turn_distance and ok_there:
+            gain = (right - left) if side > 0 else (left - right)
+            if gain > SIDE_SWITCH_MARGIN * self.reach:
+                return -side
+        return side
+
+    def step(self, obs: Observation) -> Action:
+        p = self.propose(obs)
+        return Action(dhead=p.dhead, vel=self.speed, info={"dhead_oa": p.dhead})
+
+    def learn(self, event: str, obs: Observation | None = None) -> None:
+        """Innate: OA never learns."""
+
+    def introspect(self) -> dict[str, float]:
+        return {
+            "dhead_oa": self.last_dhead,
+            "oa_free": self.last_free,
+            "oa_side": float(self._side),
+            "oa_in_reach": float(self.last_in_reach),
+        }
+
+
+class TargetSeeking:
+    """TS: ``dhead = clip(beta, +-15 deg)``, beta decoded from the target direction field.
+
+    It reads the field, not the raw bearing, as the paper's TS reads its direction sensors
+    (section III.A); the field decodes exactly, so this is the bearing itself. With no target it
+    has no opinion (strength 0) and, alone, goes straight. It never looks at obstacles.
+    """
+
+    name = "TS"
+
+    def __init__(self, speed: float = DEFAULT_SPEED, n_direction: int = N_SENSORS) -> None:
+        self.speed = speed
+        self.n_direction = n_direction
+        self.reset()
+
+    def reset(self) -> None:
+        self.last_dhead = 0.0
+
+    def propose(self, obs: Observation) -> Proposal:
+        """TS's heading change (rad, in +-MAX_TURN); strength 1 iff there is a target."""
+        beta = decode_bearing(target_direction_field(obs.target_bearing, self.n_direction))
+        if beta is None:
+            self.last_dhead = 0.0
+            return Proposal(0.0, 0.0)
+        self.last_dhead = min(max(beta, -MAX_TURN), MAX_TURN)
+        return Proposal(self.last_dhead, 1.0)
+
+    def step(self, obs: Observation) -> Action:
+        p = self.propose(obs)
+        return Action(dhead=p.dhead, vel=self.speed, info={"dhead_ts": p.dhead})
+
+    def learn(self, event: str, obs: Observation | None = None) -> None:
+        """Innate: TS never learns."""
+
+    def introspect(self) -> dict[str, float]:
+        return {"dhead_ts": self.last_dhead}
+
+
+class FixedBlend:
+    """The untrained baseline: the output neuron with fixed weights ``w_OA``, ``w_TS = 1 - w_OA``.
+
+    ``w_OA`` counts only when an obstacle is within reach (OA's strength), as in CONTROLLER.md's
+    output neuron; with equal weights this is the robot that "cannot balance" the two behaviours.
+    """
+
+    name = "blend"
+
+    def __init__(
+        self,
+        w_oa: float = 0.5,
+        speed: float = DEFAULT_SPEED,
+        oa: ObstacleAvoidance | None = None,
+        ts: TargetSeeking | None = None,
+    ) -> None:
+        if not 0.0 <= w_oa <= 1.0:
+            raise ValueError(f"w_oa must be in [0, 1], got {w_oa!r}")
+        self.w_oa = w_oa
+        self.speed = speed
+        self.oa = oa if oa is not None else ObstacleAvoidance(speed=speed)
+        self.ts = ts if ts is not None else TargetSeeking(speed=speed)
+        self._last: dict[str, float] = {}
+        self.reset()
+
+    def reset(self) -> None:
+        self.oa.reset()
+        self.ts.reset()
+        self._last = {"dhead": 0.0, "dhead_oa": 0.0, "dhead_ts": 0.0, "w_OA": 0.0, "w_TS": 0.0}
+
+    def step(self, obs: Observation) -> Action:
+        p_oa, p_ts = self.oa.propose(obs), self.ts.propose(obs)
+        w_oa, w_ts = self.w_oa, 1.0 - self.w_oa
+        dhead = resolve((p_oa, p_ts), (w_oa, w_ts))
+        info = {
+            "dhead": dhead,
+            "dhead_oa": p_oa.dhead,
+            "dhead_ts": p_ts.dhead,
+            "w_OA": w_oa * p_oa.strength,
+            "w_TS": w_ts * p_ts.strength,
+        }
+        self._last = info
+        return Action(dhead=dhead, vel=self.speed, info=info)
+
+    def learn(self, event: str, obs: Observation | None = None) -> None:
+        """Fixed weights: the baseline never learns."""
+
+    def introspect(self) -> dict[str, float]:
+        return dict(self._last)

@@ -1,0 +1,278 @@
+"""Innate modules OA and TS, the resolver and the fixed blend, on synthetic scans."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from controller import (
+    MAX_TURN,
+    Controller,
+    FixedBlend,
+    Observation,
+    ObstacleAvoidance,
+    Proposal,
+    TargetSeeking,
+    resolve,
+)
+
+MAX_RANGE = 5.0
+LASER = np.linspace(-math.pi / 2, math.pi / 2, 361).astype(np.float32)
+IDEAL = np.linspace(-math.pi / 2, math.pi / 2, 50).astype(np.float32)
+SONAR = np.radians([90.0, 30.0, 15.0, 0.0, -15.0, -30.0, -90.0]).astype(np.float32)
+GEOMETRIES = {"laser": LASER, "ideal": IDEAL, "sonar": SONAR}
+
+Segment = tuple[tuple[float, float], tuple[float, float]]
+
+
+def cast(angles: np.ndarray, segments: list[Segment]) -> np.ndarray:
+    """Ranges (N,) from the robot at the origin (heading +x) to the nearest segment per beam."""
+    phi = angles.astype(np.float64)
+    ux, uy = np.cos(phi), np.sin(phi)
+    best = np.full(phi.shape, MAX_RANGE)
+    for (x1, y1), (x2, y2) in segments:
+        ex, ey = x2 - x1, y2 - y1
+        den = ux * ey - uy * ex
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (x1 * ey - y1 * ex) / den  # along the beam
+            s = (x1 * uy - y1 * ux) / den  # along the segment
+        hit = (np.abs(den) > 1e-12) & (t > 0) & (s >= 0) & (s <= 1)
+        best = np.where(hit & (t < best), t, best)
+    return best.astype(np.float32)
+
+
+def obs_of(
+    angles: np.ndarray, segments: list[Segment], bearing: float | None = None
+) -> Observation:
+    return Observation(
+        ranges=cast(angles, segments),
+        angles=angles,
+        max_range=MAX_RANGE,
+        target_bearing=bearing,
+        target_distance=None if bearing is None else 3.0,
+    )
+
+
+def wall_ahead(x: float, half: float = 3.0) -> Segment:
+    return ((x, -half), (x, half))
+
+
+def wall_left(y: float) -> Segment:
+    return ((-1.0, y), (4.0, y))
+
+
+def wall_right(y: float) -> Segment:
+    return ((-1.0, -y), (4.0, -y))
+
+
+def box(x0: float, y0: float, x1: float, y1: float) -> list[Segment]:
+    return [((x0, y0), (x1, y0)), ((x1, y0), (x1, y1)), ((x1, y1), (x0, y1)), ((x0, y1), (x0, y0))]
+
+
+@pytest.mark.parametrize("ctl", [ObstacleAvoidance(), TargetSeeking(), FixedBlend()])
+def test_controllers_satisfy_the_contract(ctl: Controller) -> None:
+    assert isinstance(ctl, Controller)
+    act = ctl.step(obs_of(LASER, [wall_ahead(1.0)], bearing=0.3))
+    assert abs(act.dhead) <= MAX_TURN
+    assert act.vel > 0.0
+    ctl.learn("collision")
+    ctl.learn("capture")
+    assert all(isinstance(v, float) for v in ctl.introspect().values())
+    ctl.reset()
+
+
+# -- OA ---------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("geom", GEOMETRIES)
+def test_oa_goes_straight_with_nothing_in_reach(geom: str) -> None:
+    oa = ObstacleAvoidance()
+    p = oa.propose(obs_of(GEOMETRIES[geom], [wall_ahead(4.0)]))
+    assert p == Proposal(0.0, 0.0)
+    empty = Observation(np.full(7, MAX_RANGE, np.float32), SONAR, MAX_RANGE)
+    assert oa.propose(empty) == Proposal(0.0, 0.0)
+
+
+@pytest.mark.parametrize("geom", GEOMETRIES)
+def test_oa_turns_away_from_obstacle_ahead_left_and_right(geom: str) -> None:
+    angles = GEOMETRIES[geom]
+    left = ObstacleAvoidance().propose(obs_of(angles, box(0.8, 0.0, 1.2, 0.8)))
+    right = ObstacleAvoidance().propose(obs_of(angles, box(0.8, -0.8, 1.2, 0.0)))
+    assert left.dhead < 0.0 < right.dhead
+    assert left.strength == right.strength == 1.0
+
+
+@pytest.mark.parametrize("geom", GEOMETRIES)
+def test_oa_keeps_clear_of_a_wall_alongside(geom: str) -> None:
+    angles = GEOMETRIES[geom]
+    assert ObstacleAvoidance().propose(obs_of(angles, [wall_left(0.35)])).dhead < 0.0
+    assert ObstacleAvoidance().propose(obs_of(angles, [wall_right(0.35)])).dhead > 0.0
+
+
+@pytest.mark.parametrize("geom", GEOMETRIES)
+def test_oa_turns_harder_when_closer(geom: str) -> None:
+    angles = GEOMETRIES[geom]
+    turns = [
+        abs(ObstacleAvoidance().propose(obs_of(angles, [wall_ahead(x), wall_left(2.0)])).dhead)
+        for x in (1.45, 1.3, 1.15, 0.6)
+    ]
+    assert turns[0] < turns[1] < turns[2] <= turns[3] == pytest.approx(MAX_TURN)
+
+
+def test_oa_ignores_a_wall_beyond_reach_but_reports_it_in_reach() -> None:
+    oa = ObstacleAvoidance()
+    p = oa.propose(obs_of(LASER, [wall_left(1.0)]))  # in reach, not in the path
+    assert p == Proposal(0.0, 1.0)
+
+
+@pytest.mark.parametrize("geom", GEOMETRIES)
+def test_oa_breaks_a_tie_to_the_freer_side(geom: str) -> None:
+    angles = GEOMETRIES[geom]
+    # a wall dead ahead: a left wall near makes the right freer, and vice versa
+    to_right = ObstacleAvoidance().propose(obs_of(angles, [wall_ahead(0.9), wall_left(0.8)]))
+    to_left = ObstacleAvoidance().propose(obs_of(angles, [wall_ahead(0.9), wall_right(0.8)]))
+    assert to_right.dhead == pytest.approx(-MAX_TURN)
+    assert to_left.dhead == pytest.approx(MAX_TURN)
+
+
+def test_oa_symmetric_tie_is_deterministic_and_sticks() -> None:
+    oa = ObstacleAvoidance()
+    first = oa.propose(obs_of(LASER, [wall_ahead(0.9)])).dhead
+    assert first != 0.0
+    assert ObstacleAvoidance().propose(obs_of(LASER, [wall_ahead(0.9)])).dhead == first
+    # slightly freer on the other side: it keeps turning the way it started (no dithering)
+    other = wall_right(2.5) if first > 0 else wall_left(2.5)
+    assert math.copysign(1.0, oa.propose(obs_of(LASER, [wall_ahead(0.9), other])).dhead) == (
+        math.copysign(1.0, first)
+    )
+    # once the path is clear the commitment is gone
+    oa.propose(obs_of(LASER, []))
+    assert oa.introspect()["oa_side"] == 0.0
+
+
+def test_oa_switches_side_when_the_other_is_clearly_freer() -> None:
+    oa = ObstacleAvoidance()
+    oa.propose(obs_of(LASER, [wall_ahead(0.9), wall_right(0.6)]))  # commits left
+    p = oa.propose(obs_of(LASER, [wall_ahead(0.9), wall_left(0.5)]))  # now the left is blocked
+    assert p.dhead < 0.0
+
+
+def test_oa_ignores_beams_behind_and_unseen_readings() -> None:
+    angles = np.radians(np.arange(-180.0, 180.0, 1.0)).astype(np.float32)
+    ranges = np.full(angles.shape, MAX_RANGE, np.float32)
+    ranges[np.abs(angles) > math.radians(120.0)] = 0.3  # a wall right behind
+    ranges[::7] = np.nan
+    assert ObstacleAvoidance().propose(Observation(ranges, angles, MAX_RANGE)) == Proposal(0.0, 0.0)
+    behind = np.radians([180.0, 150.0, -150.0]).astype(np.float32)
+    near = np.full(3, 0.2, np.float32)
+    assert ObstacleAvoidance().propose(Observation(near, behind, MAX_RANGE)) == Proposal(0.0, 0.0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    arrays(np.float32, 361, elements=st.floats(0.0, 6.0, width=32)),
+    st.sampled_from(list(GEOMETRIES)),
+)
+def test_oa_output_is_bounded(ranges: np.ndarray, geom: str) -> None:
+    angles = GEOMETRIES[geom]
+    p = ObstacleAvoidance().propose(Observation(ranges[: angles.size], angles, MAX_RANGE))
+    assert abs(p.dhead) <= MAX_TURN
+    assert p.strength in (0.0, 1.0)
+
+
+def test_oa_caches_geometry_but_follows_a_new_one() -> None:
+    oa = ObstacleAvoidance()
+    oa.propose(obs_of(LASER, [wall_left(0.35)]))
+    assert oa.propose(obs_of(LASER.copy(), [wall_left(0.35)])).dhead < 0.0
+    assert oa.propose(obs_of(SONAR, [wall_left(0.35)])).dhead < 0.0
+
+
+# -- TS ---------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("bearing", "expected"),
+    [(0.0, 0.0), (0.1, 0.1), (-0.2, -0.2), (1.0, MAX_TURN), (-2.5, -MAX_TURN), (math.pi, MAX_TURN)],
+)
+def test_ts_turns_toward_the_target_clipped(bearing: float, expected: float) -> None:
+    p = TargetSeeking().propose(obs_of(LASER, [], bearing=bearing))
+    assert p.dhead == pytest.approx(expected, abs=1e-9)
+    assert p.strength == 1.0
+
+
+def test_ts_ignores_obstacles_and_goes_straight_without_target() -> None:
+    ts = TargetSeeking()
+    assert ts.propose(obs_of(LASER, [wall_ahead(0.3)], bearing=0.05)).dhead == pytest.approx(0.05)
+    assert ts.propose(obs_of(LASER, [wall_ahead(0.3)])) == Proposal(0.0, 0.0)
+    assert ts.step(obs_of(LASER, [])).dhead == 0.0
+
+
+# -- resolver and blend -----------------------------------------------------------------------
+
+
+def test_resolve_weighted_mean_and_strength_gate() -> None:
+    a, b = Proposal(0.2, 1.0), Proposal(-0.1, 1.0)
+    assert resolve((a, b), (0.5, 0.5)) == pytest.approx(0.05)
+    assert resolve((a, b), (3.0, 1.0)) == pytest.approx(0.125)
+    assert resolve((Proposal(0.2, 0.0), b), (0.9, 0.1)) == pytest.approx(-0.1)
+    assert resolve((Proposal(0.2, 0.0), Proposal(0.1, 0.0)), (1.0, 1.0)) == 0.0
+    assert resolve((a, b), (0.0, 0.0)) == 0.0
+    assert resolve((Proposal(9.0, 1.0),), (1.0,)) == MAX_TURN
+    with pytest.raises(ValueError):
+        resolve((a, b), (1.0,))
+
+
+def test_blend_is_ts_in_open_space() -> None:
+    act = FixedBlend().step(obs_of(LASER, [], bearing=0.1))
+    assert act.dhead == pytest.approx(0.1)
+    assert act.info["w_OA"] == 0.0 and act.info["w_TS"] == 0.5
+
+
+def test_blend_averages_when_an_obstacle_is_in_reach() -> None:
+    obs = obs_of(LASER, [wall_ahead(0.9), wall_left(0.8)], bearing=0.2)  # OA -15 deg, TS +0.2
+    act = FixedBlend().step(obs)
+    assert act.dhead == pytest.approx(0.5 * (-MAX_TURN + 0.2))
+    assert FixedBlend(w_oa=1.0).step(obs).dhead == pytest.approx(-MAX_TURN)
+    assert FixedBlend(w_oa=0.0).step(obs).dhead == pytest.approx(0.2)
+    assert FixedBlend().step(obs_of(LASER, [wall_ahead(0.9), wall_left(0.8)])).dhead == (
+        pytest.approx(-MAX_TURN)
+    )
+    with pytest.raises(ValueError):
+        FixedBlend(w_oa=1.5)
+
+
+def test_constant_speed_is_a_parameter() -> None:
+    for ctl in (ObstacleAvoidance(speed=0.2), TargetSeeking(speed=0.2), FixedBlend(speed=0.2)):
+        assert ctl.step(obs_of(SONAR, [wall_ahead(0.5)], bearing=1.0)).vel == 0.2
+
+
+def test_decision_is_fast_with_361_beams() -> None:
+    """Loose bound (the machine is shared): a decision well under a millisecond."""
+    obs = obs_of(LASER, [wall_ahead(1.0), wall_left(0.7)], bearing=0.4)
+    for ctl in (ObstacleAvoidance(), TargetSeeking(), FixedBlend()):
+        ctl.step(obs)
+        samples = []
+        for _ in range(5):
+            t0 = time.perf_counter()
+            for _ in range(200):
+                ctl.step(obs)
+            samples.append((time.perf_counter() - t0) / 200)
+        assert min(samples) < 500e-6, (ctl.name, min(samples))
+
+
+@pytest.mark.parametrize("geom", GEOMETRIES)
+def test_oa_does_not_turn_into_something_beside_it(geom: str) -> None:
+    # the left looks freer on average, but a post right beside it fills the left turning disk
+    angles = GEOMETRIES[geom]
+    scene = [wall_ahead(0.9), wall_right(1.2), *box(-0.1, 0.5, 0.1, 0.6)]
+    assert ObstacleAvoidance().propose(obs_of(angles, scene)).dhead == pytest.approx(-MAX_TURN)
+    without_post = [wall_ahead(0.9), wall_right(1.2)]
+    assert ObstacleAvoidance().propose(obs_of(angles, without_post)).dhead == pytest.approx(
+        MAX_TURN
+    )
