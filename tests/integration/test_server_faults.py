@@ -103,12 +103,13 @@ def test_watchdog_stops_a_silent_client_and_the_next_command_resumes(
         robot = RobotClient(s, "r1", name="quiet")
         robot.wait_info()
         robot.take_control()
-        robot.send(Cmd.VEL, 0.2)
-        assert wait_until(lambda: bool(w.sips) and w.sips[-1].v > 0.1, 3)
         sent = time.monotonic()
+        robot.send(Cmd.VEL, 0.2)  # the last command: the watchdog period starts here
+        assert wait_until(lambda: bool(w.sips) and w.sips[-1].v > 0.1, 3)
+        assert "watchdog" not in w.kinds()
         assert wait_until(lambda: "watchdog" in w.kinds(), 4), w.kinds()
         t_wd = next(t for t, e in w.events if str(e.kind) == "watchdog")  # type: ignore[attr-defined]
-        assert 1.9 <= t_wd - sent <= 3.0
+        assert 1.9 <= t_wd - sent <= 3.0, t_wd - sent
         assert wait_until(lambda: w.sips[-1].v == 0.0, 1)
         robot.send(Cmd.PULSE)
         assert wait_until(lambda: "resume" in w.kinds(), 2)

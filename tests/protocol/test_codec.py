@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from protocol import (
     Cmd,
     Command,
+    CommandBatch,
     Event,
     EventKind,
     ProtocolError,
@@ -147,7 +148,13 @@ worlds = st.builds(
     robot_radius=pos,
     target_index=st.integers(0, 100),
 )
-packets = sips | scans() | events | commands() | infos | worlds
+batches = st.builds(
+    CommandBatch,
+    cmds=st.lists(commands().map(lambda c: (c.cmd, c.arg)), min_size=1, max_size=8).map(tuple),
+    client=st.text(max_size=20),
+    n=small_int,
+)
+packets = sips | scans() | events | commands() | batches | infos | worlds
 
 
 @settings(max_examples=300)
@@ -248,6 +255,10 @@ def _cmd_map(**kw: object) -> bytes:
         (_cmd_map(cmd="SIM_SET_POSE", arg=[1, 2]), "must be a list of 3 numbers"),
         (_cmd_map(cmd="SIM_STEP", arg=0), "between 1 and 1000000"),
         (_cmd_map(cmd="SIM_LOAD_WORLD", arg=""), "non-empty string"),
+        (msgpack.packb({"v": 1, "type": "cmds", "cmds": []}), "must hold 1 to 64 commands"),
+        (msgpack.packb({"v": 1, "type": "cmds", "cmds": [["DHEAD"]]}), r"cmds\[0\]' must be a"),
+        (msgpack.packb({"v": 1, "type": "cmds", "cmds": [["VEL", 0.1], ["DHEAD", "x"]]}),
+         r"cmds\[1\].arg' of DHEAD must be a number"),
         (msgpack.packb({"v": 1, "type": "sip", "seq": 1}), "sip: field 'pose' is missing"),
         (
             msgpack.packb({"v": 1, "type": "event", "seq": 1, "t": 0.0, "kind": "boom"}),
