@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 from .base import Controller
 from .innate import FixedBlend, ObstacleAvoidance, TargetSeeking
 
-FACTORIES: dict[str, Callable[[], Controller]] = {
+FACTORIES: dict[str, Callable[..., Controller]] = {
     "oa": ObstacleAvoidance,
     "ts": TargetSeeking,
     "blend": FixedBlend,
@@ -18,9 +19,10 @@ def names() -> list[str]:
     return sorted(FACTORIES)
 
 
-def make(name: str) -> Controller:
-    """A fresh controller called ``name``; ValueError listing the known ones otherwise."""
+def make(name: str, **params: Any) -> Controller:
+    """A fresh controller called ``name`` built with ``params``; ValueError for an unknown name."""
     try:
-        return FACTORIES[name]()
+        factory = FACTORIES[name]
     except KeyError:
         raise ValueError(f"unknown controller {name!r}; known: {', '.join(names())}") from None
+    return factory(**params)

@@ -94,6 +94,7 @@ class ServerStats:
     bad_packets: int = 0
     refused: int = 0
     watchdog_stops: int = 0
+    faults: int = 0
     last_bad: str = ""
     by_cmd: dict[str, int] = field(default_factory=dict)
 
@@ -222,6 +223,7 @@ class RobotServer:
             "bad_packets": st.bad_packets,
             "refused": st.refused,
             "watchdog_stops": st.watchdog_stops,
+            "faults": st.faults,
             "last_bad": st.last_bad,
             "by_cmd": dict(st.by_cmd),
             "holder": self.holder,
@@ -402,7 +404,18 @@ class RobotServer:
                 self._event(EventKind.WATCHDOG, client=self.holder, period=self.watchdog)
 
     def _step(self) -> None:
-        out = self.backend.step()
+        try:
+            out = self.backend.step()
+        except Exception as e:  # a backend bug or a dead device: stop, tell, keep serving
+            self.stats.faults += 1
+            if self.stats.faults <= 10 or self.stats.faults % 1000 == 0:
+                log.exception("robot %s: backend step failed", self.robot_id)
+            try:
+                self.backend.stop()
+            except Exception:
+                pass
+            self._event(EventKind.FAULT, message=f"{type(e).__name__}: {e}")
+            return
         self.stats.steps += 1
         self._publish(out)
         if self.on_step is not None:

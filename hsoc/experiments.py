@@ -1,0 +1,389 @@
+"""The in-process experiment harness: the paper's tables without zenoh, one run at a time or a grid.
+
+A run drives the simulator (``server.sim``) directly with a controller, in the order the client
+daemon's sync loop uses (``client/daemon.py``): build the observation from the SIP and scan ->
+``learn("collision"|"capture", obs)`` in the cycle the event is reported -> ``step(obs)`` ->
+send DHEAD and VEL. So a result here is what the same controller does over zenoh in lockstep::
+
+    from hsoc.experiments import run_episode, run_grid, summarise
+    r = run_episode("table3", "laser", "ideal", "cm", seed=0)
+    r["captures"], r["collisions"], r["collisions_first_half"], r["collisions_second_half"]
+    rows = run_grid(["table3"], ["cm", "blend", "priority", "vfh"], seeds=range(10))
+    print(format_table(summarise(rows)))
+
+Targets are fixed by the world file (the same sequence for every controller and seed); the seed
+drives only the realistic model's noise (odometry, laser, sonar), so the ideal model is the same
+run for every seed.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing
+import os
+import statistics
+import time
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from controller import registry
+from controller.base import Controller, Observation, observation_from
+
+#: The step budget of one 15-target run (0.1 s cycles): 8000 steps are 800 s, 240 m at 0.3 m/s,
+#: 16 m per target. The innate blend needs a median of about 3300 steps for table3 and table4
+#: (docs/CONTROLLER.md, "Step budget"); the learning CM about 2700-3200; 8000 leaves room for the
+#: slowest seeds and makes a looping controller show up as misses, not as an endless run.
+STEP_BUDGET = 8000
+
+#: The four configurations of the paper's Tables I-IV: (ranger, model). "ideal" is RS (exact
+#: sensors, no dynamics), "realistic" is SS (Saphira's noisy Pioneer 1).
+CONFIGS: tuple[tuple[str, str], ...] = (
+    ("laser", "ideal"),
+    ("laser", "realistic"),
+    ("sonar", "ideal"),
+    ("sonar", "realistic"),
+)
+
+#: At most this many worker processes: the machine is shared (2 cores).
+MAX_WORKERS = 2
+
+#: A controller as a grid cell names it: a registry name, or a name with constructor overrides
+#: (for ablations), e.g. ``("cm", {"vigilance": 0.8})``.
+ControllerSpec = str | tuple[str, Mapping[str, Any]]
+
+
+def spec_label(spec: ControllerSpec) -> str:
+    """A short, stable label for a controller spec: ``cm`` or ``cm[vigilance=0.8]``."""
+    if isinstance(spec, str):
+        return spec
+    name, kwargs = spec
+    if not kwargs:
+        return name
+    inner = ",".join(f"{k}={kwargs[k]}" for k in sorted(kwargs))
+    return f"{name}[{inner}]"
+
+
+def make_controller(
+    spec: ControllerSpec | Controller,
+    learning: bool = True,
+    state: str | os.PathLike[str] | None = None,
+) -> Controller:
+    """A controller from a spec (or the instance itself), optionally loaded from a saved state.
+
+    ``state`` names a file written by ``CoordinationModule.save``; the controller is then the
+    saved one (its parameters come from the file; ``spec`` must name a learning controller).
+    ``learning`` False freezes a learning controller (it acts, it does not learn).
+    """
+    if state is not None:
+        from controller.state import load_controller
+
+        ctl: Controller = load_controller(state)
+    elif isinstance(spec, str):
+        ctl = registry.make(spec)
+    elif isinstance(spec, tuple):
+        name, kwargs = spec
+        ctl = registry.make(name, **dict(kwargs))
+    else:
+        ctl = spec
+    if hasattr(ctl, "learning"):
+        ctl.learning = learning
+    return ctl
+
+
+def _halves(targets_total: int) -> int:
+    """Legs in the first half of a run: targets 1..floor(T/2); the second half has the rest.
+
+    By legs rather than steps because learning happens at events: "fewer collisions in the
+    second half" then means fewer per target, and with an odd count the second half has the
+    extra leg, so the comparison is conservative.
+    """
+    return targets_total // 2
+
+
+def run_episode(
+    world: str,
+    ranger: str,
+    model: str,
+    controller: ControllerSpec | Controller,
+    seed: int,
+    steps_budget: int = STEP_BUDGET,
+    learning: bool = True,
+    state: str | os.PathLike[str] | None = None,
+    save_state: str | os.PathLike[str] | None = None,
+    trace: bool = False,
+) -> dict[str, Any]:
+    """Run ``controller`` in ``world`` until every target is captured or the budget is spent.
+
+    ``controller``: a registry name, a spec with overrides, or an instance (kept as it is, so a
+    learning controller carries its experience from run to run; ``reset()`` clears only its
+    per-run transient state). ``state``: start from a saved state file. ``save_state``: save the
+    learned state there at the end (learning controllers only). ``trace``: also return the true
+    path and the collision poses.
+
+    Returns a dict: ``captures``, ``collisions``, ``steps``, ``targets_total``, ``path_length``
+    (m, true pose), ``stalled_steps``, ``collisions_first_half`` / ``collisions_second_half``
+    (collisions while seeking targets 1..floor(T/2) / the rest, see :func:`_halves`),
+    ``curve`` [(step, captures, collisions)] at every event, ``neurons`` {OD, TA, TD} at the end
+    (empty for innate controllers), ``steps_per_capture``, ``collisions_per_capture``, and the
+    run's identity (world, ranger, model, controller, seed, steps_budget, learning).
+    """
+    from protocol import Cmd, Command, EventKind
+    from server.sim import Simulator, load_world
+
+    ctl = make_controller(controller, learning=learning, state=state)
+    w = load_world(world)
+    sim = Simulator(w, ranger=ranger, model=model, seed=seed)
+    out = sim.reset(seed)
+    ctl.reset()
+    total = len(w.targets)
+    split = _halves(total)
+    captures = collisions = stalled = 0
+    first_half = second_half = 0
+    curve: list[tuple[int, int, int]] = []
+    path = 0.0
+    x0, y0, _ = sim.pose
+    xs: list[tuple[float, float]] = [(x0, y0)]
+    hits: list[tuple[float, float]] = []
+    new_col = new_cap = False
+    steps = 0
+    t0 = time.perf_counter()
+    while steps < steps_budget and not out.done:
+        sip, scan = out.sip, out.scans[0]
+        obs: Observation = observation_from(
+            (sip.x, sip.y, sip.th),
+            sip.target,
+            scan.ranges,
+            scan.angles,
+            scan.max_range,
+            collision=new_col,
+            capture=new_cap,
+            stall=sip.stall,
+        )
+        # the daemon's order: learn at the events of this cycle, then decide
+        if new_col:
+            ctl.learn("collision", obs)
+        if new_cap:
+            ctl.learn("capture", obs)
+        act = ctl.step(obs)
+        out = sim.step([Command(Cmd.DHEAD, act.dhead), Command(Cmd.VEL, act.vel)])
+        steps += 1
+        kinds = [e.kind for e in out.events]
+        new_col = EventKind.COLLISION in kinds
+        new_cap = EventKind.CAPTURE in kinds
+        if new_col:
+            collisions += 1
+            if captures < split:
+                first_half += 1
+            else:
+                second_half += 1
+        if new_cap:
+            captures += 1
+        if new_col or new_cap:
+            curve.append((steps, captures, collisions))
+        stalled += bool(out.sip.stall)
+        x, y, _ = sim.pose
+        path += math.hypot(x - x0, y - y0)
+        x0, y0 = x, y
+        if trace:
+            xs.append((x, y))
+            if new_col:
+                hits.append((x, y))
+    elapsed = time.perf_counter() - t0
+    neurons: dict[str, int] = {}
+    intro = ctl.introspect()
+    for k in ("OD", "TA", "TD"):
+        key = f"n_{k}"
+        if key in intro:
+            neurons[k] = int(intro[key])
+    if save_state is not None:
+        save = getattr(ctl, "save", None)
+        if save is None:
+            raise TypeError(f"controller {ctl.name!r} has no learned state to save")
+        save(save_state)
+    result: dict[str, Any] = {
+        "world": w.name,
+        "ranger": ranger,
+        "model": model,
+        "controller": spec_label(controller) if isinstance(controller, str | tuple) else ctl.name,
+        "seed": seed,
+        "steps_budget": steps_budget,
+        "learning": learning,
+        "captures": captures,
+        "collisions": collisions,
+        "steps": steps,
+        "targets_total": total,
+        "path_length": round(path, 3),
+        "stalled_steps": stalled,
+        "collisions_first_half": first_half,
+        "collisions_second_half": second_half,
+        "steps_per_capture": round(steps / captures, 1) if captures else None,
+        "collisions_per_capture": round(collisions / captures, 3) if captures else None,
+        "curve": curve,
+        "neurons": neurons,
+        "elapsed_s": round(elapsed, 3),
+    }
+    if trace:
+        result["trajectory"] = xs
+        result["collision_poses"] = hits
+    return result
+
+
+# ---------------------------------------------------------------- grids
+
+
+def _run_cell(args: tuple[Any, ...]) -> dict[str, Any]:
+    """One grid cell in a worker: a picklable tuple in, a result dict out (no trajectory)."""
+    world, ranger, model, spec, seed, budget, learning, state = args
+    return run_episode(world, ranger, model, spec, seed, budget, learning=learning, state=state)
+
+
+def run_grid(
+    worlds: Sequence[str],
+    controllers: Sequence[ControllerSpec],
+    seeds: Iterable[int],
+    configs: Sequence[tuple[str, str]] = CONFIGS,
+    steps_budget: int = STEP_BUDGET,
+    learning: bool = True,
+    state: str | os.PathLike[str] | None = None,
+    workers: int = MAX_WORKERS,
+) -> list[dict[str, Any]]:
+    """Every (world, configuration, controller, seed) run, in up to ``workers`` processes.
+
+    Each run starts from a fresh controller (or from ``state``), so cells are independent and
+    the order of execution does not matter; results come back in the grid's order. Workers use
+    the ``spawn`` context (no state inherited from the parent) and are capped at MAX_WORKERS.
+    """
+    cells = [
+        (world, ranger, model, spec, seed, steps_budget, learning, state)
+        for world in worlds
+        for ranger, model in configs
+        for spec in controllers
+        for seed in seeds
+    ]
+    n = max(1, min(workers, MAX_WORKERS, len(cells)))
+    if n == 1:
+        return [_run_cell(c) for c in cells]
+    ctx = multiprocessing.get_context("spawn")
+    with ctx.Pool(n) as pool:
+        return pool.map(_run_cell, cells, chunksize=1)
+
+
+def _stat(values: Sequence[float]) -> dict[str, float]:
+    return {
+        "median": float(statistics.median(values)),
+        "min": float(min(values)),
+        "max": float(max(values)),
+    }
+
+
+def summarise(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Group runs by (world, ranger, model, controller): median, min and max of each metric."""
+    groups: dict[tuple[str, str, str, str, bool], list[Mapping[str, Any]]] = {}
+    for r in rows:
+        key = (r["world"], r["ranger"], r["model"], r["controller"], bool(r["learning"]))
+        groups.setdefault(key, []).append(r)
+    out = []
+    for (world, ranger, model, ctl, learning), rs in groups.items():
+        s: dict[str, Any] = {
+            "world": world,
+            "ranger": ranger,
+            "model": model,
+            "controller": ctl,
+            "learning": learning,
+            "runs": len(rs),
+            "targets_total": rs[0]["targets_total"],
+        }
+        for m in (
+            "captures",
+            "collisions",
+            "collisions_first_half",
+            "collisions_second_half",
+            "steps",
+            "path_length",
+        ):
+            s[m] = _stat([float(r[m]) for r in rs])
+        s["second_half_fewer"] = sum(
+            r["collisions_second_half"] < r["collisions_first_half"] for r in rs
+        )
+        s["all_captured"] = sum(r["captures"] == r["targets_total"] for r in rs)
+        out.append(s)
+    return out
+
+
+def _fmt(s: Mapping[str, float], digits: int = 0) -> str:
+    f = f"{{:.{digits}f}}"
+    return f"{f.format(s['median'])} [{f.format(s['min'])}-{f.format(s['max'])}]"
+
+
+def format_table(summary: Sequence[Mapping[str, Any]]) -> str:
+    """A plain-text table of :func:`summarise` output: median [min-max] over seeds."""
+    head = (
+        f"{'world':10} {'config':17} {'controller':28} {'n':>3} {'captures':>13} "
+        f"{'collisions':>13} {'1st half':>11} {'2nd half':>11} {'steps':>18}"
+    )
+    lines = [head, "-" * len(head)]
+    for s in summary:
+        cfg = f"{s['model'][:5]}/{s['ranger']}"
+        lines.append(
+            f"{s['world']:10} {cfg:17} {s['controller'][:28]:28} {s['runs']:>3} "
+            f"{_fmt(s['captures']):>13} {_fmt(s['collisions']):>13} "
+            f"{_fmt(s['collisions_first_half']):>11} {_fmt(s['collisions_second_half']):>11} "
+            f"{_fmt(s['steps']):>18}"
+        )
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------- timing
+
+
+def bench_cm_decision(
+    neurons: int = 200, beams: int = 361, decisions: int = 2000, seed: int = 0
+) -> dict[str, float]:
+    """Time one CM decision (OA + TS + OD/TA/TD + output neuron) on a laser field.
+
+    Builds a CM whose three networks hold ``neurons`` neurons each (random prototypes from a
+    seeded generator), then times ``step`` on 64 random ``beams``-beam observations. Returns
+    median and 90th-percentile microseconds per decision, and the same for ``learn`` at a
+    collision. Not a test: a figure for docs/CONTROLLER.md and ``hsoc bench``.
+    """
+    from controller.cm import CoordinationModule
+
+    rng = np.random.default_rng(seed)
+    angles = np.radians(np.linspace(-90.0, 90.0, beams)).astype(np.float32)
+    obs = [
+        Observation(
+            ranges=rng.uniform(0.3, 8.0, beams).astype(np.float32),
+            angles=angles,
+            max_range=50.0,
+            target_bearing=float(rng.uniform(-np.pi, np.pi)),
+            target_distance=float(rng.uniform(0.0, 10.0)),
+        )
+        for _ in range(64)
+    ]
+    cm = CoordinationModule()
+    cm.step(obs[0])  # fixes the obstacle field's width
+    cm.fill_random(neurons, rng)
+    for o in obs:
+        cm.step(o)
+    times = np.empty(decisions)
+    for i in range(decisions):
+        t = time.perf_counter()
+        cm.step(obs[i & 63])
+        times[i] = time.perf_counter() - t
+    learn_times = np.empty(200)
+    frozen = cm.learning
+    for i in range(200):
+        cm.step(obs[i & 63])
+        t = time.perf_counter()
+        cm.learn("collision", obs[i & 63])
+        learn_times[i] = time.perf_counter() - t
+    cm.learning = frozen
+    return {
+        "neurons": float(neurons),
+        "beams": float(beams),
+        "decision_us_median": round(float(np.median(times)) * 1e6, 1),
+        "decision_us_p90": round(float(np.percentile(times, 90)) * 1e6, 1),
+        "learn_us_median": round(float(np.median(learn_times)) * 1e6, 1),
+    }

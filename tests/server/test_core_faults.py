@@ -1,0 +1,102 @@
+"""The server core under a failing backend and a non-simulator backend (one process, real zenoh).
+
+The backend here is the real simulator wrapped so that a test can make it fail: a broken device
+cannot be had any other way.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Iterator
+
+import pytest
+import zenoh
+from zenoh_helpers import wait_until
+
+from client.robot import RobotClient
+from hsoc.zconf import ZenohOptions, open_session
+from protocol import Cmd, Event, EventKind, decode, keys
+from server.core import RobotServer
+from server.sim import Simulator, StepOutput, load_world
+from server.simbackend import SimBackend
+
+
+class BrokenSim(SimBackend):
+    """A simulator whose step fails while ``broken`` is set; optionally posing as a Pioneer."""
+
+    def __init__(self, kind: str = "sim") -> None:
+        super().__init__(Simulator(load_world("open")))
+        self.kind = kind
+        self.broken = False
+
+    def step(self) -> StepOutput:
+        if self.broken:
+            raise OSError("serial link lost")
+        return super().step()
+
+
+@pytest.fixture
+def session() -> Iterator[zenoh.Session]:
+    s = open_session(ZenohOptions(listen=[], connect=[]))
+    yield s
+    s.close()
+
+
+def _serve(session: zenoh.Session, backend: BrokenSim) -> tuple[RobotServer, threading.Event]:
+    server = RobotServer(session, "r1", backend, clock="realtime", speedup=10)
+    stop = threading.Event()
+    threading.Thread(target=server.run, args=(stop,), daemon=True).start()
+    return server, stop
+
+
+def test_a_failing_backend_gives_fault_events_and_the_server_keeps_serving(
+    session: zenoh.Session,
+) -> None:
+    backend = BrokenSim()
+    server, stop = _serve(session, backend)
+    events: list[Event] = []
+    sub = session.declare_subscriber(
+        keys.event("r1"), lambda s: events.append(decode(s.payload.to_bytes(), Event))
+    )
+    try:
+        robot = RobotClient(session, "r1")
+        robot.wait_info()
+        steps = server.stats.steps
+        backend.broken = True
+        assert wait_until(lambda: server.stats.faults >= 5, 3)
+        faults = [e for e in events if e.kind == EventKind.FAULT]
+        assert faults and "serial link lost" in str(faults[0].data["message"])
+        backend.broken = False
+        assert wait_until(lambda: server.stats.steps > steps + 5, 3)
+        robot.close()
+    finally:
+        sub.undeclare()
+        stop.set()
+
+
+def test_simulator_commands_are_refused_by_a_real_robot(session: zenoh.Session) -> None:
+    backend = BrokenSim(kind="pioneer")
+    _server, stop = _serve(session, backend)
+    try:
+        robot = RobotClient(session, "r1", name="me")
+        robot.wait_info()
+        robot.take_control()
+        robot.send(Cmd.SIM_RESET, 1)
+        deadline = time.monotonic() + 3
+        refused = None
+        while refused is None and time.monotonic() < deadline:
+            u = robot.next_update(0.2)
+            for e in getattr(u, "events", []):
+                if e.kind == EventKind.REFUSED:
+                    refused = e
+        assert refused is not None
+        assert "needs a simulator" in str(refused.data["reason"])
+        robot.close()
+    finally:
+        stop.set()
+
+
+def test_lockstep_needs_a_simulator(session: zenoh.Session) -> None:
+    with pytest.raises(ValueError, match="only a simulator"):
+        RobotServer(session, "r1", BrokenSim(kind="pioneer"), clock="lockstep")
