@@ -141,6 +141,46 @@ def bench_loop_two_processes(steps: int, world: str = "clutter30") -> dict[str, 
     }
 
 
+def bench_zenoh_floor(rounds: int) -> dict[str, float]:
+    """Round trips to an echo peer that answers like a server but computes nothing."""
+    import zenoh
+
+    port = _free_port()
+    echo = subprocess.Popen(
+        [sys.executable, "-m", "hsoc.bench_echo", str(port)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    session = open_session(ZenohOptions(listen=[], connect=[f"tcp/127.0.0.1:{port}"]))
+    try:
+        pongs = session.declare_subscriber("bench/pong/sip", zenoh.handlers.FifoChannel(64))
+        ping = session.declare_publisher(
+            "bench/ping", congestion_control=zenoh.CongestionControl.BLOCK
+        )
+        deadline = time.monotonic() + 20
+        # the stub says bool; the object (always truthy) has .matching (ZENOH-NOTES.md)
+        while not getattr(ping.matching_status, "matching", False) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        payload = b"c" * 60
+        rtts = []
+        for i in range(rounds + 200):
+            t0 = time.perf_counter()
+            ping.put(payload)
+            pongs.recv()
+            if i >= 200:
+                rtts.append(time.perf_counter() - t0)
+        ping.put(b"quit")
+    finally:
+        session.close()
+        echo.wait(10)
+    rtts.sort()
+    return {
+        "zenoh_floor_rtt_p50_us": round(rtts[len(rtts) // 2] * 1e6, 1),
+        "zenoh_floor_rtt_p99_us": round(rtts[int(len(rtts) * 0.99)] * 1e6, 1),
+        "zenoh_floor_round_trips_per_s": round(len(rtts) / sum(rtts)),
+    }
+
+
 def bench_simulator(steps: int) -> dict[str, float]:
     from server.sim.bench import bench_sim
 
@@ -169,6 +209,7 @@ def run_perf(quick: bool = False, out: IO[str] | None = sys.stdout) -> dict[str,
         ("controllers (361-beam laser field)", lambda: bench_controllers(n_ctl)),
         ("lockstep loop, one process", lambda: bench_loop_in_process(n_loop)),
         ("lockstep loop, two processes over zenoh", lambda: bench_loop_two_processes(n_loop)),
+        ("zenoh floor: echo peer, same payloads, no work", lambda: bench_zenoh_floor(n_loop)),
     ]
     for title, fn in sections:
         t0 = time.perf_counter()
@@ -182,11 +223,18 @@ def run_perf(quick: bool = False, out: IO[str] | None = sys.stdout) -> dict[str,
     b = figures.get("loop_two_processes_steps_per_s")
     if a and b:
         figures["two_processes_vs_in_process"] = round(b / a, 2)
+    floor = figures.get("zenoh_floor_round_trips_per_s")
+    if b and floor:
+        figures["two_processes_vs_zenoh_floor"] = round(b / floor, 2)
     brute = figures.get("sim_laser_ideal_brute_force_steps_per_s")
     if brute:
         figures["culled_vs_brute_force"] = round(figures["sim_laser_ideal_steps_per_s"] / brute, 2)
     if out is not None:
-        for k in ("two_processes_vs_in_process", "culled_vs_brute_force"):
+        for k in (
+            "two_processes_vs_in_process",
+            "two_processes_vs_zenoh_floor",
+            "culled_vs_brute_force",
+        ):
             if k in figures:
                 print(f"  {k:44s} {figures[k]:>12}", file=out)
     return figures
