@@ -1,0 +1,293 @@
+"""The coordination module's neuro-fuzzy networks: a constructive fuzzy layer and one OR neuron.
+
+Calvo & Romero (section III.B, Fig. 3): each of OD, TA and TD has "two layers of fuzzy neurons";
+the first is *constructive* ("as the network learns some neurons are added"), each of its neurons
+connected to every sensor of the network's field; the second is one neuron connected to every
+first-layer neuron. CONTROLLER.md reconstructs the rest, and every reconstructed choice is a
+parameter of :class:`FuzzyNetwork` (defaults chosen in docs/CONTROLLER.md):
+
+1. *matching* (layer 1): neuron ``m`` with prototype ``r_m`` matches an input ``x`` (shape (n,),
+   values in [0, 1]) to a degree ``z_m`` in [0, 1]:
+
+   - ``"gaussian"``: ``z_m = exp(-mean_k (x_k - r_mk)^2 / width^2)``, a Gaussian membership of
+     the mean squared fuzzy inequality; computed as a matrix-vector product
+     (``|r|^2 - 2 r.x + |x|^2``), so 200 neurons x 361 laser beams cost a few microseconds;
+   - ``"l1"``: ``z_m = max(0, 1 - mean_k |x_k - r_mk| / width)``, CONTROLLER.md's fuzzy
+     equality aggregated by a mean (with ``width = 1``); an (m, n) temporary, so slower;
+
+   ``spread`` > 0 first blurs the input with a triangular kernel of that half-width (in sensors;
+   ``circular`` for the all-round direction field) so that the sparse two-hot direction and
+   distance codes generalise to neighbouring bearings/distances: without it, two bearings more
+   than one sensor spacing (7.2 deg) apart would not match at all;
+2. *output* (layer 2, an OR neuron): ``y = S_m T(v_m, z_m)`` with the t-norm ``T`` (``"product"``
+   or ``"min"``) and the s-norm ``S`` (``"max"`` or ``"probsum"``, 1 - prod(1 - .)); 0 with no
+   neurons;
+3. *learning* at an event, for each of the recent inputs ``x_h`` with credit ``c_h``: the best
+   match ``m*``; if there is none or ``z_m* < vigilance``, a new neuron ``r = x_h``,
+   ``v = v0 c_h``; otherwise ``r_m* += rate c_h (x_h - r_m*)`` and
+   ``v_m* += weight_rate c_h (1 - v_m*)``. The layer never grows past ``capacity``: a new neuron
+   then replaces the weakest;
+4. *extinction* (at the opposite event): every neuron's weight shrinks in proportion to how well
+   it matches, ``v_m -= extinction c_h z_m v_m``; neurons whose weight falls under ``prune_below``
+   are removed. Weights stay in [0, 1].
+
+Hyper-parameters never change by learning; the learned state is ``prototypes`` (m, n),
+``weights`` (m,) and ``wins`` (m,) (events each neuron was created or adapted at). Storage is
+preallocated at ``capacity`` rows so the hot path never allocates per neuron.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+SIMILARITIES = ("gaussian", "l1")
+TNORMS = ("product", "min")
+SNORMS = ("max", "probsum")
+
+
+def spread_kernel(n: int, half_width: float, circular: bool) -> np.ndarray | None:
+    """A row-stochastic (n, n) triangular blurring matrix, or None for ``half_width`` <= 0.
+
+    Row ``k`` spreads sensor ``k``'s activity over its neighbours ``j`` with weight
+    ``max(0, 1 - |k - j| / (half_width + 1))`` (distance around the circle if ``circular``),
+    normalised so a field's total activity is kept.
+    """
+    if half_width <= 0.0:
+        return None
+    idx = np.arange(n)
+    d = np.abs(idx[:, None] - idx[None, :]).astype(np.float64)
+    if circular:
+        d = np.minimum(d, n - d)
+    k = np.maximum(0.0, 1.0 - d / (half_width + 1.0))
+    return np.ascontiguousarray(k / k.sum(axis=1, keepdims=True))
+
+
+class FuzzyNetwork:
+    """One CM network (OD, TA or TD): see the module docstring for the model.
+
+    ``n_inputs`` may be None: the width of the first input seen fixes it (the obstacle field has
+    7, 50 or 361 sensors depending on the ranger).
+    """
+
+    def __init__(
+        self,
+        name: str,
+        n_inputs: int | None = None,
+        vigilance: float = 0.9,
+        rate: float = 0.2,
+        weight_rate: float = 0.2,
+        v0: float = 1.0,
+        width: float = 0.3,
+        similarity: str = "gaussian",
+        tnorm: str = "product",
+        snorm: str = "max",
+        spread: float = 0.0,
+        circular: bool = False,
+        capacity: int = 200,
+        extinction: float = 0.0,
+        prune_below: float = 0.05,
+    ) -> None:
+        if similarity not in SIMILARITIES:
+            raise ValueError(f"{name}: similarity must be one of {SIMILARITIES}, got {similarity!r}")
+        if tnorm not in TNORMS:
+            raise ValueError(f"{name}: tnorm must be one of {TNORMS}, got {tnorm!r}")
+        if snorm not in SNORMS:
+            raise ValueError(f"{name}: snorm must be one of {SNORMS}, got {snorm!r}")
+        for key, val in (
+            ("vigilance", vigilance),
+            ("rate", rate),
+            ("weight_rate", weight_rate),
+            ("v0", v0),
+            ("extinction", extinction),
+            ("prune_below", prune_below),
+        ):
+            if not 0.0 <= val <= 1.0:
+                raise ValueError(f"{name}: {key} must be in [0, 1], got {val!r}")
+        if width <= 0.0 or not math.isfinite(width):
+            raise ValueError(f"{name}: width must be > 0, got {width!r}")
+        if capacity < 1:
+            raise ValueError(f"{name}: capacity must be >= 1, got {capacity!r}")
+        self.name = name
+        self.vigilance = float(vigilance)
+        self.rate = float(rate)
+        self.weight_rate = float(weight_rate)
+        self.v0 = float(v0)
+        self.width = float(width)
+        self.similarity = similarity
+        self.tnorm = tnorm
+        self.snorm = snorm
+        self.spread = float(spread)
+        self.circular = bool(circular)
+        self.capacity = int(capacity)
+        self.extinction = float(extinction)
+        self.prune_below = float(prune_below)
+        self._inv_w2 = 1.0 / (self.width * self.width)
+        self.n_inputs: int | None = None
+        self.size = 0
+        self.prototypes = np.zeros((0, 0))
+        self.weights = np.zeros(0)
+        self.wins = np.zeros(0, dtype=np.int64)
+        self._sq = np.zeros(0)  # |r_m|^2, cached for the gaussian match
+        self._kernel: np.ndarray | None = None
+        if n_inputs is not None:
+            self.set_inputs(n_inputs)
+
+    # ------------------------------------------------------------ structure
+
+    def set_inputs(self, n: int) -> None:
+        """Fix the input width (once): allocate ``capacity`` rows of storage."""
+        if self.n_inputs is not None:
+            if n != self.n_inputs:
+                raise ValueError(
+                    f"{self.name}: the network reads {self.n_inputs} sensors, got a field of {n}"
+                )
+            return
+        if n < 1:
+            raise ValueError(f"{self.name}: a field needs at least one sensor, got {n}")
+        self.n_inputs = n
+        self.prototypes = np.zeros((self.capacity, n))
+        self.weights = np.zeros(self.capacity)
+        self.wins = np.zeros(self.capacity, dtype=np.int64)
+        self._sq = np.zeros(self.capacity)
+        self._kernel = spread_kernel(n, self.spread, self.circular)
+
+    def load(self, prototypes: np.ndarray, weights: np.ndarray, wins: np.ndarray) -> None:
+        """Replace the learned state (m neurons) with copies of the given arrays."""
+        m = weights.shape[0]
+        if prototypes.ndim != 2 or prototypes.shape[0] != m or wins.shape != (m,):
+            raise ValueError(f"{self.name}: inconsistent shapes {prototypes.shape}, {wins.shape}")
+        if m > self.capacity:
+            raise ValueError(f"{self.name}: {m} neurons exceed the capacity {self.capacity}")
+        if m or prototypes.shape[1]:
+            self.set_inputs(int(prototypes.shape[1]))
+        self.size = m
+        if m:
+            self.prototypes[:m] = prototypes
+            self.weights[:m] = weights
+            self.wins[:m] = wins
+            self._sq[:m] = np.einsum("ij,ij->i", self.prototypes[:m], self.prototypes[:m])
+
+    def state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Copies of the learned state: prototypes (m, n), weights (m,), wins (m,)."""
+        m = self.size
+        n = self.n_inputs or 0
+        return (
+            self.prototypes[:m].reshape(m, n).copy(),
+            self.weights[:m].copy(),
+            self.wins[:m].copy(),
+        )
+
+    # ------------------------------------------------------------ hot path
+
+    def prepare(self, x: np.ndarray) -> np.ndarray:
+        """The input as layer 1 sees it: the field, blurred by ``spread`` if set. Shape (n,)."""
+        if self.n_inputs is None:
+            self.set_inputs(int(x.shape[0]))
+        elif x.shape[0] != self.n_inputs:
+            self.set_inputs(int(x.shape[0]))  # raises: a different field width
+        k = self._kernel
+        return x if k is None else k @ x
+
+    def match(self, u: np.ndarray) -> np.ndarray:
+        """Layer 1: matching degrees ``z`` (m,) of a prepared input ``u`` (n,), in [0, 1]."""
+        m = self.size
+        if m == 0:
+            return np.zeros(0)
+        r = self.prototypes[:m]
+        n = u.shape[0]
+        if self.similarity == "gaussian":
+            d2 = self._sq[:m] - 2.0 * (r @ u) + float(u @ u)
+            np.maximum(d2, 0.0, out=d2)
+            return np.exp(d2 * (-self._inv_w2 / n))
+        z = 1.0 - np.abs(r - u).sum(axis=1) / (n * self.width)
+        return np.maximum(z, 0.0, out=z)
+
+    def combine(self, z: np.ndarray) -> float:
+        """Layer 2, the OR neuron: ``S_m T(v_m, z_m)``; 0 with no neurons."""
+        m = self.size
+        if m == 0:
+            return 0.0
+        v = self.weights[:m]
+        t = v * z if self.tnorm == "product" else np.minimum(v, z)
+        if self.snorm == "max":
+            return float(t.max())
+        return float(1.0 - np.prod(1.0 - t))
+
+    def output(self, x: np.ndarray) -> float:
+        """``y`` in [0, 1] for a raw field ``x`` (n,)."""
+        return self.combine(self.match(self.prepare(x)))
+
+    # ------------------------------------------------------------ learning
+
+    def reinforce(self, xs: Sequence[np.ndarray], credits: Sequence[float]) -> int:
+        """Learn from inputs ``xs`` (most recent first) with credits; return neurons added.
+
+        Step 3 of the module docstring, one input at a time (at most a few per event).
+        """
+        added = 0
+        for x, c in zip(xs, credits, strict=True):
+            if c <= 0.0:
+                continue
+            u = self.prepare(np.asarray(x, dtype=np.float64))
+            z = self.match(u)
+            best = int(np.argmax(z)) if z.size else -1
+            if best < 0 or z[best] < self.vigilance:
+                self._add(u, self.v0 * c)
+                added += 1
+            else:
+                r = self.prototypes[best]
+                r += (self.rate * c) * (u - r)
+                self._sq[best] = float(r @ r)
+                v = self.weights[best]
+                self.weights[best] = min(1.0, v + self.weight_rate * c * (1.0 - v))
+                self.wins[best] += 1
+        return added
+
+    def extinguish(self, xs: Sequence[np.ndarray], credits: Sequence[float]) -> int:
+        """Weaken every neuron by how well it matches ``xs``; prune; return neurons removed."""
+        if self.extinction <= 0.0 or self.size == 0:
+            return 0
+        for x, c in zip(xs, credits, strict=True):
+            if c <= 0.0:
+                continue
+            z = self.match(self.prepare(np.asarray(x, dtype=np.float64)))
+            v = self.weights[: self.size]
+            v -= (self.extinction * c) * z * v
+        return self.prune()
+
+    def decay(self, factor: float) -> None:
+        """Multiply every weight by ``factor`` in [0, 1] (slow forgetting); prune."""
+        if self.size and factor < 1.0:
+            self.weights[: self.size] *= factor
+            self.prune()
+
+    def prune(self) -> int:
+        """Remove the neurons whose weight fell under ``prune_below``; return how many."""
+        m = self.size
+        if m == 0:
+            return 0
+        keep = np.flatnonzero(self.weights[:m] >= self.prune_below)
+        removed = m - keep.size
+        if removed:
+            k = keep.size
+            self.prototypes[:k] = self.prototypes[keep]
+            self.weights[:k] = self.weights[keep]
+            self.wins[:k] = self.wins[keep]
+            self._sq[:k] = self._sq[keep]
+            self.size = k
+        return removed
+
+    def _add(self, u: np.ndarray, v: float) -> None:
+        """A new neuron ``r = u`` with weight ``v``; when full, it replaces the weakest."""
+        if self.size < self.capacity:
+            i = self.size
+            self.size += 1
+        else:
+            i = int(np.argmin(self.weights[: self.size]))
+        self.prototypes[i] = u
+        self._sq[i] = float(u @ u)
+        self.weights[i] = min(1.0, max(0.0, v))
+        self.wins[i] = 1
