@@ -6,12 +6,14 @@ from collections.abc import Callable
 from typing import Any
 
 from .base import Controller
+from .cm import CoordinationModule
 from .innate import FixedBlend, ObstacleAvoidance, TargetSeeking
 
 FACTORIES: dict[str, Callable[..., Controller]] = {
     "oa": ObstacleAvoidance,
     "ts": TargetSeeking,
     "blend": FixedBlend,
+    "cm": CoordinationModule,
 }
 
 

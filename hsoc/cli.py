@@ -239,7 +239,7 @@ def cmd_up(args: argparse.Namespace) -> int:
             rc = 0
             while not stop.is_set():
                 rc = _run_client(args, session, stop)
-                if args.once or rc != 0:
+                if args.once or rc != 0 or stop.is_set():
                     break
                 args.seed += 1
                 print(f"hsoc up: next run, seed {args.seed}", flush=True)
