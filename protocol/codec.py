@@ -113,7 +113,8 @@ class _Reader:
             raise self.fail(key, f"has {len(v)} bytes, not a whole number of float32")
         if len(v) // 4 > MAX_BEAMS:
             raise self.fail(key, f"has {len(v) // 4} values, more than {MAX_BEAMS}")
-        return np.frombuffer(v, dtype=_F32).astype(np.float32)
+        a = np.frombuffer(v, dtype=_F32)  # a read-only view: no copy on little-endian hosts
+        return a if a.dtype.isnative else a.astype(np.float32)
 
     def items(self, key: str, default: Any = ...) -> list[Any]:
         v = self.raw(key, default)
@@ -208,9 +209,10 @@ def _dec_ranges(r: _Reader) -> RangeScan:
     angles = r.f32("angles")
     if ranges.shape != angles.shape:
         raise r.fail("angles", f"has {angles.size} values for {ranges.size} ranges")
-    if not np.all(np.isfinite(ranges)) or np.any(ranges < 0):
+    # min >= 0 is False for a NaN too; max < inf catches +inf: two passes instead of four
+    if ranges.size and not (ranges.min() >= 0.0 and ranges.max() < np.inf):
         raise r.fail("ranges", "must be finite and non-negative")
-    if not np.all(np.isfinite(angles)):
+    if not np.isfinite(angles).all():
         raise r.fail("angles", "must be finite")
     return RangeScan(
         seq=r.integer("seq", lo=0),

@@ -67,7 +67,8 @@ class Sip:
 class RangeScan:
     """One sweep of a ranger: ``ranges[i]`` metres along ``angles[i]`` (robot frame, rad).
 
-    A reading equal to ``max_range`` means nothing was seen. Both arrays are float32, shape (N,).
+    A reading equal to ``max_range`` means nothing was seen. Both arrays are float32, shape (N,);
+    decoded ones are read-only views of the payload (copy before changing them).
     """
 
     seq: int
