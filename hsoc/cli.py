@@ -107,6 +107,36 @@ def cmd_server_sim(args: argparse.Namespace) -> int:
     return 0
 
 
+# ---------------------------------------------------------------- server pioneer
+
+
+def cmd_server_pioneer(args: argparse.Namespace) -> int:
+    from server.core import RobotServer
+    from server.pioneer import PioneerBackend
+
+    stop = threading.Event()
+    _stop_on_signals(stop)
+    session = open_session(ZenohOptions.from_args(args, "server"))
+    backend = None
+    try:
+        backend = PioneerBackend(
+            args.port,
+            baud=args.baud,
+            laser_url=args.laser,
+            laser_type=args.laser_type,
+            laser_baud=args.laser_baud,
+        )
+        server = RobotServer(session, args.robot, backend, watchdog=args.watchdog)
+        laser = f", laser {args.laser_type} on {args.laser}" if args.laser else ""
+        print(f"hsoc: robot {args.robot}: Pioneer on {args.port}{laser}; serving", flush=True)
+        server.run(stop)
+    finally:
+        if backend is not None:
+            backend.close()
+        session.close()
+    return 0
+
+
 # ---------------------------------------------------------------- client
 
 
@@ -286,6 +316,19 @@ def build_parser() -> argparse.ArgumentParser:
     _add_sim_args(sim)
     add_zenoh_args(sim)
     sim.set_defaults(func=cmd_server_sim)
+
+    pio = srv_sub.add_parser("pioneer", help="a real Pioneer (+ SICK PLS/LMS) over serial")
+    pio.add_argument("--robot", default=DEFAULT_ROBOT, help="robot id (default r1)")
+    pio.add_argument(
+        "--port", required=True, help="serial device or pyserial URL (socket://host:8101)"
+    )
+    pio.add_argument("--baud", type=int, default=9600, help="robot baud rate (default 9600)")
+    pio.add_argument("--laser", default=None, help="laser serial device or URL")
+    pio.add_argument("--laser-type", choices=["pls", "lms200"], default="pls")
+    pio.add_argument("--laser-baud", type=int, default=9600)
+    pio.add_argument("--watchdog", type=float, default=2.0, help="seconds; 0 disables")
+    add_zenoh_args(pio)
+    pio.set_defaults(func=cmd_server_pioneer)
 
     cl = sub.add_parser("client", help="the controller client daemon for one robot")
     _add_client_args(cl)

@@ -140,6 +140,7 @@ class RobotServer:
         self._entities: list[Any] = []
         self._last_sip: Sip | None = None
         self._sip_t = 0.0
+        self._info_version = getattr(backend, "info_version", 0)
         self._awaiting_reply = False
         self._latency: deque[float] = deque(maxlen=LATENCY_SAMPLES)
 
@@ -417,6 +418,10 @@ class RobotServer:
             self._event(EventKind.FAULT, message=f"{type(e).__name__}: {e}")
             return
         self.stats.steps += 1
+        version = getattr(self.backend, "info_version", 0)
+        if version != self._info_version:  # e.g. a bridge learnt the robot's identity
+            self._info_version = version
+            self._refresh_descriptions()
         self._publish(out)
         if self.on_step is not None:
             self.on_step(out)
