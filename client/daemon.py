@@ -109,8 +109,13 @@ def run_controller(
     config: RunConfig,
     on_progress: Callable[[RunResult], None] | None = None,
     should_stop: Callable[[], bool] = lambda: False,
+    checkpoint: Callable[[], None] | None = None,
 ) -> RunResult:
-    """Drive ``robot`` with ``controller`` until the budget, DONE, or ``should_stop()``."""
+    """Drive ``robot`` with ``controller`` until the budget, DONE, or ``should_stop()``.
+
+    ``checkpoint`` (e.g. saving the learned state) is called after every learning event and at
+    the end, so a killed client loses at most the learning since its last event.
+    """
     info = robot.info or robot.wait_info()
     lockstep = info.clock == "lockstep"
     device = config.device or (info.sensors[0].device if info.sensors else None)
@@ -196,6 +201,8 @@ def run_controller(
                 controller.learn("capture", obs)
             if new_col or new_cap:
                 result.curve.append((result.steps, result.captures, result.collisions))
+                if checkpoint is not None:
+                    checkpoint()
             if result.done and config.until_done:
                 break
             result.final_pose = (sip.x, sip.y, sip.th)
@@ -214,6 +221,8 @@ def run_controller(
         result.interrupted = True
     finally:
         result.elapsed_s = time.monotonic() - started
+        if checkpoint is not None:
+            checkpoint()
         try:
             robot.release_control()
         except Exception as e:  # the session may be closing; the run record still counts

@@ -20,6 +20,7 @@ import threading
 import time
 from collections.abc import Sequence
 from types import FrameType
+from typing import Any
 
 from hsoc.zconf import DEFAULT_ENDPOINT, ZenohOptions, add_zenoh_args, open_session
 
@@ -61,6 +62,79 @@ def _add_sim_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cycle", type=float, default=0.1, help="seconds per SIP cycle")
     p.add_argument("--watchdog", type=float, default=2.0, help="seconds; 0 disables")
     p.add_argument("--step-budget", type=int, default=None, help="steps before DONE")
+    tcp = p.add_argument_group("MobileSim-compatible TCP endpoint (docs/MOBILESIM.md)")
+    tcp.add_argument(
+        "--pioneer-tcp",
+        type=int,
+        metavar="PORT",
+        default=None,
+        help="also serve the robot as a Pioneer on this TCP port, as MobileSim (8101)",
+    )
+    tcp.add_argument(
+        "--laser-tcp",
+        type=int,
+        metavar="PORT",
+        default=None,
+        help="also serve its laser as a SICK LMS/PLS on this TCP port (ARIA: 8102; "
+        "needs --ranger laser)",
+    )
+    tcp.add_argument(
+        "--pioneer-type",
+        default="p3dx",
+        help="SYNC2 subclass and unit table of the TCP Pioneer: p3dx, p2dx, pion1m, ...",
+    )
+    tcp.add_argument(
+        "--pioneer-name",
+        default="hsoc",
+        help="SYNC2 robot name (ARIA treats a robot named MobileSim as a simulator)",
+    )
+    tcp.add_argument("--laser-type", choices=["lms", "pls"], default="lms")
+    tcp.add_argument("--tcp-host", default="127.0.0.1", help="address the TCP ports listen on")
+
+
+class _ServerWithEndpoint:
+    """A robot server and its MobileSim endpoint, started and stopped together."""
+
+    def __init__(self, server: object, endpoint: object) -> None:
+        self.server = server
+        self.endpoint = endpoint
+
+    def run(self, stop: threading.Event) -> None:
+        self.endpoint.start()  # type: ignore[attr-defined]
+        try:
+            self.server.run(stop)  # type: ignore[attr-defined]
+        finally:
+            self.endpoint.stop()  # type: ignore[attr-defined]
+
+
+def _make_endpoint(args: argparse.Namespace, server: object, sim: object) -> object:
+    """The MobileSim endpoint of ``--pioneer-tcp``/``--laser-tcp``, wired to ``server``."""
+    from server.emu import MobileSimEndpoint
+
+    laser_port = getattr(args, "laser_tcp", None)
+    if laser_port is not None and args.ranger != "laser":
+        raise SystemExit(
+            f"hsoc: --laser-tcp needs --ranger laser: the SICK emulator serves the simulator's "
+            f"laser, and this robot has --ranger {args.ranger}"
+        )
+    try:
+        ep = MobileSimEndpoint.for_server(
+            server,
+            sim,  # type: ignore[arg-type]
+            pioneer_port=args.pioneer_tcp,
+            laser_port=laser_port,
+            host=args.tcp_host,
+            subclass=args.pioneer_type,
+            name=args.pioneer_name,
+            laser_type=args.laser_type,
+            watchdog=args.watchdog,
+        )
+    except OSError as e:
+        raise SystemExit(f"hsoc: cannot listen on the TCP endpoint: {e}") from None
+    except Exception as e:  # a bad --pioneer-type (identity too long)
+        raise SystemExit(f"hsoc: {e}") from None
+    print(f"hsoc: MobileSim endpoint: {ep.describe()}", flush=True)
+    return ep
 
 
 def _make_sim_server(args: argparse.Namespace, session: object) -> object:
@@ -80,7 +154,7 @@ def _make_sim_server(args: argparse.Namespace, session: object) -> object:
         cycle=args.cycle,
         step_budget=args.step_budget,
     )
-    return RobotServer(
+    server = RobotServer(
         session,  # type: ignore[arg-type]
         args.robot,
         SimBackend(sim),
@@ -88,6 +162,9 @@ def _make_sim_server(args: argparse.Namespace, session: object) -> object:
         speedup=args.speedup,
         watchdog=args.watchdog,
     )
+    if getattr(args, "pioneer_tcp", None) is None and getattr(args, "laser_tcp", None) is None:
+        return server
+    return _ServerWithEndpoint(server, _make_endpoint(args, server, sim))
 
 
 def cmd_server_sim(args: argparse.Namespace) -> int:
@@ -156,6 +233,14 @@ def _add_client_args(p: argparse.ArgumentParser, standalone: bool = True) -> Non
         help="run the whole step budget even after the target sequence is exhausted",
     )
     p.add_argument("--name", default=None, help="client name (default: random)")
+    p.add_argument(
+        "--state",
+        default=None,
+        metavar="FILE",
+        help="learned state: loaded at start if FILE exists, saved after every learning "
+        "event and at the end (learning controllers only)",
+    )
+    p.add_argument("--freeze", action="store_true", help="act without learning")
     p.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the server")
     p.add_argument("--json", action="store_true", help="print the result as one JSON line")
 
@@ -163,7 +248,6 @@ def _add_client_args(p: argparse.ArgumentParser, standalone: bool = True) -> Non
 def _run_client(args: argparse.Namespace, session: object, stop: threading.Event) -> int:
     from client.daemon import RunConfig, RunResult, run_controller
     from client.robot import ClientError, RobotClient
-    from controller import registry
 
     robot = RobotClient(session, args.robot, name=args.name)  # type: ignore[arg-type]
     try:
@@ -174,6 +258,11 @@ def _run_client(args: argparse.Namespace, session: object, stop: threading.Event
             return 2
         if not args.json:
             print(f"hsoc: connected to {info.name} ({info.kind}, {info.clock}, world {info.world})")
+        try:
+            controller, checkpoint = _controller_with_state(args)
+        except ValueError as e:
+            print(f"hsoc: {e}", file=sys.stderr)
+            return 2
         progress = _Progress(enabled=not args.json)
         cfg = RunConfig(
             steps=args.steps,
@@ -183,10 +272,11 @@ def _run_client(args: argparse.Namespace, session: object, stop: threading.Event
         try:
             result: RunResult = run_controller(
                 robot,
-                registry.make(args.controller),
+                controller,
                 cfg,
                 on_progress=progress,
                 should_stop=stop.is_set,
+                checkpoint=checkpoint,
             )
         except ClientError as e:
             print(f"\nhsoc: {e}", file=sys.stderr)
@@ -198,6 +288,33 @@ def _run_client(args: argparse.Namespace, session: object, stop: threading.Event
         return 0
     finally:
         robot.close()
+
+
+def _controller_with_state(args: argparse.Namespace) -> tuple[Any, Any]:
+    """The controller of ``--controller``, loaded from ``--state`` if that file exists, and the
+    checkpoint that saves it (None without ``--state``). A corrupt or incompatible file is
+    refused (ValueError with the reason) and left untouched."""
+    from controller import registry
+
+    controller: Any = registry.make(args.controller)
+    path = getattr(args, "state", None)
+    if path is None:
+        if getattr(args, "freeze", False) and hasattr(controller, "learning"):
+            controller.learning = False
+        return controller, None
+    if not hasattr(controller, "save"):
+        raise ValueError(f"--state: controller {args.controller!r} has no learned state")
+    if os.path.exists(path):
+        controller = type(controller).load(path)  # raises with the file and the reason
+        print(f"hsoc: learned state loaded from {path}", file=sys.stderr)
+    if getattr(args, "freeze", False):
+        controller.learning = False
+
+    def checkpoint() -> None:
+        if getattr(controller, "learning", True):
+            controller.save(path)
+
+    return controller, checkpoint
 
 
 class _Progress:

@@ -365,6 +365,13 @@ class RobotServer:
         if not alive and client == self.holder:
             self._release("client vanished")
 
+    def submit(self, cmd: Command) -> None:
+        """Queue a decoded command from a client that is not on zenoh (the MobileSim TCP
+        endpoint). Thread-safe; the loop thread handles it exactly as a command from zenoh:
+        ``cmd.client`` takes control with OPEN, is refused while another client holds it, and
+        feeds the watchdog."""
+        self._inbox.put(("local", cmd))
+
     def _drain(self, block: float | None = None) -> int:
         """Handle everything queued; wait up to ``block`` s for the first item. Returns steps."""
         steps = 0
@@ -379,6 +386,8 @@ class RobotServer:
                     steps += self._handle_payload(*payload)
                 elif kind == "control":
                     self._handle_control(*payload)
+                elif kind == "local":
+                    steps += self._handle_command(payload)
             except Exception:  # a bug in a backend must not kill the robot loop
                 log.exception("error handling %s", kind)
                 self.stats.refused += 1
