@@ -177,7 +177,8 @@ class ObstacleAvoidance:
        faces free space instead of dithering.
 
     With nothing within reach it goes straight (strength 0: no opinion), so alone it explores and
-    never seeks targets. Its only state is the committed side, which ``reset`` forgets. Sparse
+    never seeks targets. In contact (``obs.stall``) the path counts as blocked at distance 0,
+    whatever the ranger sees: sparse sonars can miss the corner the robot is pressed against. Its only state is the committed side, which ``reset`` forgets. Sparse
     rangers (7 sonars) are handled by letting each beam stand for its sector
     (``MAX_SECTOR_HALF``) at its most dangerous; beams behind the robot are ignored.
     """
@@ -238,7 +239,9 @@ class ObstacleAvoidance:
         d = obs.ranges if g.all_front else obs.ranges[g.front]
         # nothing seen (>= max_range, NaN, inf) -> far: finite, so that far * 0 stays 0
         d = np.where(d < obs.max_range, d, _FAR).astype(np.float64, copy=False)
-        in_reach = bool(d.size) and float(d.min()) < self.reach
+        # in contact (the SIP's stall flag) something blocks the path even where a sparse
+        # ranger sees nothing (a corner between two sonars): free distance 0, turn away fully
+        in_reach = obs.stall or (bool(d.size) and float(d.min()) < self.reach)
         self.last_in_reach = in_reach
         if not in_reach:
             self._side = 0
@@ -247,7 +250,7 @@ class ObstacleAvoidance:
         # 1. the free distance along the body's corridor; what is only beside it pushes
         lateral, forward = d * g.lat, d * g.fwd
         blocking = lateral < self._body_width
-        free = float(np.where(blocking, forward, np.inf).min())
+        free = 0.0 if obs.stall else float(np.where(blocking, forward, np.inf).min())
         self.last_free = free
         beside = (lateral < self._half_width) & ~blocking & (forward < self.reach)
         push = 0.0

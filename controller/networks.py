@@ -14,6 +14,11 @@ parameter of :class:`FuzzyNetwork` (defaults chosen in docs/CONTROLLER.md):
      (``|r|^2 - 2 r.x + |x|^2``), so 200 neurons x 361 laser beams cost a few microseconds;
    - ``"l1"``: ``z_m = max(0, 1 - mean_k |x_k - r_mk| / width)``, CONTROLLER.md's fuzzy
      equality aggregated by a mean (with ``width = 1``); an (m, n) temporary, so slower;
+   - ``"dice"``: ``z_m = 2 x.r_m / (|x|^2 + |r_m|^2)`` (0 if both are 0), the Dice/Sorensen
+     overlap of two activity profiles; it does not depend on how many sensors are silent, which
+     matters for the sparse target codes: there a per-sensor mean (gaussian, l1) is near 1 for
+     *any* two codes, since 48 of 50 sensors are 0 in both (CONTROLLER.md's warning); raised to
+     ``1 / width`` (``width`` 1: the plain overlap; smaller: more selective);
 
    ``spread`` > 0 first blurs the input with a triangular kernel of that half-width (in sensors;
    ``circular`` for the all-round direction field) so that the sparse two-hot direction and
@@ -43,9 +48,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
-SIMILARITIES = ("gaussian", "l1")
+SIMILARITIES = ("gaussian", "l1", "dice", "inclusion", "or_product", "or_min")
+UPDATES = ("move", "art")
 TNORMS = ("product", "min")
-SNORMS = ("max", "probsum")
+SNORMS = ("max", "probsum", "cog")
 
 
 def spread_kernel(n: int, half_width: float, circular: bool) -> np.ndarray | None:
@@ -87,11 +93,14 @@ class FuzzyNetwork:
         spread: float = 0.0,
         circular: bool = False,
         capacity: int = 200,
-        extinction: float = 0.0,
         prune_below: float = 0.05,
+        background: float = 0.1,
+        update: str = "move",
     ) -> None:
         if similarity not in SIMILARITIES:
             raise ValueError(f"{name}: similarity must be one of {SIMILARITIES}, got {similarity!r}")
+        if update not in UPDATES:
+            raise ValueError(f"{name}: update must be one of {UPDATES}, got {update!r}")
         if tnorm not in TNORMS:
             raise ValueError(f"{name}: tnorm must be one of {TNORMS}, got {tnorm!r}")
         if snorm not in SNORMS:
@@ -101,13 +110,14 @@ class FuzzyNetwork:
             ("rate", rate),
             ("weight_rate", weight_rate),
             ("v0", v0),
-            ("extinction", extinction),
             ("prune_below", prune_below),
         ):
             if not 0.0 <= val <= 1.0:
                 raise ValueError(f"{name}: {key} must be in [0, 1], got {val!r}")
         if width <= 0.0 or not math.isfinite(width):
             raise ValueError(f"{name}: width must be > 0, got {width!r}")
+        if background <= 0.0 or not math.isfinite(background):
+            raise ValueError(f"{name}: background must be > 0, got {background!r}")
         if capacity < 1:
             raise ValueError(f"{name}: capacity must be >= 1, got {capacity!r}")
         self.name = name
@@ -122,7 +132,8 @@ class FuzzyNetwork:
         self.spread = float(spread)
         self.circular = bool(circular)
         self.capacity = int(capacity)
-        self.extinction = float(extinction)
+        self.background = float(background)
+        self.update = update
         self.prune_below = float(prune_below)
         self._inv_w2 = 1.0 / (self.width * self.width)
         self.n_inputs: int | None = None
@@ -130,7 +141,7 @@ class FuzzyNetwork:
         self.prototypes = np.zeros((0, 0))
         self.weights = np.zeros(0)
         self.wins = np.zeros(0, dtype=np.int64)
-        self._sq = np.zeros(0)  # |r_m|^2, cached for the gaussian match
+        self._sq = np.zeros(0)  # |r_m|^2, cached for the gaussian and dice matches
         self._kernel: np.ndarray | None = None
         if n_inputs is not None:
             self.set_inputs(n_inputs)
@@ -202,15 +213,43 @@ class FuzzyNetwork:
             d2 = self._sq[:m] - 2.0 * (r @ u) + float(u @ u)
             np.maximum(d2, 0.0, out=d2)
             return np.exp(d2 * (-self._inv_w2 / n))
+        if self.similarity in ("or_product", "or_min"):
+            t = r * u if self.similarity == "or_product" else np.minimum(r, u)
+            z = t.max(axis=1)
+            if self.width != 1.0:
+                np.power(z, 1.0 / self.width, out=z)
+            return z
+        if self.similarity == "inclusion":
+            z = np.divide(r @ u, self._sq[:m], out=np.zeros(m), where=self._sq[:m] > 0.0)
+            np.minimum(z, 1.0, out=z)
+            if self.width != 1.0:
+                np.power(z, 1.0 / self.width, out=z)
+            return z
+        if self.similarity == "dice":
+            den = self._sq[:m] + float(u @ u)
+            num = 2.0 * (r @ u)
+            z = np.divide(num, den, out=np.zeros(m), where=den > 0.0)
+            if self.width != 1.0:
+                np.power(z, 1.0 / self.width, out=z)
+            return z
         z = 1.0 - np.abs(r - u).sum(axis=1) / (n * self.width)
         return np.maximum(z, 0.0, out=z)
 
     def combine(self, z: np.ndarray) -> float:
-        """Layer 2, the OR neuron: ``S_m T(v_m, z_m)``; 0 with no neurons."""
+        """Layer 2, the output neuron: ``S_m T(v_m, z_m)`` (or the centre of gravity); 0 empty.
+
+        ``"cog"``: ``y = sum_m z_m v_m / (background + sum_m z_m)``, the membership-weighted mean
+        of the neurons' values (a zero-order Takagi-Sugeno inference), with a silent background
+        neuron of value 0 and membership ``background``: far from everything learned the output
+        is 0, and a neuron of value 0 (a landscape learned to be safe) pulls the output *down*,
+        which no max s-norm can do.
+        """
         m = self.size
         if m == 0:
             return 0.0
         v = self.weights[:m]
+        if self.snorm == "cog":
+            return float(z @ v) / (self.background + float(z.sum()))
         t = v * z if self.tnorm == "product" else np.minimum(v, z)
         if self.snorm == "max":
             return float(t.max())
@@ -222,41 +261,50 @@ class FuzzyNetwork:
 
     # ------------------------------------------------------------ learning
 
-    def reinforce(self, xs: Sequence[np.ndarray], credits: Sequence[float]) -> int:
-        """Learn from inputs ``xs`` (most recent first) with credits; return neurons added.
+    def reinforce(
+        self,
+        xs: Sequence[np.ndarray],
+        credits: Sequence[float],
+        target: float = 1.0,
+        strength: float = 1.0,
+    ) -> int:
+        """Learn that inputs ``xs`` (most recent first) have value ``target``; return neurons added.
 
-        Step 3 of the module docstring, one input at a time (at most a few per event).
+        Step 3 of the module docstring, one input at a time (a few per event), with the step
+        ``c = strength * credit``: the winner, if it matches at least ``vigilance``, moves its
+        prototype by ``rate c`` toward the input and its weight by ``weight_rate c`` toward
+        ``target``. Otherwise a new neuron ``r = x`` starts from what the network now says,
+        ``v = y + v0 c (target - y)``; with a max or probabilistic-sum output a neuron of value
+        below ``prune_below`` could never lower the output, so none is added then.
         """
         added = 0
-        for x, c in zip(xs, credits, strict=True):
+        for x, credit in zip(xs, credits, strict=True):
+            c = strength * credit
             if c <= 0.0:
                 continue
             u = self.prepare(np.asarray(x, dtype=np.float64))
             z = self.match(u)
             best = int(np.argmax(z)) if z.size else -1
-            if best < 0 or z[best] < self.vigilance:
-                self._add(u, self.v0 * c)
-                added += 1
-            else:
+            if best >= 0 and z[best] >= self.vigilance:
                 r = self.prototypes[best]
-                r += (self.rate * c) * (u - r)
+                if self.update == "art" and target >= 1.0:
+                    r += (self.rate * c) * (np.minimum(u, r) - r)
+                else:
+                    r += (self.rate * c) * (u - r)
                 self._sq[best] = float(r @ r)
                 v = self.weights[best]
-                self.weights[best] = min(1.0, v + self.weight_rate * c * (1.0 - v))
+                self.weights[best] = min(1.0, max(0.0, v + self.weight_rate * c * (target - v)))
                 self.wins[best] += 1
-        return added
-
-    def extinguish(self, xs: Sequence[np.ndarray], credits: Sequence[float]) -> int:
-        """Weaken every neuron by how well it matches ``xs``; prune; return neurons removed."""
-        if self.extinction <= 0.0 or self.size == 0:
-            return 0
-        for x, c in zip(xs, credits, strict=True):
-            if c <= 0.0:
                 continue
-            z = self.match(self.prepare(np.asarray(x, dtype=np.float64)))
-            v = self.weights[: self.size]
-            v -= (self.extinction * c) * z * v
-        return self.prune()
+            y = self.combine(z)
+            v_new = y + self.v0 * c * (target - y)
+            if self.snorm != "cog" and v_new < self.prune_below:
+                continue
+            self._add(u, v_new)
+            added += 1
+        if target < 1.0:
+            self.prune()
+        return added
 
     def decay(self, factor: float) -> None:
         """Multiply every weight by ``factor`` in [0, 1] (slow forgetting); prune."""
@@ -265,9 +313,10 @@ class FuzzyNetwork:
             self.prune()
 
     def prune(self) -> int:
-        """Remove the neurons whose weight fell under ``prune_below``; return how many."""
+        """Remove neurons of value under ``prune_below`` (max/probsum outputs only: there they
+        can never raise the output; a centre-of-gravity neuron of value 0 is knowledge)."""
         m = self.size
-        if m == 0:
+        if m == 0 or self.snorm == "cog":
             return 0
         keep = np.flatnonzero(self.weights[:m] >= self.prune_below)
         removed = m - keep.size
@@ -281,10 +330,13 @@ class FuzzyNetwork:
         return removed
 
     def _add(self, u: np.ndarray, v: float) -> None:
-        """A new neuron ``r = u`` with weight ``v``; when full, it replaces the weakest."""
+        """A new neuron ``r = u`` with weight ``v``; when full it replaces the least useful one:
+        the weakest (max/probsum) or the one that won fewest events (cog), the oldest on ties."""
         if self.size < self.capacity:
             i = self.size
             self.size += 1
+        elif self.snorm == "cog":
+            i = int(np.argmin(self.wins[: self.size]))
         else:
             i = int(np.argmin(self.weights[: self.size]))
         self.prototypes[i] = u

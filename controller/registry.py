@@ -6,6 +6,7 @@ from collections.abc import Callable
 from typing import Any
 
 from .base import Controller
+from .baselines import VFH, PriorityArbitration
 from .cm import CoordinationModule
 from .innate import FixedBlend, ObstacleAvoidance, TargetSeeking
 
@@ -14,6 +15,8 @@ FACTORIES: dict[str, Callable[..., Controller]] = {
     "ts": TargetSeeking,
     "blend": FixedBlend,
     "cm": CoordinationModule,
+    "priority": PriorityArbitration,
+    "vfh": VFH,
 }
 
 

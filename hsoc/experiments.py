@@ -46,6 +46,12 @@ CONFIGS: tuple[tuple[str, str], ...] = (
     ("sonar", "realistic"),
 )
 
+#: Start-pose jitter of seeds >= 1: up to this many metres in x and y and degrees of heading.
+#: The ideal model has no noise, so without it every seed would be the same run; with it the
+#: seeds of every configuration are different approaches to the same target sequence. Seed 0
+#: is the world's own start pose (what ``hsoc client --seed 0`` drives over zenoh).
+START_JITTER = (0.3, 30.0)
+
 #: At most this many worker processes: the machine is shared (2 cores).
 MAX_WORKERS = 2
 
@@ -113,6 +119,7 @@ def run_episode(
     state: str | os.PathLike[str] | None = None,
     save_state: str | os.PathLike[str] | None = None,
     trace: bool = False,
+    start_jitter: tuple[float, float] | None = START_JITTER,
 ) -> dict[str, Any]:
     """Run ``controller`` in ``world`` until every target is captured or the budget is spent.
 
@@ -120,7 +127,8 @@ def run_episode(
     learning controller carries its experience from run to run; ``reset()`` clears only its
     per-run transient state). ``state``: start from a saved state file. ``save_state``: save the
     learned state there at the end (learning controllers only). ``trace``: also return the true
-    path and the collision poses.
+    path and the collision poses. ``start_jitter``: (m, deg) perturbation of the start pose for
+    seeds >= 1 (:data:`START_JITTER`; None for the world's own start every time).
 
     Returns a dict: ``captures``, ``collisions``, ``steps``, ``targets_total``, ``path_length``
     (m, true pose), ``stalled_steps``, ``collisions_first_half`` / ``collisions_second_half``
@@ -136,6 +144,8 @@ def run_episode(
     w = load_world(world)
     sim = Simulator(w, ranger=ranger, model=model, seed=seed)
     out = sim.reset(seed)
+    if start_jitter is not None and seed > 0:
+        out = _jitter_start(sim, w, seed, start_jitter)
     ctl.reset()
     total = len(w.targets)
     split = _halves(total)
@@ -228,6 +238,23 @@ def run_episode(
         result["trajectory"] = xs
         result["collision_poses"] = hits
     return result
+
+
+def _jitter_start(sim: Any, world: Any, seed: int, jitter: tuple[float, float]) -> Any:
+    """Move the robot to a seeded free pose near the world's start; return the new output."""
+    from protocol import Cmd, Command
+
+    rng = np.random.default_rng([seed, 0x5EED])
+    dxy, dth = jitter
+    x0, y0, th0 = world.robot_start
+    for _ in range(100):
+        x, y = x0 + rng.uniform(-dxy, dxy), y0 + rng.uniform(-dxy, dxy)
+        th = th0 + math.radians(rng.uniform(-dth, dth))
+        clearance = world.robot_radius + 0.05
+        if world.free(np.array([[x, y]]), clearance)[0]:
+            sim.apply(Command(Cmd.SIM_SET_POSE, (x, y, th)))
+            return sim.observe()
+    return sim.observe()
 
 
 # ---------------------------------------------------------------- grids

@@ -433,7 +433,10 @@ class RobotServer:
             self._refresh_descriptions()
         self._publish(out)
         if self.on_step is not None:
-            self.on_step(out)
+            try:
+                self.on_step(out)
+            except Exception:  # an attached endpoint must not stop the robot loop
+                log.exception("robot %s: on_step hook failed", self.robot_id)
 
     # ------------------------------------------------------------ the loop
 
