@@ -61,17 +61,24 @@ class RunResult:
 
 
 class _Counter:
-    """Counts collisions/captures from SIP counters, robust to a server restart (counters reset)."""
+    """Counts collisions/captures from SIP counters, robust to a server restart (counters reset).
 
-    __slots__ = ("base", "last", "total")
+    The first SIP of a run sets the baseline: a run on a robot that was not reset does not count
+    the collisions of the runs before it.
+    """
+
+    __slots__ = ("last", "total")
 
     def __init__(self) -> None:
         self.total = 0
-        self.last = 0
+        self.last: int | None = None
 
     def update(self, value: int) -> int:
         """Feed the server's running count; return how many new events it shows."""
-        new = value - self.last if value >= self.last else value
+        if self.last is None:
+            new = 0
+        else:
+            new = value - self.last if value >= self.last else value
         self.last = value
         self.total += new
         return new

@@ -54,6 +54,11 @@ TNORMS = ("product", "min")
 SNORMS = ("max", "probsum", "cog")
 
 
+def _norm2(r: np.ndarray) -> float:
+    """``|r|^2``, always computed the same way (the cache must not depend on the path taken)."""
+    return float(r @ r)
+
+
 def spread_kernel(n: int, half_width: float, circular: bool) -> np.ndarray | None:
     """A row-stochastic (n, n) triangular blurring matrix, or None for ``half_width`` <= 0.
 
@@ -141,7 +146,9 @@ class FuzzyNetwork:
         self.prototypes = np.zeros((0, 0))
         self.weights = np.zeros(0)
         self.wins = np.zeros(0, dtype=np.int64)
-        self._sq = np.zeros(0)  # |r_m|^2, cached for the gaussian and dice matches
+        self._sq = np.zeros(0)  # |r_m|^2, cached for the gaussian, dice and inclusion matches
+        self._scratch = np.zeros((0, 0))
+        self._proto_t = np.zeros((0, 0))
         self._kernel: np.ndarray | None = None
         if n_inputs is not None:
             self.set_inputs(n_inputs)
@@ -163,6 +170,10 @@ class FuzzyNetwork:
         self.weights = np.zeros(self.capacity)
         self.wins = np.zeros(self.capacity, dtype=np.int64)
         self._sq = np.zeros(self.capacity)
+        # the prototypes again, one column per neuron: the elementwise t-norms then reduce along
+        # contiguous memory (3x faster than a row-wise max over 50 sensors)
+        self._proto_t = np.zeros((n, self.capacity))
+        self._scratch = np.zeros((n, self.capacity))
         self._kernel = spread_kernel(n, self.spread, self.circular)
 
     def load(self, prototypes: np.ndarray, weights: np.ndarray, wins: np.ndarray) -> None:
@@ -172,6 +183,10 @@ class FuzzyNetwork:
             raise ValueError(f"{self.name}: inconsistent shapes {prototypes.shape}, {wins.shape}")
         if m > self.capacity:
             raise ValueError(f"{self.name}: {m} neurons exceed the capacity {self.capacity}")
+        if not (np.isfinite(prototypes).all() and np.isfinite(weights).all()):
+            raise ValueError(f"{self.name}: prototypes and weights must be finite")
+        if m and (weights.min() < 0.0 or weights.max() > 1.0 or wins.min() < 0):
+            raise ValueError(f"{self.name}: weights must be in [0, 1] and wins >= 0")
         if m or prototypes.shape[1]:
             self.set_inputs(int(prototypes.shape[1]))
         self.size = m
@@ -179,7 +194,9 @@ class FuzzyNetwork:
             self.prototypes[:m] = prototypes
             self.weights[:m] = weights
             self.wins[:m] = wins
-            self._sq[:m] = np.einsum("ij,ij->i", self.prototypes[:m], self.prototypes[:m])
+            for i in range(m):  # exactly as learning computes it, so a loaded module acts the same
+                self._sq[i] = _norm2(self.prototypes[i])
+            self._proto_t[:, :m] = self.prototypes[:m].T
 
     def state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Copies of the learned state: prototypes (m, n), weights (m,), wins (m,)."""
@@ -208,32 +225,37 @@ class FuzzyNetwork:
         if m == 0:
             return np.zeros(0)
         r = self.prototypes[:m]
-        n = u.shape[0]
-        if self.similarity == "gaussian":
+        sim = self.similarity
+        if sim == "gaussian":
             d2 = self._sq[:m] - 2.0 * (r @ u) + float(u @ u)
             np.maximum(d2, 0.0, out=d2)
-            return np.exp(d2 * (-self._inv_w2 / n))
-        if self.similarity in ("or_product", "or_min"):
-            t = r * u if self.similarity == "or_product" else np.minimum(r, u)
-            z = t.max(axis=1)
-            if self.width != 1.0:
-                np.power(z, 1.0 / self.width, out=z)
-            return z
-        if self.similarity == "inclusion":
-            z = np.divide(r @ u, self._sq[:m], out=np.zeros(m), where=self._sq[:m] > 0.0)
-            np.minimum(z, 1.0, out=z)
-            if self.width != 1.0:
-                np.power(z, 1.0 / self.width, out=z)
-            return z
-        if self.similarity == "dice":
-            den = self._sq[:m] + float(u @ u)
-            num = 2.0 * (r @ u)
-            z = np.divide(num, den, out=np.zeros(m), where=den > 0.0)
-            if self.width != 1.0:
-                np.power(z, 1.0 / self.width, out=z)
-            return z
-        z = 1.0 - np.abs(r - u).sum(axis=1) / (n * self.width)
-        return np.maximum(z, 0.0, out=z)
+            return np.exp(d2 * (-self._inv_w2 / u.shape[0]))
+        if sim in ("dice", "inclusion"):
+            uu = float(u @ u)
+            if uu <= 0.0:  # nothing in the field (no target, nothing in reach): matches nothing
+                return np.zeros(m)
+            z = r @ u
+            if sim == "dice":
+                z *= 2.0
+                z /= self._sq[:m] + uu
+            else:  # prototypes are never all-zero (reinforce skips empty fields)
+                z /= self._sq[:m]
+                np.minimum(z, 1.0, out=z)
+        else:
+            rt, t, uc = self._proto_t[:, :m], self._scratch[:, :m], u[:, None]
+            if sim == "or_min":
+                np.minimum(rt, uc, out=t)
+            elif sim == "or_product":
+                np.multiply(rt, uc, out=t)
+            else:  # l1
+                np.subtract(rt, uc, out=t)
+                np.abs(t, out=t)
+                z = 1.0 - t.sum(axis=0) / (u.shape[0] * self.width)
+                return np.maximum(z, 0.0, out=z)
+            z = t.max(axis=0)
+        if self.width != 1.0:
+            np.power(z, 1.0 / self.width, out=z)
+        return z
 
     def combine(self, z: np.ndarray) -> float:
         """Layer 2, the output neuron: ``S_m T(v_m, z_m)`` (or the centre of gravity); 0 empty.
@@ -283,6 +305,8 @@ class FuzzyNetwork:
             if c <= 0.0:
                 continue
             u = self.prepare(np.asarray(x, dtype=np.float64))
+            if not u.any():
+                continue  # an empty field (no target, nothing in reach) carries no pattern
             z = self.match(u)
             best = int(np.argmax(z)) if z.size else -1
             if best >= 0 and z[best] >= self.vigilance:
@@ -291,7 +315,8 @@ class FuzzyNetwork:
                     r += (self.rate * c) * (np.minimum(u, r) - r)
                 else:
                     r += (self.rate * c) * (u - r)
-                self._sq[best] = float(r @ r)
+                self._sq[best] = _norm2(r)
+                self._proto_t[:, best] = r
                 v = self.weights[best]
                 self.weights[best] = min(1.0, max(0.0, v + self.weight_rate * c * (target - v)))
                 self.wins[best] += 1
@@ -323,6 +348,7 @@ class FuzzyNetwork:
         if removed:
             k = keep.size
             self.prototypes[:k] = self.prototypes[keep]
+            self._proto_t[:, :k] = self.prototypes[:k].T
             self.weights[:k] = self.weights[keep]
             self.wins[:k] = self.wins[keep]
             self._sq[:k] = self._sq[keep]
@@ -340,6 +366,7 @@ class FuzzyNetwork:
         else:
             i = int(np.argmin(self.weights[: self.size]))
         self.prototypes[i] = u
-        self._sq[i] = float(u @ u)
+        self._proto_t[:, i] = u
+        self._sq[i] = _norm2(self.prototypes[i])
         self.weights[i] = min(1.0, max(0.0, v))
         self.wins[i] = 1

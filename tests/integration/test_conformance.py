@@ -194,6 +194,10 @@ def test_driving_into_a_wall_sets_stall_and_one_collision(robot: tuple) -> None:
     rc.send(Cmd.VEL, 0.0)
     collisions = [e for e in w.events if e.kind == "collision"]
     assert len(collisions) - n0 == 1
+    rc.send(Cmd.VEL, -0.2)  # back off the wall for the tests that follow
+    assert wait_until(lambda: not w.last.stall, 5)
+    time.sleep(2.0)
+    rc.send(Cmd.VEL, 0.0)
     rc.release_control()
 
 
@@ -205,3 +209,5 @@ def test_controllers_run_unchanged(server: Server, controller: str) -> None:
     )
     assert r["steps"] == 100
     assert r["refused"] == 0
+    if controller == "oa":  # the same behaviour on both: OA explores without a collision
+        assert r["collisions"] == 0
