@@ -1,0 +1,568 @@
+"""The coordination module (CM): learns, at collisions and captures, how to weigh OA against TS.
+
+Calvo & Romero (section III.B, Fig. 2): three neuro-fuzzy networks read three sensor fields --
+OD the obstacle distances (it "learns to associate obstacle landscape classes to their
+respective collision risk degrees", at every collision), TA the target direction and TD the
+target distance (both at every capture) -- and their outputs set the weights of the output
+neuron, which combines the innate behaviours. The robot "initially does not have ability to
+balance them" and "learns, adopting a reinforcement strategy" (section VII).
+
+The code keeps ARIA's three stages visibly apart (STYLE.md):
+
+1. *propose*: the innate OA and TS (``controller.innate``) each propose a heading change with a
+   strength (OA's is 0 with nothing within reach);
+2. *weigh*: the networks map the current fields to ``y_OD`` (collision risk), ``y_TA`` and
+   ``y_TD`` (how much seeking has paid off for such a target) and the output neuron's weights
+   ``w_OA``, ``w_TS`` (:meth:`CoordinationModule.weigh`, forms in OUTPUTS);
+3. *resolve*: :func:`controller.innate.resolve` mixes the proposals with those weights.
+
+Learning (``controller.networks`` has one network's rule) happens only at events -- in
+:meth:`CoordinationModule.learn`, at the module's own "monotony" event, and while the robot is
+still pressed against what it hit -- from the fields of the decisions just before the event,
+kept in a ring: the observation handed to ``learn`` is the one *after* the event (the client's
+sync loop calls ``learn`` before ``step`` in the cycle the event is reported, and after a capture
+that observation already shows the next target). A collision is reported once per contact
+episode, so OD learns from the approach once per episode, plus once per cycle of contact.
+
+Every reconstructed choice is a constructor parameter; the defaults and the measurements behind
+them are in docs/CONTROLLER.md. Deterministic: no randomness anywhere.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from typing import Any
+
+import numpy as np
+
+from .base import Action, Observation
+from .fields import (
+    DEFAULT_D_MAX,
+    DEFAULT_REACH,
+    N_SENSORS,
+    obstacle_field,
+    target_direction_field,
+    target_distance_field,
+)
+from .innate import (
+    DEFAULT_SPEED,
+    FRONT_LIMIT,
+    MAX_SECTOR_HALF,
+    ObstacleAvoidance,
+    Proposal,
+    TargetSeeking,
+    resolve,
+)
+from .networks import FuzzyNetwork
+
+#: Output-neuron forms (how y_OD, y_TA, y_TD become w_OA, w_TS), see CoordinationModule.weigh.
+OUTPUTS = ("additive", "gated_oa", "gated_ts")
+#: Events ``learn`` accepts; "monotony" is also fired by the module itself (``monotony_steps``).
+EVENTS = ("collision", "capture", "monotony")
+
+
+class SectorPool:
+    """A scan resampled to ``n`` equal sectors over the front (-90..+90 deg).
+
+    Each beam stands for the directions half-way to its neighbours (at most MAX_SECTOR_HALF on
+    a side, as OA reads it); a sector's distance is the nearest reading of the beams overlapping
+    it, "nothing seen" (inf) where no beam looks. Its obstacle field is then the one the paper's
+    RS robot had, 50 sensors, whether 361 laser beams or 7 sonars fed it, so OD's neurons mean
+    the same thing for either ranger. The index is built once per beam geometry; the hot path
+    is one gather and one min.
+    """
+
+    def __init__(self, n: int) -> None:
+        if n < 2:
+            raise ValueError(f"need at least 2 obstacle sectors, got {n}")
+        self.n = n
+        self._angles: np.ndarray | None = None
+        self._source: np.ndarray | None = None  # the array last seen (identity cache)
+        self._index = np.zeros((n, 1), dtype=np.int64)
+
+    def _build(self, angles: np.ndarray) -> None:
+        phi = np.asarray(angles, dtype=np.float64)
+        order = np.argsort(phi)
+        srt = phi[order]
+        half = np.minimum(np.diff(srt) / 2.0, MAX_SECTOR_HALF) if srt.size > 1 else np.zeros(0)
+        below = np.concatenate(([half[0] if half.size else MAX_SECTOR_HALF], half))
+        above = np.concatenate((half, [half[-1] if half.size else MAX_SECTOR_HALF]))
+        lo_s, hi_s = srt - below, srt + above
+        edges = np.linspace(-math.pi / 2, math.pi / 2, self.n + 1)
+        members: list[list[int]] = []
+        for j in range(self.n):
+            hit = (hi_s > edges[j]) & (lo_s < edges[j + 1]) & (np.abs(srt) <= FRONT_LIMIT)
+            members.append([int(order[i]) for i in np.flatnonzero(hit)])
+        k = max(1, max(len(m) for m in members))
+        index = np.full((self.n, k), phi.size, dtype=np.int64)  # phi.size: the padding (inf)
+        for j, m in enumerate(members):
+            index[j, : len(m)] = m
+        self._index = index
+        self._angles = np.array(angles, copy=True)
+
+    def __call__(self, ranges: np.ndarray, angles: np.ndarray) -> np.ndarray:
+        """``ranges`` (N,) (m) along ``angles`` (N,) -> the nearest reading per sector, (n,)."""
+        if angles is not self._source:  # a new array: the same geometry, or a new one?
+            a = self._angles
+            if a is None or a.shape != angles.shape or not np.array_equal(a, angles):
+                self._build(angles)
+            self._source = angles
+        padded = np.concatenate((np.asarray(ranges, dtype=np.float64), (np.inf,)))
+        return padded[self._index].min(axis=1)
+
+
+class CoordinationModule:
+    """OA + TS + the CM (OD, TA, TD) + the output neuron: the paper's whole controller.
+
+    Parameters (defaults chosen by measurement, docs/CONTROLLER.md):
+
+    - ``vigilance``: a learning event adds a neuron when the best match is below it;
+    - ``rate``: how far the winning prototype moves toward the input (alpha);
+    - ``weight_rate``: how far the winner's value moves toward the event's target (eta);
+    - ``v0``: how far a new neuron's value starts from the network's current output toward the
+      target (1: at the target);
+    - ``bias``: the output neuron's equal starting weight ``b`` of both behaviours;
+    - ``history``/``credit_decay``: at a collision, learn from the last H fields, the h-th back
+      with credit ``credit_decay**h``;
+    - ``capture_history``/``capture_decay``: the same at a capture (the approach to a target is
+      longer than the last moments before a collision, and TS has earned credit along it);
+    - ``similarity`` (OD) / ``target_similarity`` (TA, TD), ``od_width``/``ta_width``/
+      ``td_width``, ``ta_spread``/``td_spread``, ``tnorm``, ``snorm``, ``background``: the
+      fuzzy neurons (``controller.networks``);
+    - ``extinction``: the step, relative to the event's own, at which the *opposite* event
+      teaches a network that its recent inputs were harmless (OD at a capture or monotony) or
+      that seeking there did not pay (TA/TD at a collision); 0 turns it off;
+    - ``decay``: every learning event moves all values toward 0 by this fraction;
+    - ``prune_below``: max/probsum networks drop neurons of lower value;
+    - ``monotony_steps``: after this many decisions with neither collision nor capture the
+      module fires a "monotony" event (0: never): TA/TD learn the current target fields as at a
+      capture, OD learns the current landscape as harmless (``extinction``), so a robot that OA
+      keeps circling learns to let TS pull harder;
+    - ``contact_learning``: while the SIP reports a stall (still in contact after a
+      collision), OD learns the current landscape as dangerous every cycle;
+    - ``output``/``contrast``: the output neuron's form (OUTPUTS) and an exponent on both
+      weights (1: the plain weighted mean);
+    - ``capacity``: neurons per network at most.
+
+    The learned state: ``od``, ``ta``, ``td`` (their ``prototypes``, ``weights``, ``wins``) and
+    the counters ``collisions``, ``captures``, ``monotonies``, ``contacts``, ``decisions``.
+    ``learning`` False freezes it (the module acts; ``learn`` and the internal events do
+    nothing).
+    """
+
+    name = "CM"
+
+    def __init__(
+        self,
+        vigilance: float = 0.9,
+        rate: float = 0.2,
+        weight_rate: float = 0.3,
+        v0: float = 1.0,
+        bias: float = 0.2,
+        history: int = 10,
+        credit_decay: float = 1.0,
+        capture_history: int = 10,
+        capture_decay: float = 0.85,
+        similarity: str = "or_min",
+        target_similarity: str = "dice",
+        od_width: float = 1.0,
+        od_sensors: int = N_SENSORS,
+        od_spread: float = 0.0,
+        ta_width: float = 1.0,
+        td_width: float = 1.0,
+        ta_spread: float = 3.0,
+        td_spread: float = 3.0,
+        tnorm: str = "product",
+        snorm: str = "max",
+        background: float = 0.1,
+        od_update: str = "move",
+        extinction: float = 0.3,
+        decay: float = 0.0,
+        prune_below: float = 0.05,
+        monotony_steps: int = 100,
+        contact_learning: bool = True,
+        output: str = "gated_ts",
+        contrast: float = 3.0,
+        capacity: int = 200,
+        speed: float = DEFAULT_SPEED,
+        reach: float = DEFAULT_REACH,
+        d_max: float = DEFAULT_D_MAX,
+        n_direction: int = N_SENSORS,
+        n_distance: int = N_SENSORS,
+    ) -> None:
+        if output not in OUTPUTS:
+            raise ValueError(f"output must be one of {OUTPUTS}, got {output!r}")
+        if history < 1 or capture_history < 1:
+            raise ValueError("history and capture_history must be >= 1")
+        for key, val in (
+            ("credit_decay", credit_decay),
+            ("capture_decay", capture_decay),
+            ("extinction", extinction),
+        ):
+            if not 0.0 <= val <= 1.0:
+                raise ValueError(f"{key} must be in [0, 1], got {val!r}")
+        if not 0.0 <= decay < 1.0:
+            raise ValueError(f"decay must be in [0, 1), got {decay!r}")
+        if bias < 0.0 or not math.isfinite(bias):
+            raise ValueError(f"bias must be >= 0, got {bias!r}")
+        if contrast <= 0.0 or not math.isfinite(contrast):
+            raise ValueError(f"contrast must be > 0, got {contrast!r}")
+        if monotony_steps < 0:
+            raise ValueError(f"monotony_steps must be >= 0, got {monotony_steps!r}")
+        self.vigilance = float(vigilance)
+        self.rate = float(rate)
+        self.weight_rate = float(weight_rate)
+        self.v0 = float(v0)
+        self.bias = float(bias)
+        self.history = int(history)
+        self.credit_decay = float(credit_decay)
+        self.capture_history = int(capture_history)
+        self.capture_decay = float(capture_decay)
+        self.similarity = similarity
+        self.target_similarity = target_similarity
+        self.od_width = float(od_width)
+        self.od_sensors = int(od_sensors)
+        self.od_spread = float(od_spread)
+        self.ta_width = float(ta_width)
+        self.td_width = float(td_width)
+        self.ta_spread = float(ta_spread)
+        self.td_spread = float(td_spread)
+        self.tnorm = tnorm
+        self.snorm = snorm
+        self.background = float(background)
+        self.od_update = od_update
+        self.extinction = float(extinction)
+        self.decay = float(decay)
+        self.prune_below = float(prune_below)
+        self.monotony_steps = int(monotony_steps)
+        self.contact_learning = bool(contact_learning)
+        self.output = output
+        self.contrast = float(contrast)
+        self.capacity = int(capacity)
+        self.speed = float(speed)
+        self.reach = float(reach)
+        self.d_max = float(d_max)
+        self.n_direction = int(n_direction)
+        self.n_distance = int(n_distance)
+
+        common: dict[str, Any] = {
+            "vigilance": vigilance,
+            "rate": rate,
+            "weight_rate": weight_rate,
+            "v0": v0,
+            "tnorm": tnorm,
+            "snorm": snorm,
+            "capacity": capacity,
+            "prune_below": prune_below,
+            "background": background,
+        }
+        self._pool = SectorPool(self.od_sensors) if self.od_sensors else None
+        self.od = FuzzyNetwork(
+            "OD",
+            self.od_sensors or None,
+            width=od_width,
+            similarity=similarity,
+            spread=od_spread,
+            update=od_update,
+            **common,
+        )
+        self.ta = FuzzyNetwork(
+            "TA",
+            n_direction,
+            width=ta_width,
+            similarity=target_similarity,
+            spread=ta_spread,
+            circular=True,
+            **common,
+        )
+        self.td = FuzzyNetwork(
+            "TD", n_distance, width=td_width, similarity=target_similarity, spread=td_spread, **common
+        )
+        self.oa = ObstacleAvoidance(speed=speed, reach=reach)
+        self.ts = TargetSeeking(speed=speed, n_direction=n_direction)
+        self._credits = [self.credit_decay**h for h in range(self.history)]
+        self._capture_credits = [self.capture_decay**h for h in range(self.capture_history)]
+        self._ring_size = max(self.history, self.capture_history)
+        #: True: learn at events; False: frozen (act only).
+        self.learning = True
+        # learned counters
+        self.collisions = 0
+        self.captures = 0
+        self.monotonies = 0
+        self.contacts = 0
+        self.decisions = 0
+        self._ring_o = np.zeros((0, 0))
+        self.reset()
+
+    # ------------------------------------------------------------ contract
+
+    def reset(self) -> None:
+        """Forget the per-run transient state: the field history ring and the last outputs."""
+        self.oa.reset()
+        self.ts.reset()
+        r = self._ring_size
+        self._ring_a = np.zeros((r, self.n_direction))
+        self._ring_b = np.zeros((r, self.n_distance))
+        if self._ring_o.shape[0] != r:
+            self._ring_o = np.zeros((r, 0))
+        self._ring_n = 0  # entries filled (at most r)
+        self._ring_i = 0  # next slot
+        self._quiet = 0  # decisions since the last event (for monotony)
+        self._last: dict[str, float] = {
+            "y_OD": 0.0,
+            "y_TA": 0.0,
+            "y_TD": 0.0,
+            "w_OA": 0.0,
+            "w_TS": 0.0,
+            "dhead": 0.0,
+            "dhead_oa": 0.0,
+            "dhead_ts": 0.0,
+        }
+
+    def step(self, obs: Observation) -> Action:
+        """One decision: propose (OA, TS) -> weigh (CM) -> resolve (output neuron)."""
+        o, a, b = self.fields(obs)
+        p_oa, p_ts = self.oa.propose(obs), self.ts.propose(obs)
+        y_od, y_ta, y_td = self.od.output(o), self.ta.output(a), self.td.output(b)
+        w_oa, w_ts = self.weigh(y_od, y_ta, y_td)
+        dhead = resolve((p_oa, p_ts), (w_oa, w_ts))
+        self._remember(o, a, b)
+        self.decisions += 1
+        self._quiet += 1
+        if self.learning:
+            if obs.stall and self.contact_learning:
+                # still pressed against what it hit: the collision sensor is still on
+                self.contacts += 1
+                self.od.reinforce([o], [1.0], 1.0)
+            if self.monotony_steps and self._quiet >= self.monotony_steps:
+                self.learn("monotony")
+        info = self._info(y_od, y_ta, y_td, w_oa, w_ts, p_oa, p_ts, dhead)
+        return Action(dhead=dhead, vel=self.speed, info=info)
+
+    def learn(self, event: str, obs: Observation | None = None) -> None:
+        """Reinforce at ``event`` ("collision", "capture" or "monotony"); nothing if frozen.
+
+        Uses the ring of the fields of the last decisions (the inputs just before the event);
+        only if no decision has been made yet does it fall back on ``obs``'s own fields.
+        """
+        if event not in EVENTS:
+            raise ValueError(f"unknown event {event!r}; known: {', '.join(EVENTS)}")
+        self._quiet = 0
+        if not self.learning:
+            return
+        if self.decay:
+            for net in (self.od, self.ta, self.td):
+                net.decay(1.0 - self.decay)
+        ext = self.extinction
+        if event == "collision":
+            self.collisions += 1
+            o, a, b = self._recent(self.history, obs)
+            c = self._credits[: len(o)]
+            self.od.reinforce(o, c, 1.0)
+            if ext:
+                self.ta.reinforce(a, c, 0.0, ext)
+                self.td.reinforce(b, c, 0.0, ext)
+        elif event == "capture":
+            self.captures += 1
+            o, a, b = self._recent(self.capture_history, obs)
+            c = self._capture_credits[: len(o)]
+            self.ta.reinforce(a, c, 1.0)
+            self.td.reinforce(b, c, 1.0)
+            if ext:
+                self.od.reinforce(o, c, 0.0, ext)
+        else:
+            self.monotonies += 1
+            o, a, b = self._recent(1, obs)
+            self.ta.reinforce(a, [1.0] * len(a), 1.0)
+            self.td.reinforce(b, [1.0] * len(b), 1.0)
+            if ext:
+                self.od.reinforce(o, [1.0] * len(o), 0.0, ext)
+
+    def introspect(self) -> dict[str, float]:
+        """Neuron counts, the last y_OD/y_TA/y_TD and w_OA/w_TS, and the event counters."""
+        return {**self._last, **self._counts()}
+
+    # ------------------------------------------------------------ the three stages
+
+    def fields(self, obs: Observation) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The three sensor fields the networks read: obstacle, target direction, distance."""
+        ranges = obs.ranges
+        if self._pool is not None:
+            ranges = self._pool(ranges, np.asarray(obs.angles))
+        o = obstacle_field(ranges, obs.max_range, self.reach)
+        a = target_direction_field(obs.target_bearing, self.n_direction)
+        b = target_distance_field(obs.target_distance, self.n_distance, self.d_max)
+        return o, a, b
+
+    def weigh(self, y_od: float, y_ta: float, y_td: float) -> tuple[float, float]:
+        """The output neuron's weights (w_OA, w_TS) from the CM outputs; ``s = y_TA y_TD``.
+
+        - ``"additive"`` (CONTROLLER.md): ``w_OA = b + y_OD``, ``w_TS = b + s``;
+        - ``"gated_oa"``: ``w_OA = b + y_OD (1 - s)``, ``w_TS = b + s``: where seeking has paid
+          off, the obstacle evidence counts less (targets close to obstacles);
+        - ``"gated_ts"``: ``w_OA = b + y_OD``, ``w_TS = b + s (1 - y_OD)``: collision risk
+          inhibits seeking (OD over TA/TD);
+
+        then both raised to ``contrast``. Either way OA's weight counts only when OA has an
+        obstacle within reach (its proposal strength): "w_OA = 0 with nothing in range".
+        """
+        s = y_ta * y_td
+        if self.output == "additive":
+            w_oa, w_ts = self.bias + y_od, self.bias + s
+        elif self.output == "gated_oa":
+            w_oa, w_ts = self.bias + y_od * (1.0 - s), self.bias + s
+        else:
+            w_oa, w_ts = self.bias + y_od, self.bias + s * (1.0 - y_od)
+        if self.contrast != 1.0:
+            w_oa, w_ts = w_oa**self.contrast, w_ts**self.contrast
+        return w_oa, w_ts
+
+    # ------------------------------------------------------------ the ring
+
+    def _remember(self, o: np.ndarray, a: np.ndarray, b: np.ndarray) -> None:
+        """Store this decision's fields in the ring (fixed-size arrays, no allocation)."""
+        if self._ring_o.shape[1] != o.shape[0]:
+            self._ring_o = np.zeros((self._ring_size, o.shape[0]))
+            self._ring_n = 0
+        i = self._ring_i
+        self._ring_o[i] = o
+        self._ring_a[i] = a
+        self._ring_b[i] = b
+        self._ring_i = (i + 1) % self._ring_size
+        self._ring_n = min(self._ring_n + 1, self._ring_size)
+
+    def _recent(
+        self, k: int, obs: Observation | None
+    ) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray]]:
+        """The last ``k`` decisions' fields, most recent first; ``obs``'s if the ring is empty."""
+        n = min(k, self._ring_n)
+        if n == 0:
+            if obs is None:
+                return [], [], []
+            o, a, b = self.fields(obs)
+            return [o], [a], [b]
+        idx = [(self._ring_i - 1 - h) % self._ring_size for h in range(n)]
+        return (
+            [self._ring_o[i] for i in idx],
+            [self._ring_a[i] for i in idx],
+            [self._ring_b[i] for i in idx],
+        )
+
+    # ------------------------------------------------------------ introspection
+
+    def _counts(self) -> dict[str, float]:
+        return {
+            "n_OD": float(self.od.size),
+            "n_TA": float(self.ta.size),
+            "n_TD": float(self.td.size),
+            "collisions_learned": float(self.collisions),
+            "captures_learned": float(self.captures),
+            "monotonies": float(self.monotonies),
+            "contacts": float(self.contacts),
+            "learning": float(self.learning),
+        }
+
+    def _info(
+        self,
+        y_od: float,
+        y_ta: float,
+        y_td: float,
+        w_oa: float,
+        w_ts: float,
+        p_oa: Proposal,
+        p_ts: Proposal,
+        dhead: float,
+    ) -> dict[str, float]:
+        info = {
+            "y_OD": y_od,
+            "y_TA": y_ta,
+            "y_TD": y_td,
+            "w_OA": w_oa * p_oa.strength,
+            "w_TS": w_ts * p_ts.strength,
+            "dhead": dhead,
+            "dhead_oa": p_oa.dhead,
+            "dhead_ts": p_ts.dhead,
+            "n_OD": float(self.od.size),
+            "n_TA": float(self.ta.size),
+            "n_TD": float(self.td.size),
+        }
+        self._last = info
+        return info
+
+    # ------------------------------------------------------------ persistence
+
+    def params(self) -> dict[str, Any]:
+        """The hyper-parameters, exactly as given to the constructor."""
+        return {k: getattr(self, k) for k in PARAM_NAMES}
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """Write the whole state to ``path`` atomically (``controller.state``)."""
+        from .state import save_controller
+
+        save_controller(self, path)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> CoordinationModule:
+        """A module restored bit-exactly from ``path``; StateError if the file is unusable."""
+        from .state import StateError, load_controller
+
+        ctl = load_controller(path)
+        if not isinstance(ctl, cls):
+            raise StateError(
+                f"{os.fspath(path)}: holds a {type(ctl).__name__}, not a {cls.__name__}"
+            )
+        return ctl
+
+    def fill_random(self, neurons: int, rng: np.random.Generator, n_obstacle: int = 361) -> None:
+        """Fill each network with ``neurons`` random neurons (timing runs only)."""
+        for net, width in (
+            (self.od, self.od.n_inputs or n_obstacle),
+            (self.ta, self.n_direction),
+            (self.td, self.n_distance),
+        ):
+            net.load(
+                rng.random((neurons, width)),
+                rng.random(neurons),
+                np.ones(neurons, dtype=np.int64),
+            )
+
+
+#: The constructor's parameters, in order: what a saved state records and checks.
+PARAM_NAMES = (
+    "vigilance",
+    "rate",
+    "weight_rate",
+    "v0",
+    "bias",
+    "history",
+    "credit_decay",
+    "capture_history",
+    "capture_decay",
+    "similarity",
+    "target_similarity",
+    "od_width",
+    "od_sensors",
+    "od_spread",
+    "ta_width",
+    "td_width",
+    "ta_spread",
+    "td_spread",
+    "tnorm",
+    "snorm",
+    "background",
+    "od_update",
+    "extinction",
+    "decay",
+    "prune_below",
+    "monotony_steps",
+    "contact_learning",
+    "output",
+    "contrast",
+    "capacity",
+    "speed",
+    "reach",
+    "d_max",
+    "n_direction",
+    "n_distance",
+)

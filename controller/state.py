@@ -1,0 +1,288 @@
+"""Learned state never lost: one file per controller state, written atomically, checked on load.
+
+A learning controller's whole state -- its hyper-parameters, its networks' prototypes, weights
+and counters, the controller's name and a format version -- goes to ONE file (CONTROLLER.md,
+"What the controller must be, as code"): the robot's experience must survive a crash, and a
+damaged or foreign file must be refused, never half-read and never overwritten by the failed
+load. The format is a numpy ``.npz`` archive (a zip of raw ``.npy`` arrays, no pickles) with one
+extra member, ``__header__``, a UTF-8 JSON document::
+
+    {"format": "hsoc-controller-state", "version": 1, "controller": "CM",
+     "params": {...}, "counters": {...},
+     "arrays": {"od_prototypes": {"dtype": "<f8", "shape": [12, 50]}, ...},
+     "sha256": "..."}
+
+``sha256`` covers the header without itself and every array's name, dtype, shape and bytes, so
+a flipped bit anywhere is caught. Writing (:func:`save_state`):
+
+1. serialise the archive in memory;
+2. write it to a temporary file in the target's directory, flush and ``fsync`` it;
+3. ``os.replace`` it over the target (atomic on POSIX), then ``fsync`` the directory so the
+   rename itself survives a power cut.
+
+A failure at any step removes the temporary file and raises :class:`StateError`; the target is
+then either the old file or absent, never partial. Typical use::
+
+    cm.save("robot1.state")                        # CoordinationModule.save
+    cm = CoordinationModule.load("robot1.state")   # StateError if unusable
+    ctl = load_controller("robot1.state")          # whichever learning controller it holds
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import io
+import json
+import os
+import tempfile
+import zipfile
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from .cm import CoordinationModule
+
+#: The format tag and version this build writes and reads.
+FORMAT = "hsoc-controller-state"
+VERSION = 1
+#: The archive member holding the JSON header.
+HEADER = "__header__"
+#: What a header's params and counters may hold: JSON scalars only.
+_SCALARS = (bool, int, float, str)
+
+
+class StateError(Exception):
+    """A state file cannot be written, or is missing, corrupt, truncated or incompatible.
+
+    The message names the file and the reason, e.g.
+    ``robot1.state: checksum mismatch (the file is corrupt)``.
+    """
+
+
+@dataclass(frozen=True)
+class StateRecord:
+    """What a state file holds, checked: the controller's name, its parameters, its counters
+    and its named arrays (read-only copies)."""
+
+    controller: str
+    params: dict[str, Any]
+    counters: dict[str, int]
+    arrays: dict[str, np.ndarray]
+
+
+# ---------------------------------------------------------------- checksum
+
+
+def _digest(header: Mapping[str, Any], arrays: Mapping[str, np.ndarray]) -> str:
+    """sha256 over the header (canonical JSON, without ``sha256``) and every array."""
+    h = hashlib.sha256()
+    body = {k: v for k, v in header.items() if k != "sha256"}
+    h.update(json.dumps(body, sort_keys=True, separators=(",", ":")).encode())
+    for name in sorted(arrays):
+        a = np.ascontiguousarray(arrays[name])
+        h.update(f"{name}|{a.dtype.str}|{a.shape}|".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+# ---------------------------------------------------------------- writing
+
+
+def save_state(
+    path: str | os.PathLike[str],
+    controller: str,
+    params: Mapping[str, Any],
+    arrays: Mapping[str, np.ndarray],
+    counters: Mapping[str, int],
+) -> None:
+    """Write one state file at ``path`` atomically (steps 1-3 of the module docstring)."""
+    target = os.fspath(path)
+    for where, values in (("params", params), ("counters", counters)):
+        for k, v in values.items():
+            if not isinstance(v, _SCALARS):
+                raise StateError(f"{target}: {where}.{k} is not a JSON scalar: {v!r}")
+    clean = {k: np.ascontiguousarray(v) for k, v in arrays.items()}
+    if HEADER in clean:
+        raise StateError(f"{target}: {HEADER!r} is a reserved array name")
+    header: dict[str, Any] = {
+        "format": FORMAT,
+        "version": VERSION,
+        "controller": controller,
+        "params": dict(params),
+        "counters": {k: int(v) for k, v in counters.items()},
+        "arrays": {k: {"dtype": a.dtype.str, "shape": list(a.shape)} for k, a in clean.items()},
+    }
+    header["sha256"] = _digest(header, clean)
+    buf = io.BytesIO()
+    members: dict[str, Any] = dict(clean)
+    members[HEADER] = np.frombuffer(json.dumps(header).encode("utf-8"), dtype=np.uint8)
+    np.savez(buf, **members)
+    _atomic_write(target, buf.getvalue())
+
+
+def _atomic_write(target: str, data: bytes) -> None:
+    directory = os.path.dirname(os.path.abspath(target))
+    base = os.path.basename(target)
+    tmp: str | None = None
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{base}.", suffix=".tmp", dir=directory)
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, target)
+        tmp = None
+        _fsync_dir(directory)
+    except OSError as e:
+        raise StateError(f"{target}: cannot write the state: {e.strerror or e}") from e
+    finally:
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+
+
+def _fsync_dir(directory: str) -> None:
+    """Make a rename in ``directory`` durable (a no-op where directories cannot be opened)."""
+    try:
+        fd = os.open(directory, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+# ---------------------------------------------------------------- reading
+
+
+def load_state(path: str | os.PathLike[str]) -> StateRecord:
+    """Read and check a state file; StateError naming the file and the reason otherwise.
+
+    Never writes: a refused file is left exactly as it was.
+    """
+    target = os.fspath(path)
+    try:
+        with open(target, "rb") as f:
+            data = f.read()
+    except OSError as e:
+        raise StateError(f"{target}: cannot read: {e.strerror or e}") from e
+    try:
+        with np.load(io.BytesIO(data), allow_pickle=False) as npz:
+            names = list(npz.files)
+            if HEADER not in names:
+                raise StateError(f"{target}: not a controller state (no {HEADER})")
+            raw = {n: np.array(npz[n]) for n in names}
+    except StateError:
+        raise
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as e:
+        raise StateError(f"{target}: not a readable state file (corrupt or truncated: {e})") from e
+    try:
+        header = json.loads(raw.pop(HEADER).tobytes().decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise StateError(f"{target}: the header is not valid JSON ({e})") from e
+    if not isinstance(header, dict) or header.get("format") != FORMAT:
+        raise StateError(f"{target}: not an {FORMAT} file")
+    version = header.get("version")
+    if version != VERSION:
+        raise StateError(f"{target}: format version {version!r}; this build reads {VERSION}")
+    for key, kind in (
+        ("controller", str),
+        ("params", dict),
+        ("counters", dict),
+        ("arrays", dict),
+        ("sha256", str),
+    ):
+        if not isinstance(header.get(key), kind):
+            raise StateError(f"{target}: header field {key!r} missing or not a {kind.__name__}")
+    declared = header["arrays"]
+    if set(declared) != set(raw):
+        raise StateError(
+            f"{target}: the arrays do not match the header "
+            f"(declared {sorted(declared)}, found {sorted(raw)})"
+        )
+    for name, a in raw.items():
+        spec = declared[name]
+        if not isinstance(spec, dict) or spec.get("dtype") != a.dtype.str or (
+            spec.get("shape") != list(a.shape)
+        ):
+            raise StateError(f"{target}: array {name!r} differs from its header entry")
+    if _digest(header, raw) != header["sha256"]:
+        raise StateError(f"{target}: checksum mismatch (the file is corrupt)")
+    for a in raw.values():
+        a.setflags(write=False)
+    return StateRecord(
+        controller=header["controller"],
+        params=dict(header["params"]),
+        counters={k: int(v) for k, v in header["counters"].items()},
+        arrays=raw,
+    )
+
+
+# ---------------------------------------------------------------- controllers
+
+
+def save_controller(ctl: CoordinationModule, path: str | os.PathLike[str]) -> None:
+    """Save a coordination module's whole state (parameters, networks, counters)."""
+    arrays: dict[str, np.ndarray] = {}
+    for key, net in (("od", ctl.od), ("ta", ctl.ta), ("td", ctl.td)):
+        prototypes, weights, wins = net.state()
+        arrays[f"{key}_prototypes"] = prototypes
+        arrays[f"{key}_weights"] = weights
+        arrays[f"{key}_wins"] = wins
+    counters = {
+        "collisions": ctl.collisions,
+        "captures": ctl.captures,
+        "monotonies": ctl.monotonies,
+        "contacts": ctl.contacts,
+        "decisions": ctl.decisions,
+    }
+    save_state(path, ctl.name, ctl.params(), arrays, counters)
+
+
+def load_controller(path: str | os.PathLike[str]) -> CoordinationModule:
+    """The controller a state file holds, restored bit-exactly; StateError if unusable.
+
+    The file's parameter names must be exactly this build's (same schema): a state saved by a
+    build with other parameters is refused rather than guessed at.
+    """
+    from .cm import PARAM_NAMES, CoordinationModule
+
+    target = os.fspath(path)
+    rec = load_state(target)
+    if rec.controller != CoordinationModule.name:
+        raise StateError(f"{target}: holds a {rec.controller!r} state; only 'CM' is loadable")
+    missing = sorted(set(PARAM_NAMES) - set(rec.params))
+    unknown = sorted(set(rec.params) - set(PARAM_NAMES))
+    if missing or unknown:
+        raise StateError(
+            f"{target}: incompatible parameters (missing {missing}, unknown {unknown})"
+        )
+    try:
+        ctl = CoordinationModule(**rec.params)
+    except (TypeError, ValueError) as e:
+        raise StateError(f"{target}: invalid parameters: {e}") from e
+    expected = {f"{k}_{p}" for k in ("od", "ta", "td") for p in ("prototypes", "weights", "wins")}
+    if set(rec.arrays) != expected:
+        raise StateError(f"{target}: arrays {sorted(rec.arrays)}, expected {sorted(expected)}")
+    try:
+        for key, net in (("od", ctl.od), ("ta", ctl.ta), ("td", ctl.td)):
+            net.load(
+                rec.arrays[f"{key}_prototypes"].astype(np.float64, copy=False),
+                rec.arrays[f"{key}_weights"].astype(np.float64, copy=False),
+                rec.arrays[f"{key}_wins"].astype(np.int64, copy=False),
+            )
+    except ValueError as e:
+        raise StateError(f"{target}: {e}") from e
+    counters = rec.counters
+    for k in ("collisions", "captures", "monotonies", "contacts", "decisions"):
+        if k not in counters:
+            raise StateError(f"{target}: counter {k!r} missing")
+        setattr(ctl, k, counters[k])
+    return ctl
