@@ -75,11 +75,10 @@ class _Counter:
 
     def update(self, value: int) -> int:
         """Feed the server's running count; return how many new events it shows."""
-        if self.last is None:
-            new = 0
-        else:
-            new = value - self.last if value >= self.last else value
-        self.last = value
+        last, self.last = self.last, value
+        if last is None:
+            return 0
+        new = value - last if value >= last else value  # a smaller count: the server restarted
         self.total += new
         return new
 

@@ -3,10 +3,15 @@
 Pure numpy, no I/O: a controller maps an :class:`Observation` to an :class:`Action` once per SIP
 cycle (``controller.base``). ``controller.fields`` encodes what the robot senses as the paper's
 sensor fields; ``controller.innate`` holds the innate modules (OA, TS), which *propose*, and the
-output neuron (:func:`resolve`), which *resolves*.
+output neuron (:func:`resolve`), which *resolves*; ``controller.cm`` is the learning coordination
+module (its networks in ``controller.networks``, its persistence in ``controller.state``) that
+*weighs* them; ``controller.baselines`` has priority arbitration and VFH; ``controller.registry``
+builds any of them by name.
 """
 
 from .base import MAX_TURN, Action, Controller, Observation, observation_from
+from .baselines import VFH, PriorityArbitration
+from .cm import CoordinationModule
 from .fields import (
     DEFAULT_D_MAX,
     DEFAULT_REACH,
@@ -28,6 +33,8 @@ from .innate import (
     TargetSeeking,
     resolve,
 )
+from .networks import FuzzyNetwork
+from .state import StateError, load_controller
 
 __all__ = [
     "DEFAULT_D_MAX",
@@ -35,17 +42,23 @@ __all__ = [
     "DEFAULT_SPEED",
     "MAX_TURN",
     "N_SENSORS",
+    "VFH",
     "Action",
     "Controller",
+    "CoordinationModule",
     "FixedBlend",
+    "FuzzyNetwork",
     "Observation",
     "ObstacleAvoidance",
+    "PriorityArbitration",
     "Proposal",
+    "StateError",
     "TargetSeeking",
     "decode_bearing",
     "decode_distance",
     "direction_centres",
     "distance_centres",
+    "load_controller",
     "observation_from",
     "obstacle_field",
     "resolve",

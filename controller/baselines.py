@@ -148,6 +148,7 @@ class VFH:
         self._centres = (np.arange(n) + 0.5) * self._alpha  # sector k: [k, k+1) alpha, CCW
         self._geom_angles: np.ndarray | None = None
         self._spans: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._source: np.ndarray | None = None  # the angles array last seen (identity cache)
         self.reset()
 
     def reset(self) -> None:
@@ -159,11 +160,13 @@ class VFH:
 
     def _beam_spans(self, angles: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Each beam's angle and its half-extents below/above (rad), all (N,); cached."""
-        if self._spans is not None and self._geom_angles is not None:
-            if angles.shape == self._geom_angles.shape and np.array_equal(
-                angles, self._geom_angles
-            ):
-                return self._spans
+        g = self._geom_angles
+        same = g is not None and (
+            angles is self._source or (g.shape == angles.shape and np.array_equal(g, angles))
+        )
+        if same and self._spans is not None:
+            self._source = angles
+            return self._spans
         phi = np.asarray(angles, dtype=np.float64)
         order = np.argsort(phi)
         if phi.size > 1:
@@ -176,6 +179,7 @@ class VFH:
         below[order], above[order] = b_sorted, a_sorted
         self._spans = (phi, below, above)
         self._geom_angles = np.array(angles, copy=True)
+        self._source = angles
         return self._spans
 
     def polar_histogram(self, obs: Observation) -> np.ndarray:

@@ -277,7 +277,12 @@ class CoordinationModule:
             **common,
         )
         self.td = FuzzyNetwork(
-            "TD", n_distance, width=td_width, similarity=target_similarity, spread=td_spread, **common
+            "TD",
+            n_distance,
+            width=td_width,
+            similarity=target_similarity,
+            spread=td_spread,
+            **common,
         )
         self.oa = ObstacleAvoidance(speed=speed, reach=reach)
         self.ts = TargetSeeking(speed=speed, n_direction=n_direction)

@@ -178,9 +178,10 @@ class ObstacleAvoidance:
 
     With nothing within reach it goes straight (strength 0: no opinion), so alone it explores and
     never seeks targets. In contact (``obs.stall``) the path counts as blocked at distance 0,
-    whatever the ranger sees: sparse sonars can miss the corner the robot is pressed against. Its only state is the committed side, which ``reset`` forgets. Sparse
-    rangers (7 sonars) are handled by letting each beam stand for its sector
-    (``MAX_SECTOR_HALF``) at its most dangerous; beams behind the robot are ignored.
+    whatever the ranger sees: sparse sonars can miss the corner the robot is pressed against.
+    Its only state is the committed side, which ``reset`` forgets. Sparse rangers (7 sonars)
+    are handled by letting each beam stand for its sector (``MAX_SECTOR_HALF``) at its most
+    dangerous; beams behind the robot are ignored.
     """
 
     name = "OA"

@@ -91,7 +91,7 @@ class FuzzyNetwork:
         rate: float = 0.2,
         weight_rate: float = 0.2,
         v0: float = 1.0,
-        width: float = 0.3,
+        width: float = 1.0,
         similarity: str = "gaussian",
         tnorm: str = "product",
         snorm: str = "max",
@@ -103,7 +103,7 @@ class FuzzyNetwork:
         update: str = "move",
     ) -> None:
         if similarity not in SIMILARITIES:
-            raise ValueError(f"{name}: similarity must be one of {SIMILARITIES}, got {similarity!r}")
+            raise ValueError(f"{name}: similarity must be in {SIMILARITIES}, got {similarity!r}")
         if update not in UPDATES:
             raise ValueError(f"{name}: update must be one of {UPDATES}, got {update!r}")
         if tnorm not in TNORMS:

@@ -209,8 +209,10 @@ def load_state(path: str | os.PathLike[str]) -> StateRecord:
         )
     for name, a in raw.items():
         spec = declared[name]
-        if not isinstance(spec, dict) or spec.get("dtype") != a.dtype.str or (
-            spec.get("shape") != list(a.shape)
+        if (
+            not isinstance(spec, dict)
+            or spec.get("dtype") != a.dtype.str
+            or (spec.get("shape") != list(a.shape))
         ):
             raise StateError(f"{target}: array {name!r} differs from its header entry")
     if _digest(header, raw) != header["sha256"]:

@@ -73,14 +73,15 @@ def spec_label(spec: ControllerSpec) -> str:
 
 def make_controller(
     spec: ControllerSpec | Controller,
-    learning: bool = True,
+    learning: bool | None = None,
     state: str | os.PathLike[str] | None = None,
 ) -> Controller:
     """A controller from a spec (or the instance itself), optionally loaded from a saved state.
 
     ``state`` names a file written by ``CoordinationModule.save``; the controller is then the
-    saved one (its parameters come from the file; ``spec`` must name a learning controller).
-    ``learning`` False freezes a learning controller (it acts, it does not learn).
+    saved one (its parameters come from the file, ``spec`` is only its label). ``learning``
+    False freezes a learning controller (it acts, it does not learn), True unfreezes it, None
+    leaves it as it is (a fresh or loaded controller learns).
     """
     if state is not None:
         from controller.state import load_controller
@@ -93,7 +94,7 @@ def make_controller(
         ctl = registry.make(name, **dict(kwargs))
     else:
         ctl = spec
-    if hasattr(ctl, "learning"):
+    if learning is not None and hasattr(ctl, "learning"):
         ctl.learning = learning
     return ctl
 
@@ -115,7 +116,7 @@ def run_episode(
     controller: ControllerSpec | Controller,
     seed: int,
     steps_budget: int = STEP_BUDGET,
-    learning: bool = True,
+    learning: bool | None = None,
     state: str | os.PathLike[str] | None = None,
     save_state: str | os.PathLike[str] | None = None,
     trace: bool = False,
@@ -125,10 +126,12 @@ def run_episode(
 
     ``controller``: a registry name, a spec with overrides, or an instance (kept as it is, so a
     learning controller carries its experience from run to run; ``reset()`` clears only its
-    per-run transient state). ``state``: start from a saved state file. ``save_state``: save the
-    learned state there at the end (learning controllers only). ``trace``: also return the true
-    path and the collision poses. ``start_jitter``: (m, deg) perturbation of the start pose for
-    seeds >= 1 (:data:`START_JITTER`; None for the world's own start every time).
+    per-run transient state). ``learning``: freeze (False) or unfreeze (True) a learning
+    controller for this run; None leaves it as it is. ``state``: start from a saved state file.
+    ``save_state``: save the learned state there at the end (learning controllers only).
+    ``trace``: also return the true path and the collision poses. ``start_jitter``: (m, deg)
+    perturbation of the start pose for seeds >= 1 (:data:`START_JITTER`; None: the world's own
+    start every time).
 
     Returns a dict: ``captures``, ``collisions``, ``steps``, ``targets_total``, ``path_length``
     (m, true pose), ``stalled_steps``, ``collisions_first_half`` / ``collisions_second_half``
@@ -219,7 +222,7 @@ def run_episode(
         "controller": spec_label(controller) if isinstance(controller, str | tuple) else ctl.name,
         "seed": seed,
         "steps_budget": steps_budget,
-        "learning": learning,
+        "learning": bool(getattr(ctl, "learning", False)),
         "captures": captures,
         "collisions": collisions,
         "steps": steps,
@@ -272,7 +275,7 @@ def run_grid(
     seeds: Iterable[int],
     configs: Sequence[tuple[str, str]] = CONFIGS,
     steps_budget: int = STEP_BUDGET,
-    learning: bool = True,
+    learning: bool | None = None,
     state: str | os.PathLike[str] | None = None,
     workers: int = MAX_WORKERS,
 ) -> list[dict[str, Any]]:
@@ -414,3 +417,209 @@ def bench_cm_decision(
         "decision_us_p90": round(float(np.percentile(times, 90)) * 1e6, 1),
         "learn_us_median": round(float(np.median(learn_times)) * 1e6, 1),
     }
+
+
+# ---------------------------------------------------------------- the documented experiments
+
+#: The controllers of the Table III/IV comparison (EXPERIMENTS.md): the learning CM, the fixed
+#: baselines (all but VFH driving the same innate OA/TS) and the innate modules alone, all at
+#: the same speed.
+TABLE_CONTROLLERS: tuple[ControllerSpec, ...] = ("cm", "blend", "priority", "vfh", "oa", "ts")
+
+#: Seeds of the reported tables: 10..19, held out from the seeds 0..4 the defaults were tuned on.
+REPORT_SEEDS = tuple(range(10, 20))
+
+#: Ablations (docs/CONTROLLER.md): each varies one reconstructed choice of the CM's defaults.
+ABLATIONS: tuple[ControllerSpec, ...] = (
+    "cm",
+    ("cm", {"vigilance": 0.7}),
+    ("cm", {"vigilance": 0.8}),
+    ("cm", {"vigilance": 0.95}),
+    ("cm", {"rate": 0.05}),
+    ("cm", {"rate": 0.5}),
+    ("cm", {"weight_rate": 0.1}),
+    ("cm", {"weight_rate": 0.6}),
+    ("cm", {"history": 3}),
+    ("cm", {"history": 5}),
+    ("cm", {"history": 20}),
+    ("cm", {"credit_decay": 0.7}),
+    ("cm", {"output": "additive", "contrast": 1.0}),
+    ("cm", {"output": "additive"}),
+    ("cm", {"output": "gated_oa"}),
+    ("cm", {"contrast": 1.0}),
+    ("cm", {"contrast": 2.0}),
+    ("cm", {"contrast": 4.0}),
+    ("cm", {"bias": 0.1}),
+    ("cm", {"bias": 0.5}),
+    ("cm", {"similarity": "l1", "od_width": 0.3}),
+    ("cm", {"similarity": "gaussian", "od_width": 0.15}),
+    ("cm", {"similarity": "dice", "od_width": 0.25}),
+    ("cm", {"similarity": "inclusion", "od_width": 0.25}),
+    ("cm", {"similarity": "or_product"}),
+    ("cm", {"od_spread": 2.0}),
+    ("cm", {"od_sensors": 0}),
+    ("cm", {"extinction": 0.0}),
+    ("cm", {"extinction": 0.6}),
+    ("cm", {"monotony_steps": 0}),
+    ("cm", {"monotony_steps": 50}),
+    ("cm", {"monotony_steps": 200}),
+    ("cm", {"contact_learning": False}),
+    ("cm", {"snorm": "probsum"}),
+    ("cm", {"ta_spread": 1.0, "td_spread": 1.0}),
+    ("cm", {"capture_history": 30, "capture_decay": 1.0}),
+)
+
+
+def paper_tables(
+    seeds: Iterable[int] = REPORT_SEEDS,
+    worlds: Sequence[str] = ("table3", "table4"),
+    controllers: Sequence[ControllerSpec] = TABLE_CONTROLLERS,
+    workers: int = MAX_WORKERS,
+) -> list[dict[str, Any]]:
+    """Tables III and IV: every controller, configuration and seed, learning from scratch."""
+    return run_grid(worlds, controllers, list(seeds), workers=workers)
+
+
+def _run_transfer_cell(args: tuple[Any, ...]) -> dict[str, Any]:
+    """Learn in ``train`` (one run each, one module), save, load, run frozen in ``test``."""
+    import tempfile
+
+    spec, ranger, model, seed, train, test, budget = args
+    ctl = make_controller(spec)
+    learned = [run_episode(w, ranger, model, ctl, seed, budget) for w in train]
+    with tempfile.TemporaryDirectory() as d:
+        path = os.path.join(d, "cm.state")
+        save = getattr(ctl, "save", None)
+        if save is None:
+            raise TypeError(f"{spec_label(spec)} has no learned state to transfer")
+        save(path)
+        frozen = run_episode(test, ranger, model, spec, seed, budget, learning=False, state=path)
+    frozen["controller"] = f"{spec_label(spec)} frozen after {'+'.join(train)}"
+    frozen["training"] = [
+        {k: r[k] for k in ("world", "captures", "collisions", "steps")} for r in learned
+    ]
+    return frozen
+
+
+def transfer(
+    seeds: Iterable[int] = REPORT_SEEDS,
+    train: Sequence[str] = ("table3", "table4"),
+    test: str = "transfer",
+    spec: ControllerSpec = "cm",
+    configs: Sequence[tuple[str, str]] = CONFIGS,
+    steps_budget: int = STEP_BUDGET,
+    workers: int = MAX_WORKERS,
+) -> list[dict[str, Any]]:
+    """Transfer: learn in ``train`` (in order, one module), save it, run it frozen in ``test``.
+
+    The state goes through a file (save, then ``CoordinationModule.load``), as a robot would
+    carry it from one run to the next, so this also exercises persistence.
+    """
+    cells = [
+        (spec, ranger, model, seed, tuple(train), test, steps_budget)
+        for ranger, model in configs
+        for seed in seeds
+    ]
+    n = max(1, min(workers, MAX_WORKERS, len(cells)))
+    if n == 1:
+        return [_run_transfer_cell(c) for c in cells]
+    with multiprocessing.get_context("spawn").Pool(n) as pool:
+        return pool.map(_run_transfer_cell, cells, chunksize=1)
+
+
+def collisions_by_capture(rows: Sequence[Mapping[str, Any]]) -> list[tuple[int, float, float]]:
+    """The learning curve pooled over runs: for k = 1..T, the median and mean number of
+    collisions a run had suffered when it captured its k-th target (runs that never got there
+    are left out of that k)."""
+    total = max((int(r["targets_total"]) for r in rows), default=0)
+    out = []
+    for k in range(1, total + 1):
+        at_k = []
+        for r in rows:
+            hits = [c for _, caps, c in r["curve"] if caps >= k]
+            if hits:
+                at_k.append(hits[0])
+        if at_k:
+            out.append((k, float(statistics.median(at_k)), round(statistics.fmean(at_k), 2)))
+    return out
+
+
+def ablation(
+    settings: Sequence[ControllerSpec] = ABLATIONS,
+    seeds: Iterable[int] = range(5),
+    worlds: Sequence[str] = ("table3", "table4"),
+    workers: int = MAX_WORKERS,
+) -> list[dict[str, Any]]:
+    """Each ablation setting over ``worlds`` x the four configurations x ``seeds``."""
+    return run_grid(worlds, settings, list(seeds), workers=workers)
+
+
+def ablation_table(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """One line per setting, pooled over worlds, configurations and seeds."""
+    by: dict[str, list[Mapping[str, Any]]] = {}
+    for r in rows:
+        by.setdefault(r["controller"], []).append(r)
+    out = []
+    for name, rs in by.items():
+        out.append(
+            {
+                "setting": name,
+                "runs": len(rs),
+                "all_captured": sum(r["captures"] == r["targets_total"] for r in rs),
+                "captures_fraction": round(
+                    sum(r["captures"] for r in rs) / sum(r["targets_total"] for r in rs), 3
+                ),
+                "collisions_median": float(statistics.median(r["collisions"] for r in rs)),
+                "collisions_mean": round(statistics.fmean(r["collisions"] for r in rs), 2),
+                "collisions_max": max(r["collisions"] for r in rs),
+                "first_half": sum(r["collisions_first_half"] for r in rs),
+                "second_half": sum(r["collisions_second_half"] for r in rs),
+            }
+        )
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m hsoc.experiments tables|transfer|ablation|other|bench [--seeds ...]``."""
+    import argparse
+    import json
+
+    p = argparse.ArgumentParser(prog="python -m hsoc.experiments", description=main.__doc__)
+    p.add_argument("what", choices=("tables", "transfer", "ablation", "other", "bench"))
+    p.add_argument("--seeds", type=int, nargs=2, metavar=("FIRST", "STOP"), default=None)
+    p.add_argument("--workers", type=int, default=MAX_WORKERS)
+    p.add_argument("--out", default=None, help="write every run as JSON here")
+    a = p.parse_args(argv)
+    seeds = range(*a.seeds) if a.seeds else None
+    rows: list[dict[str, Any]]
+    if a.what == "bench":
+        print(json.dumps(bench_cm_decision()))
+        return 0
+    if a.what == "tables":
+        rows = paper_tables(seeds or REPORT_SEEDS, workers=a.workers)
+        print(format_table(summarise(rows)))
+    elif a.what == "other":
+        rows = run_grid(
+            ["cluttered", "highrisk", "trap", "transfer"],
+            TABLE_CONTROLLERS,
+            list(seeds or REPORT_SEEDS),
+            workers=a.workers,
+        )
+        print(format_table(summarise(rows)))
+    elif a.what == "transfer":
+        rows = transfer(seeds or REPORT_SEEDS, workers=a.workers)
+        print(format_table(summarise(rows)))
+        for r in rows:
+            print(r["ranger"], r["model"], r["seed"], "trained:", r["training"])
+    else:
+        rows = ablation(seeds=seeds or range(5), workers=a.workers)
+        for line in ablation_table(rows):
+            print(json.dumps(line))
+    if a.out:
+        with open(a.out, "w", encoding="utf-8") as f:
+            json.dump(rows, f)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

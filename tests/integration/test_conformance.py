@@ -53,17 +53,33 @@ def server(request: pytest.FixtureRequest) -> Iterator[Server]:
             ptcp, ltcp, simport = free_port(), free_port(), free_port()
             procs.append(
                 start_server(
-                    simport, "--world", WORLD, "--ranger", "laser",
-                    "--pioneer-tcp", str(ptcp), "--laser-tcp", str(ltcp), robot="simbase",
+                    simport,
+                    "--world",
+                    WORLD,
+                    "--ranger",
+                    "laser",
+                    "--pioneer-tcp",
+                    str(ptcp),
+                    "--laser-tcp",
+                    str(ltcp),
+                    robot="simbase",
                 )
             )
             time.sleep(1.0)  # the TCP endpoints listen once the simulator is up
             procs.append(
                 start(
-                    "server", "pioneer", "--robot", "p1",
-                    "--port", f"socket://127.0.0.1:{ptcp}",
-                    "--laser", f"socket://127.0.0.1:{ltcp}", "--laser-type", "lms200",
-                    "--listen", endpoint(zport),
+                    "server",
+                    "pioneer",
+                    "--robot",
+                    "p1",
+                    "--port",
+                    f"socket://127.0.0.1:{ptcp}",
+                    "--laser",
+                    f"socket://127.0.0.1:{ltcp}",
+                    "--laser-type",
+                    "lms200",
+                    "--listen",
+                    endpoint(zport),
                 )
             )
             yield Server("bridge", zport, "p1")
@@ -204,8 +220,15 @@ def test_driving_into_a_wall_sets_stall_and_one_collision(robot: tuple) -> None:
 @pytest.mark.parametrize("controller", ["oa", "ts"])
 def test_controllers_run_unchanged(server: Server, controller: str) -> None:
     r = run_client(
-        server.port, "--robot", server.robot, "--controller", controller, "--steps", "100",
-        "--no-reset", "--keep-going",
+        server.port,
+        "--robot",
+        server.robot,
+        "--controller",
+        controller,
+        "--steps",
+        "100",
+        "--no-reset",
+        "--keep-going",
     )
     assert r["steps"] == 100
     assert r["refused"] == 0

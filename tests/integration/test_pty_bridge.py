@@ -75,8 +75,18 @@ def bench(tmp_path: Path) -> Iterator[Bench]:
 def test_bridge_over_ptys_drives_the_robot_and_survives_an_unplugged_laser(bench: Bench) -> None:
     zport = free_port()
     bridge = start(
-        "server", "pioneer", "--robot", "pty1", "--port", str(bench.robot_link),
-        "--laser", str(bench.laser_link), "--laser-type", "pls", "--listen", endpoint(zport),
+        "server",
+        "pioneer",
+        "--robot",
+        "pty1",
+        "--port",
+        str(bench.robot_link),
+        "--laser",
+        str(bench.laser_link),
+        "--laser-type",
+        "pls",
+        "--listen",
+        endpoint(zport),
     )
     try:
         with session_to(zport) as s:
@@ -84,12 +94,16 @@ def test_bridge_over_ptys_drives_the_robot_and_survives_an_unplugged_laser(bench
             scans: list[RangeScan] = []
             events: list[Event] = []
             subs = [
-                s.declare_subscriber(keys.sip("pty1"),
-                                     lambda x: sips.append(decode(x.payload.to_bytes(), Sip))),
-                s.declare_subscriber(keys.ranges("pty1", "laser"),
-                                     lambda x: scans.append(decode(x.payload.to_bytes(), RangeScan))),
-                s.declare_subscriber(keys.event("pty1"),
-                                     lambda x: events.append(decode(x.payload.to_bytes(), Event))),
+                s.declare_subscriber(
+                    keys.sip("pty1"), lambda x: sips.append(decode(x.payload.to_bytes(), Sip))
+                ),
+                s.declare_subscriber(
+                    keys.ranges("pty1", "laser"),
+                    lambda x: scans.append(decode(x.payload.to_bytes(), RangeScan)),
+                ),
+                s.declare_subscriber(
+                    keys.event("pty1"), lambda x: events.append(decode(x.payload.to_bytes(), Event))
+                ),
             ]
             rc = RobotClient(s, "pty1", name="ptytest")
             info = rc.wait_info(timeout=20)
@@ -108,8 +122,10 @@ def test_bridge_over_ptys_drives_the_robot_and_survives_an_unplugged_laser(bench
             # unplug the laser mid-run: a clear fault, and the robot is told to stop
             bench.unplug_laser()
             assert wait_until(
-                lambda: any(e.kind == EventKind.FAULT and e.data.get("device") == "laser"
-                            for e in events), 6,
+                lambda: any(
+                    e.kind == EventKind.FAULT and e.data.get("device") == "laser" for e in events
+                ),
+                6,
             ), [e.kind for e in events]
             fault = next(e for e in events if e.kind == EventKind.FAULT)
             assert "laser" in str(fault.data["message"])
@@ -119,8 +135,10 @@ def test_bridge_over_ptys_drives_the_robot_and_survives_an_unplugged_laser(bench
             n = len(scans)
             bench.plug_laser()
             assert wait_until(
-                lambda: any(e.kind == EventKind.RESUME and e.data.get("device") == "laser"
-                            for e in events), 10,
+                lambda: any(
+                    e.kind == EventKind.RESUME and e.data.get("device") == "laser" for e in events
+                ),
+                10,
             )
             assert wait_until(lambda: len(scans) > n + 3, 10)
             rc.close()

@@ -257,8 +257,10 @@ def _cmd_map(**kw: object) -> bytes:
         (_cmd_map(cmd="SIM_LOAD_WORLD", arg=""), "non-empty string"),
         (msgpack.packb({"v": 1, "type": "cmds", "cmds": []}), "must hold 1 to 64 commands"),
         (msgpack.packb({"v": 1, "type": "cmds", "cmds": [["DHEAD"]]}), r"cmds\[0\]' must be a"),
-        (msgpack.packb({"v": 1, "type": "cmds", "cmds": [["VEL", 0.1], ["DHEAD", "x"]]}),
-         r"cmds\[1\].arg' of DHEAD must be a number"),
+        (
+            msgpack.packb({"v": 1, "type": "cmds", "cmds": [["VEL", 0.1], ["DHEAD", "x"]]}),
+            r"cmds\[1\].arg' of DHEAD must be a number",
+        ),
         (msgpack.packb({"v": 1, "type": "sip", "seq": 1}), "sip: field 'pose' is missing"),
         (
             msgpack.packb({"v": 1, "type": "event", "seq": 1, "t": 0.0, "kind": "boom"}),

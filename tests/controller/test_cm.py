@@ -1,0 +1,244 @@
+"""The coordination module on synthetic observations: contract, output neuron, learning, freeze."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from controller import MAX_TURN, Controller, FixedBlend, Observation, registry
+from controller.cm import OUTPUTS, CoordinationModule, SectorPool
+from controller.fields import decode_bearing
+
+MAX_RANGE = 5.0
+LASER = np.linspace(-math.pi / 2, math.pi / 2, 361).astype(np.float32)
+SONAR = np.radians([-90.0, -30.0, -15.0, 0.0, 15.0, 30.0, 90.0]).astype(np.float32)
+
+
+def wall_ahead(angles: np.ndarray, x: float) -> np.ndarray:
+    """Ranges (N,) to an infinite wall at distance ``x`` straight ahead."""
+    c = np.cos(angles.astype(np.float64))
+    return np.where(c > 1e-9, x / np.maximum(c, 1e-9), MAX_RANGE).clip(0.0, MAX_RANGE)
+
+
+def obs(
+    ranges: np.ndarray | None = None,
+    bearing: float | None = 0.3,
+    distance: float | None = 3.0,
+    angles: np.ndarray = LASER,
+    stall: bool = False,
+) -> Observation:
+    r = np.full(angles.shape, MAX_RANGE) if ranges is None else ranges
+    return Observation(
+        ranges=r.astype(np.float32),
+        angles=angles,
+        max_range=MAX_RANGE,
+        target_bearing=bearing,
+        target_distance=None if bearing is None else distance,
+        stall=stall,
+    )
+
+
+def quiet(**kw: object) -> CoordinationModule:
+    """A CM without its own monotony event, so only the test's events teach it."""
+    return CoordinationModule(monotony_steps=0, **kw)  # type: ignore[arg-type]
+
+
+def snapshot(cm: CoordinationModule) -> list[np.ndarray]:
+    return [a for net in (cm.od, cm.ta, cm.td) for a in net.state()]
+
+
+def test_it_is_a_controller_and_is_registered() -> None:
+    cm = registry.make("cm")
+    assert isinstance(cm, CoordinationModule) and isinstance(cm, Controller)
+    assert cm.name == "CM"
+    act = cm.step(obs(wall_ahead(LASER, 0.8)))
+    assert abs(act.dhead) <= MAX_TURN and act.vel == cm.speed
+    for key in ("y_OD", "y_TA", "y_TD", "w_OA", "w_TS", "n_OD", "n_TA", "n_TD"):
+        assert isinstance(act.info[key], float)
+    intro = cm.introspect()
+    assert {"n_OD", "n_TA", "n_TD", "y_OD", "w_OA", "w_TS", "collisions_learned"} <= set(intro)
+    assert all(isinstance(v, float) for v in intro.values())
+
+
+def test_in_open_space_it_is_target_seeking() -> None:
+    act = quiet().step(obs(bearing=0.1))
+    assert act.dhead == pytest.approx(0.1)
+    assert act.info["w_OA"] == 0.0  # nothing in range: w_OA = 0
+
+
+def test_untrained_it_cannot_balance_equal_weights_like_the_fixed_blend() -> None:
+    o = obs(wall_ahead(LASER, 0.9), bearing=0.2)
+    act = quiet().step(o)
+    assert act.info["w_OA"] == pytest.approx(act.info["w_TS"])
+    assert act.dhead == pytest.approx(FixedBlend().step(o).dhead)
+
+
+@pytest.mark.parametrize("output", OUTPUTS)
+def test_output_neuron_forms(output: str) -> None:
+    cm = quiet(output=output, bias=0.2, contrast=1.0)
+    w_oa, w_ts = cm.weigh(0.5, 0.8, 0.5)  # s = y_TA y_TD = 0.4
+    expected = {
+        "additive": (0.7, 0.6),
+        "gated_oa": (0.2 + 0.5 * 0.6, 0.6),
+        "gated_ts": (0.7, 0.2 + 0.4 * 0.5),
+    }[output]
+    assert (w_oa, w_ts) == pytest.approx(expected)
+    sharp = quiet(output=output, bias=0.2, contrast=3.0).weigh(0.5, 0.8, 0.5)
+    assert sharp == pytest.approx((expected[0] ** 3, expected[1] ** 3))
+
+
+def test_risk_makes_oa_lead_and_seeking_makes_ts_lead() -> None:
+    cm = quiet()
+    w_oa, w_ts = cm.weigh(1.0, 0.0, 0.0)
+    assert w_oa > 10 * w_ts
+    w_oa, w_ts = cm.weigh(0.0, 1.0, 1.0)
+    assert w_ts > 10 * w_oa
+
+
+def test_it_learns_only_at_events() -> None:
+    cm = quiet()
+    empty = snapshot(cm)
+    for d in np.linspace(1.4, 0.4, 30):
+        cm.step(obs(wall_ahead(LASER, float(d))))
+    assert all(a.size == b.size for a, b in zip(snapshot(cm), empty, strict=True))
+    assert cm.od.size == cm.ta.size == cm.td.size == 0
+    cm.learn("collision", obs(wall_ahead(LASER, 0.25)))
+    assert cm.od.size >= 1 and cm.ta.size == 0 and cm.collisions == 1
+    cm.learn("capture", obs(bearing=2.0))
+    assert cm.ta.size >= 1 and cm.td.size >= 1 and cm.captures == 1
+
+
+def test_learning_uses_the_decisions_before_the_event_not_the_next_target() -> None:
+    """The sync loop calls learn("capture", obs) with the observation *after* the capture, which
+    already shows the next target; TA must learn the bearing it was approaching with."""
+    cm = quiet(capture_history=1, ta_spread=0.0)
+    cm.step(obs(bearing=0.05, distance=0.31))
+    cm.learn("capture", obs(bearing=-2.5, distance=6.0))  # the next target, behind
+    assert cm.ta.size == 1
+    assert decode_bearing(cm.ta.prototypes[0]) == pytest.approx(0.05)
+
+
+def test_a_collision_teaches_od_that_the_approach_is_dangerous() -> None:
+    cm = quiet()
+    approach = [obs(wall_ahead(LASER, d)) for d in (0.6, 0.5, 0.4, 0.3)]
+    before = [cm.step(o).info["y_OD"] for o in approach]
+    cm.learn("collision", obs(wall_ahead(LASER, 0.25)))
+    after = [cm.step(o).info["y_OD"] for o in approach]
+    assert before == [0.0] * 4
+    assert all(a > 0.3 for a in after)
+    assert after[-1] > after[0]  # closer is riskier
+
+
+def test_contact_teaches_od_every_cycle_while_stalled() -> None:
+    cm = quiet()
+    cm.step(obs(wall_ahead(LASER, 0.26), stall=True))
+    assert cm.od.size == 1 and cm.contacts == 1
+    off = quiet(contact_learning=False)
+    off.step(obs(wall_ahead(LASER, 0.26), stall=True))
+    assert off.od.size == 0 and off.contacts == 0
+
+
+def test_monotony_fires_after_a_quiet_spell() -> None:
+    cm = CoordinationModule(monotony_steps=5)
+    for _ in range(4):
+        cm.step(obs(bearing=1.0))
+    assert cm.monotonies == 0
+    cm.step(obs(bearing=1.0))
+    assert cm.monotonies == 1 and cm.ta.size == 1
+    cm.learn("capture")  # any event restarts the count
+    for _ in range(4):
+        cm.step(obs(bearing=1.0))
+    assert cm.monotonies == 1
+
+
+def test_frozen_it_acts_but_never_learns() -> None:
+    cm = quiet()
+    cm.step(obs(wall_ahead(LASER, 0.3)))
+    cm.learn("collision")
+    cm.learning = False
+    before = snapshot(cm)
+    counters = (cm.collisions, cm.captures, cm.contacts)
+    for _ in range(3):
+        cm.step(obs(wall_ahead(LASER, 0.26), stall=True))
+        cm.learn("collision")
+        cm.learn("capture")
+    frozen_monotony = CoordinationModule(monotony_steps=2)
+    frozen_monotony.learning = False
+    for _ in range(5):
+        frozen_monotony.step(obs())
+    assert frozen_monotony.monotonies == 0
+    for a, b in zip(snapshot(cm), before, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert (cm.collisions, cm.captures, cm.contacts) == counters
+    assert cm.step(obs(wall_ahead(LASER, 0.4))).info["y_OD"] > 0.0  # it still uses what it knows
+
+
+def test_it_is_deterministic() -> None:
+    rng = np.random.default_rng(3)
+    seq = [
+        obs(rng.uniform(0.2, 3.0, 361), bearing=float(rng.uniform(-3, 3)), stall=bool(i % 17 == 0))
+        for i in range(120)
+    ]
+    runs = []
+    for _ in range(2):
+        cm = CoordinationModule(monotony_steps=25)
+        acts = []
+        for i, o in enumerate(seq):
+            if i % 30 == 29:
+                cm.learn("collision", o)
+            if i % 45 == 44:
+                cm.learn("capture", o)
+            acts.append(cm.step(o).dhead)
+        runs.append((acts, snapshot(cm)))
+    assert runs[0][0] == runs[1][0]
+    for a, b in zip(runs[0][1], runs[1][1], strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_reset_forgets_the_run_not_the_experience() -> None:
+    cm = quiet()
+    cm.step(obs(wall_ahead(LASER, 0.3)))
+    cm.learn("collision")
+    n = cm.od.size
+    cm.reset()
+    assert cm.od.size == n
+    cm.learn("collision", obs(wall_ahead(LASER, 0.9)))  # empty ring: falls back on obs
+    assert cm.collisions == 2
+
+
+def test_sonar_and_laser_feed_the_same_fifty_sensor_od() -> None:
+    cm = quiet()
+    cm.step(obs(wall_ahead(SONAR, 0.5), angles=SONAR))
+    cm.step(obs(wall_ahead(LASER, 0.5)))
+    assert cm.od.n_inputs == 50
+    pool = SectorPool(50)
+    sectors = pool(wall_ahead(SONAR, 0.5), SONAR)
+    assert sectors.shape == (50,)
+    assert np.isinf(sectors[8])  # the gap between the side sonar and the front fan is blind
+    assert sectors[25] == pytest.approx(0.5)
+
+
+def test_unknown_events_and_bad_parameters_are_refused() -> None:
+    with pytest.raises(ValueError, match="unknown event"):
+        quiet().learn("bump")
+    for kw in (
+        {"output": "max"},
+        {"history": 0},
+        {"credit_decay": 1.5},
+        {"contrast": 0.0},
+        {"bias": -1.0},
+        {"monotony_steps": -1},
+        {"decay": 1.0},
+        {"similarity": "cosine"},
+    ):
+        with pytest.raises(ValueError):
+            CoordinationModule(**kw)  # type: ignore[arg-type]
+
+
+def test_params_are_the_constructor_arguments() -> None:
+    cm = CoordinationModule(vigilance=0.8, history=7)
+    p = cm.params()
+    assert p["vigilance"] == 0.8 and p["history"] == 7
+    assert CoordinationModule(**p).params() == p

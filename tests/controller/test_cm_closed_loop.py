@@ -1,0 +1,38 @@
+"""The coordination module closed loop in process: it learns Table III, and what it learned
+carries over, frozen, to a world it has never seen.
+
+Ideal model, laser: the runs are deterministic, and seeds >= 1 start from a jittered pose
+(``hsoc.experiments.START_JITTER``), so the seeds are different approaches to the same targets.
+The bounds are the robust ones of docs/CONTROLLER.md ("Results"): the learning CM captures all
+15 targets in every table3 run with a median of 2 collisions, both of them early.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from controller.cm import CoordinationModule
+from hsoc.experiments import run_episode
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_cm_learns_table3_all_captures_few_collisions_fewer_later(seed: int) -> None:
+    r = run_episode("table3", "laser", "ideal", "cm", seed)
+    assert r["captures"] == r["targets_total"] == 15, r
+    assert r["collisions"] <= 4, r
+    assert r["collisions_second_half"] < r["collisions_first_half"], r
+    assert r["neurons"]["OD"] >= 1 and r["neurons"]["TA"] >= 1 and r["neurons"]["TD"] >= 1
+
+
+def test_learned_state_saved_then_run_frozen_in_an_unseen_world(tmp_path: Path) -> None:
+    path = tmp_path / "cm.state"
+    learned = run_episode("table3", "laser", "ideal", "cm", 0, save_state=path)
+    assert learned["captures"] == 15
+    cm = CoordinationModule.load(path)
+    frozen = run_episode("transfer", "laser", "ideal", cm, 0, learning=False)
+    assert frozen["learning"] is False
+    assert frozen["captures"] >= 14, frozen
+    assert frozen["collisions"] <= 2, frozen
+    assert cm.collisions == learned["collisions"]  # frozen: its experience did not change

@@ -1,0 +1,275 @@
+"""Learned state never lost: one file, atomic writes, bit-exact round trips, refused bad files."""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from controller import Observation
+from controller.cm import CoordinationModule
+from controller.state import (
+    FORMAT,
+    HEADER,
+    VERSION,
+    StateError,
+    load_controller,
+    load_state,
+    save_state,
+)
+
+LASER = np.linspace(-np.pi / 2, np.pi / 2, 361).astype(np.float32)
+
+
+def experienced(seed: int = 0, steps: int = 60) -> CoordinationModule:
+    """A module that has been through collisions, captures, contacts and monotony."""
+    rng = np.random.default_rng(seed)
+    cm = CoordinationModule(monotony_steps=20)
+    for i in range(steps):
+        o = Observation(
+            ranges=rng.uniform(0.2, 3.0, 361).astype(np.float32),
+            angles=LASER,
+            max_range=5.0,
+            target_bearing=float(rng.uniform(-3.0, 3.0)),
+            target_distance=float(rng.uniform(0.2, 9.0)),
+            stall=i % 13 == 0,
+        )
+        if i % 7 == 6 and i < 30:
+            cm.learn("collision", o)
+        if i % 11 == 10 and i < 35:
+            cm.learn("capture", o)  # then a quiet spell: monotony
+        cm.step(o)
+    return cm
+
+
+def assert_same_state(a: CoordinationModule, b: CoordinationModule) -> None:
+    assert a.params() == b.params()
+    for x, y in zip(
+        (arr for net in (a.od, a.ta, a.td) for arr in net.state()),
+        (arr for net in (b.od, b.ta, b.td) for arr in net.state()),
+        strict=True,
+    ):
+        assert x.dtype == y.dtype and x.shape == y.shape
+        assert x.tobytes() == y.tobytes()  # bit-exact, NaN-proof
+    for k in ("collisions", "captures", "monotonies", "contacts", "decisions"):
+        assert getattr(a, k) == getattr(b, k)
+
+
+def test_round_trip_is_bit_exact_and_acts_the_same(tmp_path: Path) -> None:
+    cm = experienced()
+    assert cm.od.size and cm.ta.size and cm.td.size and cm.monotonies and cm.contacts
+    path = tmp_path / "r1.state"
+    cm.save(path)
+    back = CoordinationModule.load(path)
+    assert_same_state(cm, back)
+    rng = np.random.default_rng(9)
+    cm.reset()
+    for _ in range(20):
+        o = Observation(rng.uniform(0.2, 3.0, 361).astype(np.float32), LASER, 5.0, 0.4, 2.0)
+        assert cm.step(o).dhead == back.step(o).dhead
+
+
+@settings(
+    max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    m=st.integers(0, 12),
+    values=arrays(np.float64, (12, 50), elements=st.floats(0.0, 1.0, allow_subnormal=True)),
+    weights=arrays(np.float64, 12, elements=st.floats(0.0, 1.0, allow_subnormal=True)),
+    wins=arrays(np.int64, 12, elements=st.integers(0, 2**40)),
+    counters=st.lists(st.integers(0, 2**50), min_size=5, max_size=5),
+    vigilance=st.floats(0.0, 1.0),
+    bias=st.floats(0.0, 10.0),
+)
+def test_any_learned_state_round_trips_bit_exactly(
+    tmp_path: Path,
+    m: int,
+    values: np.ndarray,
+    weights: np.ndarray,
+    wins: np.ndarray,
+    counters: list[int],
+    vigilance: float,
+    bias: float,
+) -> None:
+    cm = CoordinationModule(vigilance=vigilance, bias=bias)
+    for net in (cm.od, cm.ta, cm.td):
+        net.load(values[:m], weights[:m], wins[:m])
+    cm.collisions, cm.captures, cm.monotonies, cm.contacts, cm.decisions = counters
+    path = tmp_path / "p.state"
+    cm.save(path)
+    assert_same_state(cm, CoordinationModule.load(path))
+
+
+def test_a_loaded_module_keeps_learning(tmp_path: Path) -> None:
+    cm = experienced()
+    cm.save(tmp_path / "a.state")
+    back = load_controller(tmp_path / "a.state")
+    n = back.od.size
+    back.step(Observation(np.full(361, 0.27, np.float32), LASER, 5.0, 0.0, 2.0, stall=True))
+    back.learn("collision")
+    assert back.collisions == cm.collisions + 1 and back.od.size >= n
+    back.save(tmp_path / "a.state")  # overwrite in place, atomically
+    assert CoordinationModule.load(tmp_path / "a.state").collisions == back.collisions
+
+
+def _refused(path: Path, match: str) -> None:
+    before = path.read_bytes() if path.exists() else None
+    with pytest.raises(StateError, match=match) as info:
+        CoordinationModule.load(path)
+    assert str(path) in str(info.value)  # the message names the file
+    if before is not None:
+        assert path.read_bytes() == before  # a failed load never touches the file
+
+
+def test_truncated_files_are_refused(tmp_path: Path) -> None:
+    good = tmp_path / "good.state"
+    experienced().save(good)
+    data = good.read_bytes()
+    for n in (0, 10, len(data) // 2, len(data) - 1):
+        bad = tmp_path / f"cut{n}.state"
+        bad.write_bytes(data[:n])
+        _refused(bad, "corrupt or truncated|not a")
+
+
+def test_corrupt_files_are_refused(tmp_path: Path) -> None:
+    """A flipped bit is refused (zip CRCs and the state's own sha256), or -- where it only hits
+    zip bookkeeping the state does not depend on, such as a timestamp -- it changes nothing."""
+    good = tmp_path / "good.state"
+    cm = experienced()
+    cm.save(good)
+    data = good.read_bytes()
+    refused = 0
+    positions = range(0, len(data), max(1, len(data) // 60))
+    for pos in positions:
+        bad = tmp_path / "flip.state"
+        flipped = bytearray(data)
+        flipped[pos] ^= 0x10
+        bad.write_bytes(bytes(flipped))
+        try:
+            back = CoordinationModule.load(bad)
+        except StateError as e:
+            assert str(bad) in str(e)
+            assert bad.read_bytes() == bytes(flipped)
+            refused += 1
+        else:
+            assert_same_state(cm, back)
+    assert refused >= 0.9 * len(positions)
+
+
+def _rewrite_header(src: Path, dst: Path, **changes: object) -> None:
+    """Copy a state file with header fields changed (checksum recomputed by save_state)."""
+    rec = load_state(src)
+    params = dict(rec.params)
+    if "params" in changes:
+        params = changes.pop("params")  # type: ignore[assignment]
+    name = str(changes.pop("controller", rec.controller))
+    save_state(dst, name, params, rec.arrays, rec.counters)
+    if changes:  # format/version: edit the JSON member in place
+        with np.load(dst) as npz:
+            members = {k: npz[k] for k in npz.files}
+        header = json.loads(members[HEADER].tobytes())
+        header.update(changes)
+        members[HEADER] = np.frombuffer(json.dumps(header).encode(), np.uint8)
+        buf = io.BytesIO()
+        np.savez(buf, **members)
+        dst.write_bytes(buf.getvalue())
+
+
+def test_incompatible_files_are_refused(tmp_path: Path) -> None:
+    good = tmp_path / "good.state"
+    experienced().save(good)
+    params = load_state(good).params
+    cases = {
+        "version": ({"version": VERSION + 1}, "version"),
+        "format": ({"format": "something-else"}, "not an"),
+        "name": ({"controller": "VFH"}, "only 'CM'"),
+        "extra": ({"params": {**params, "gain": 2.0}}, "incompatible parameters"),
+        "missing": (
+            {"params": {k: v for k, v in params.items() if k != "vigilance"}},
+            "incompatible parameters",
+        ),
+        "invalid": ({"params": {**params, "output": "max"}}, "invalid parameters"),
+    }
+    for name, (changes, match) in cases.items():
+        bad = tmp_path / f"{name}.state"
+        _rewrite_header(good, bad, **changes)
+        _refused(bad, match)
+
+
+def test_foreign_and_missing_files_are_refused(tmp_path: Path) -> None:
+    _refused(tmp_path / "nothing.state", "cannot read")
+    plain = tmp_path / "plain.npz"
+    np.savez(plain, x=np.zeros(3))
+    _refused(plain, "not a controller state")
+    z = tmp_path / "zip.state"
+    with zipfile.ZipFile(z, "w") as f:
+        f.writestr("readme.txt", "hello")
+    _refused(z, "not a controller state|corrupt")
+    text = tmp_path / "text.state"
+    text.write_text("not a state\n")
+    _refused(text, "corrupt or truncated")
+
+
+def test_the_header_describes_the_file(tmp_path: Path) -> None:
+    path = tmp_path / "h.state"
+    experienced().save(path)
+    with np.load(path) as npz:
+        header = json.loads(npz[HEADER].tobytes())
+    assert header["format"] == FORMAT and header["version"] == VERSION
+    assert header["controller"] == "CM" and len(header["sha256"]) == 64
+    assert set(header["arrays"]) == {
+        f"{k}_{p}" for k in ("od", "ta", "td") for p in ("prototypes", "weights", "wins")
+    }
+
+
+def test_a_failed_write_leaves_no_partial_file_and_the_old_one_intact(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    path = tmp_path / "keep.state"
+    first = experienced(seed=1)
+    first.save(path)
+    original = path.read_bytes()
+
+    def broken_replace(src: str, dst: str) -> None:
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, "replace", broken_replace)
+    with pytest.raises(StateError, match=r"keep\.state: cannot write"):
+        experienced(seed=2).save(path)
+    monkeypatch.undo()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["keep.state"]  # no temp file left
+    assert path.read_bytes() == original
+    assert_same_state(first, CoordinationModule.load(path))
+
+
+@pytest.mark.skipif(hasattr(os, "geteuid") and os.geteuid() == 0, reason="root ignores modes")
+def test_writing_into_a_read_only_directory_fails_cleanly(tmp_path: Path) -> None:
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    try:
+        with pytest.raises(StateError, match="cannot write"):
+            experienced().save(ro / "x.state")
+        assert list(ro.iterdir()) == []
+    finally:
+        ro.chmod(0o700)
+
+
+def test_writing_where_the_directory_is_missing_fails_cleanly(tmp_path: Path) -> None:
+    with pytest.raises(StateError, match="cannot write"):
+        experienced().save(tmp_path / "no" / "such" / "dir" / "x.state")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_params_and_counters_must_be_plain_values(tmp_path: Path) -> None:
+    with pytest.raises(StateError, match="not a JSON scalar"):
+        save_state(tmp_path / "x", "CM", {"a": [1, 2]}, {}, {})
+    assert not (tmp_path / "x").exists()

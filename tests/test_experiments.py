@@ -1,0 +1,96 @@
+"""The in-process experiment harness: one run, a grid, summaries, the timing helper."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from controller.cm import CoordinationModule
+from hsoc import experiments as ex
+
+
+def test_a_run_reports_what_the_tables_need() -> None:
+    r = ex.run_episode("table3", "laser", "ideal", "blend", 0, steps_budget=300)
+    for key in (
+        "captures",
+        "collisions",
+        "steps",
+        "targets_total",
+        "path_length",
+        "collisions_first_half",
+        "collisions_second_half",
+        "curve",
+        "neurons",
+        "steps_budget",
+    ):
+        assert key in r
+    assert r["steps"] == 300 and r["targets_total"] == 15 and r["steps_budget"] == 300
+    assert r["collisions_first_half"] + r["collisions_second_half"] == r["collisions"]
+    assert 0.0 < r["path_length"] <= 300 * 0.3 * 0.1 + 1e-6
+    if r["curve"]:
+        assert r["curve"][-1][1:] == (r["captures"], r["collisions"])
+    assert r["neurons"] == {} and r["learning"] is False
+
+
+def test_runs_are_deterministic_and_seeds_jitter_the_start() -> None:
+    a = ex.run_episode("open", "sonar", "realistic", "ts", 3, steps_budget=400, trace=True)
+    b = ex.run_episode("open", "sonar", "realistic", "ts", 3, steps_budget=400, trace=True)
+    c = ex.run_episode("open", "sonar", "realistic", "ts", 0, steps_budget=400, trace=True)
+    assert a["trajectory"] == b["trajectory"]
+    assert a["trajectory"][0] != c["trajectory"][0]
+    plain = ex.run_episode("open", "laser", "ideal", "ts", 5, steps_budget=5, start_jitter=None)
+    assert plain["path_length"] == pytest.approx(5 * 0.03)
+
+
+def test_a_learning_controller_instance_carries_its_experience(tmp_path: Path) -> None:
+    cm = CoordinationModule()
+    first = ex.run_episode("table2", "laser", "ideal", cm, 0, steps_budget=600)
+    assert first["collisions"] >= 1 and first["learning"] is True
+    learned = cm.collisions
+    ex.run_episode("table2", "laser", "ideal", cm, 0, steps_budget=200, learning=False)
+    assert cm.collisions == learned and cm.learning is False
+    path = tmp_path / "s.state"
+    cm.learning = True
+    ex.run_episode("table2", "laser", "ideal", cm, 0, steps_budget=50, save_state=path)
+    again = ex.run_episode("table2", "laser", "ideal", "cm", 0, steps_budget=50, state=path)
+    assert again["neurons"]["OD"] >= 1
+    with pytest.raises(TypeError, match="no learned state"):
+        ex.run_episode("open", "laser", "ideal", "ts", 0, steps_budget=5, save_state=path)
+
+
+def test_specs_with_overrides_are_labelled() -> None:
+    spec = ("cm", {"vigilance": 0.8, "history": 3})
+    assert ex.spec_label(spec) == "cm[history=3,vigilance=0.8]"
+    ctl = ex.make_controller(spec)
+    assert isinstance(ctl, CoordinationModule) and ctl.vigilance == 0.8
+    r = ex.run_episode("open", "laser", "ideal", spec, 0, steps_budget=10)
+    assert r["controller"] == "cm[history=3,vigilance=0.8]"
+
+
+def test_a_grid_in_two_spawned_workers_matches_the_serial_one() -> None:
+    kw = {"configs": [("laser", "ideal"), ("sonar", "realistic")], "steps_budget": 150}
+    serial = ex.run_grid(["table2"], ["ts", "oa"], [0], workers=1, **kw)  # type: ignore[arg-type]
+    parallel = ex.run_grid(["table2"], ["ts", "oa"], [0], workers=2, **kw)  # type: ignore[arg-type]
+    strip = [{k: v for k, v in r.items() if k != "elapsed_s"} for r in serial]
+    assert strip == [{k: v for k, v in r.items() if k != "elapsed_s"} for r in parallel]
+    assert [r["controller"] for r in serial] == ["ts", "oa", "ts", "oa"]
+    summary = ex.summarise(serial)
+    assert len(summary) == 4 and summary[0]["captures"]["median"] == 0.0
+    table = ex.format_table(summary)
+    assert "table2" in table and "ideal/laser" in table
+    lines = ex.ablation_table(serial)
+    assert {line["setting"] for line in lines} == {"ts", "oa"}
+
+
+def test_the_step_budget_and_configurations_are_named_constants() -> None:
+    assert 6000 <= ex.STEP_BUDGET <= 10000
+    assert set(ex.CONFIGS) == {(g, m) for g in ("laser", "sonar") for m in ("ideal", "realistic")}
+    assert ex.MAX_WORKERS == 2
+
+
+def test_decision_timing_helper_reports_microseconds() -> None:
+    b = ex.bench_cm_decision(neurons=20, decisions=50)
+    assert b["neurons"] == 20.0 and b["beams"] == 361.0
+    assert 0.0 < b["decision_us_median"] <= b["decision_us_p90"]
+    assert b["learn_us_median"] > 0.0
