@@ -128,8 +128,10 @@ class CoordinationModule:
     - ``capture_history``/``capture_decay``: the same at a capture (the approach to a target is
       longer than the last moments before a collision, and TS has earned credit along it);
     - ``similarity`` (OD) / ``target_similarity`` (TA, TD), ``od_width``/``ta_width``/
-      ``td_width``, ``ta_spread``/``td_spread``, ``tnorm``, ``snorm``, ``background``: the
-      fuzzy neurons (``controller.networks``);
+      ``td_width``, ``od_spread``/``ta_spread``/``td_spread``, ``tnorm``, ``snorm``,
+      ``background``, ``od_update``: the fuzzy neurons (``controller.networks``);
+    - ``od_sensors``: OD reads the scan resampled to this many sectors over the front
+      (:class:`SectorPool`; the paper's 50 obstacle sensors), or the raw beams with 0;
     - ``extinction``: the step, relative to the event's own, at which the *opposite* event
       teaches a network that its recent inputs were harmless (OD at a capture or monotony) or
       that seeking there did not pay (TA/TD at a collision); 0 turns it off;
@@ -143,7 +145,9 @@ class CoordinationModule:
       collision), OD learns the current landscape as dangerous every cycle;
     - ``output``/``contrast``: the output neuron's form (OUTPUTS) and an exponent on both
       weights (1: the plain weighted mean);
-    - ``capacity``: neurons per network at most.
+    - ``capacity``: neurons per network at most;
+    - ``speed``, ``reach``, ``d_max``, ``n_direction``, ``n_distance``: shared with the innate
+      modules and ``controller.fields``.
 
     The learned state: ``od``, ``ta``, ``td`` (their ``prototypes``, ``weights``, ``wins``) and
     the counters ``collisions``, ``captures``, ``monotonies``, ``contacts``, ``decisions``.

@@ -7,34 +7,41 @@ first-layer neuron. CONTROLLER.md reconstructs the rest, and every reconstructed
 parameter of :class:`FuzzyNetwork` (defaults chosen in docs/CONTROLLER.md):
 
 1. *matching* (layer 1): neuron ``m`` with prototype ``r_m`` matches an input ``x`` (shape (n,),
-   values in [0, 1]) to a degree ``z_m`` in [0, 1]:
+   values in [0, 1]) to a degree ``z_m`` in [0, 1] (``similarity``):
 
-   - ``"gaussian"``: ``z_m = exp(-mean_k (x_k - r_mk)^2 / width^2)``, a Gaussian membership of
-     the mean squared fuzzy inequality; computed as a matrix-vector product
-     (``|r|^2 - 2 r.x + |x|^2``), so 200 neurons x 361 laser beams cost a few microseconds;
+   - ``"or_min"`` / ``"or_product"``: ``z_m = max_k T(x_k, r_mk)`` with T = min / product,
+     Pedrycz's OR neuron (Gomide & Pedrycz, the paper's ref. [14]): "how strongly is something
+     present where the prototype had it" -- for OD, how close an obstacle is in a direction
+     where one was close before a collision; computed on a column-per-neuron copy of the
+     prototypes, so the reduction runs over contiguous memory;
+   - ``"dice"``: ``z_m = 2 x.r_m / (|x|^2 + |r_m|^2)``, the Dice/Sorensen overlap of two
+     activity profiles; it does not depend on how many sensors are silent, which matters for the
+     sparse target codes: there a per-sensor mean (gaussian, l1) is near 1 for *any* two codes,
+     since 48 of 50 sensors are 0 in both (CONTROLLER.md's warning);
+   - ``"inclusion"``: ``z_m = min(1, x.r_m / |r_m|^2)``, "the prototype is contained in x";
+   - ``"gaussian"``: ``z_m = exp(-mean_k (x_k - r_mk)^2 / width^2)`` via ``|r|^2 - 2 r.x +
+     |x|^2`` (a matrix-vector product);
    - ``"l1"``: ``z_m = max(0, 1 - mean_k |x_k - r_mk| / width)``, CONTROLLER.md's fuzzy
-     equality aggregated by a mean (with ``width = 1``); an (m, n) temporary, so slower;
-   - ``"dice"``: ``z_m = 2 x.r_m / (|x|^2 + |r_m|^2)`` (0 if both are 0), the Dice/Sorensen
-     overlap of two activity profiles; it does not depend on how many sensors are silent, which
-     matters for the sparse target codes: there a per-sensor mean (gaussian, l1) is near 1 for
-     *any* two codes, since 48 of 50 sensors are 0 in both (CONTROLLER.md's warning); raised to
-     ``1 / width`` (``width`` 1: the plain overlap; smaller: more selective);
+     equality aggregated by a mean;
 
-   ``spread`` > 0 first blurs the input with a triangular kernel of that half-width (in sensors;
-   ``circular`` for the all-round direction field) so that the sparse two-hot direction and
-   distance codes generalise to neighbouring bearings/distances: without it, two bearings more
-   than one sensor spacing (7.2 deg) apart would not match at all;
-2. *output* (layer 2, an OR neuron): ``y = S_m T(v_m, z_m)`` with the t-norm ``T`` (``"product"``
-   or ``"min"``) and the s-norm ``S`` (``"max"`` or ``"probsum"``, 1 - prod(1 - .)); 0 with no
+   dice, inclusion and the OR forms are raised to ``1 / width`` (1: as is). An empty input (no
+   target, nothing in reach) matches nothing. ``spread`` > 0 first blurs the input with a
+   triangular kernel of that half-width (in sensors; ``circular`` for the all-round direction
+   field) so that the two-hot direction and distance codes generalise to neighbouring
+   bearings/distances: without it two bearings one sensor spacing (7.2 deg) apart do not match;
+2. *output* (layer 2): ``y = S_m T(v_m, z_m)`` with the t-norm ``T`` (``"product"`` or
+   ``"min"``) and the s-norm ``S`` (``"max"``, ``"probsum"`` = 1 - prod(1 - .), or ``"cog"``,
+   the membership-weighted mean of the values with a silent background neuron); 0 with no
    neurons;
-3. *learning* at an event, for each of the recent inputs ``x_h`` with credit ``c_h``: the best
-   match ``m*``; if there is none or ``z_m* < vigilance``, a new neuron ``r = x_h``,
-   ``v = v0 c_h``; otherwise ``r_m* += rate c_h (x_h - r_m*)`` and
-   ``v_m* += weight_rate c_h (1 - v_m*)``. The layer never grows past ``capacity``: a new neuron
-   then replaces the weakest;
-4. *extinction* (at the opposite event): every neuron's weight shrinks in proportion to how well
-   it matches, ``v_m -= extinction c_h z_m v_m``; neurons whose weight falls under ``prune_below``
-   are removed. Weights stay in [0, 1].
+3. *learning* at an event (:meth:`FuzzyNetwork.reinforce`), for each recent input ``x_h`` with a
+   step ``c = strength * credit_h`` toward a target value ``t`` (1 at the network's own event,
+   0 at the opposite one: extinction): the best match ``m*``; if it matches at least
+   ``vigilance``, ``r_m* += rate c (x_h - r_m*)`` (``update="art"``: toward ``min(x_h, r_m*)``)
+   and ``v_m* += weight_rate c (t - v_m*)``; otherwise a new neuron ``r = x_h`` whose value
+   starts from the network's current output ``y``: ``v = y + v0 c (t - y)``. The layer never
+   grows past ``capacity``: a new neuron then replaces the least useful one. Max/probsum
+   networks drop neurons whose value falls under ``prune_below`` (such a neuron can hardly raise
+   the output); values stay in [0, 1].
 
 Hyper-parameters never change by learning; the learned state is ``prototypes`` (m, n),
 ``weights`` (m,) and ``wins`` (m,) (events each neuron was created or adapted at). Storage is

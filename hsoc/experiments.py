@@ -369,14 +369,20 @@ def format_table(summary: Sequence[Mapping[str, Any]]) -> str:
 
 
 def bench_cm_decision(
-    neurons: int = 200, beams: int = 361, decisions: int = 2000, seed: int = 0
+    neurons: int = 200,
+    beams: int = 361,
+    decisions: int = 2000,
+    rounds: int = 5,
+    seed: int = 0,
 ) -> dict[str, float]:
     """Time one CM decision (OA + TS + OD/TA/TD + output neuron) on a laser field.
 
     Builds a CM whose three networks hold ``neurons`` neurons each (random prototypes from a
-    seeded generator), then times ``step`` on 64 random ``beams``-beam observations. Returns
-    median and 90th-percentile microseconds per decision, and the same for ``learn`` at a
-    collision. Not a test: a figure for docs/CONTROLLER.md and ``hsoc bench``.
+    seeded generator), then times ``step`` on 64 random ``beams``-beam observations, in
+    ``rounds`` rounds of ``decisions``. Returns the median microseconds per decision of the
+    quietest round (on a shared machine another process only ever adds time), the slowest
+    round's median, the 90th percentile over all decisions, and the median of ``learn`` at a
+    collision (10 inputs of credit). Not a test: a figure for docs/CONTROLLER.md.
     """
     from controller.cm import CoordinationModule
 
@@ -394,26 +400,27 @@ def bench_cm_decision(
     ]
     cm = CoordinationModule()
     cm.step(obs[0])  # fixes the obstacle field's width
-    cm.fill_random(neurons, rng)
+    cm.fill_random(neurons, rng, n_obstacle=beams)
     for o in obs:
         cm.step(o)
-    times = np.empty(decisions)
-    for i in range(decisions):
-        t = time.perf_counter()
-        cm.step(obs[i & 63])
-        times[i] = time.perf_counter() - t
+    times = np.empty((rounds, decisions))
+    for k in range(rounds):
+        for i in range(decisions):
+            t = time.perf_counter()
+            cm.step(obs[i & 63])
+            times[k, i] = time.perf_counter() - t
+    medians = np.median(times, axis=1) * 1e6
     learn_times = np.empty(200)
-    frozen = cm.learning
     for i in range(200):
         cm.step(obs[i & 63])
         t = time.perf_counter()
         cm.learn("collision", obs[i & 63])
         learn_times[i] = time.perf_counter() - t
-    cm.learning = frozen
     return {
         "neurons": float(neurons),
         "beams": float(beams),
-        "decision_us_median": round(float(np.median(times)) * 1e6, 1),
+        "decision_us_median": round(float(medians.min()), 1),
+        "decision_us_median_worst_round": round(float(medians.max()), 1),
         "decision_us_p90": round(float(np.percentile(times, 90)) * 1e6, 1),
         "learn_us_median": round(float(np.median(learn_times)) * 1e6, 1),
     }
