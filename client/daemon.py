@@ -18,7 +18,7 @@ from dataclasses import asdict, dataclass, field
 
 from client.robot import Back, ClientError, Lost, RobotClient, Update
 from controller.base import Controller, observation_from
-from protocol import Cmd, EventKind, RangeScan
+from protocol import Cmd, Event, EventKind, RangeScan, RobotInfo
 
 log = logging.getLogger(__name__)
 
@@ -116,11 +116,17 @@ def run_controller(
     on_progress: Callable[[RunResult], None] | None = None,
     should_stop: Callable[[], bool] = lambda: False,
     checkpoint: Callable[[], None] | None = None,
+    on_event: Callable[[RunResult, Event | Lost | Back], None] | None = None,
+    on_resume: Callable[[RobotInfo], RobotInfo] | None = None,
 ) -> RunResult:
     """Drive ``robot`` with ``controller`` until the budget, DONE, or ``should_stop()``.
 
     ``checkpoint`` (e.g. saving the learned state) is called after every learning event and at
-    the end, so a killed client loses at most the learning since its last event.
+    the end, so a killed client loses at most the learning since its last event. ``on_event``
+    sees every server event of the run and the Lost/Back markers (to record them), on the loop's
+    thread: keep it quick. ``on_resume`` is called with the info of a server that came back,
+    before the loop takes control again: it may set the server up again (a restarted simulator
+    has its command-line settings, not the run's) and returns the info to go on with.
     """
     info = robot.info or robot.wait_info()
     lockstep = info.clock == "lockstep"
@@ -150,14 +156,20 @@ def run_controller(
                 u = robot.next_update(timeout=SIP_TIMEOUT_S, latest=not lockstep)
             if isinstance(u, Lost):
                 result.server_losses += 1
+                if on_event is not None:
+                    on_event(result, u)
                 waiting_since = time.monotonic()
                 log.warning("robot %s: server lost; waiting for it to return", robot.robot_id)
                 continue
             if isinstance(u, Back):
                 log.warning("robot %s: server is back; taking control again", robot.robot_id)
                 waiting_since = None
+                if on_event is not None:
+                    on_event(result, u)
                 robot.info = None
                 info = robot.wait_info()
+                if on_resume is not None:
+                    info = on_resume(info)
                 pending = _start(robot, None)
                 last_vel = None
                 last_seq = -1
@@ -173,6 +185,8 @@ def run_controller(
                 continue
             sip = u.sip
             for ev in u.events:
+                if on_event is not None:
+                    on_event(result, ev)
                 if ev.kind == EventKind.REFUSED and ev.data.get("client") == robot.name:
                     result.refused += 1
                     log.warning("command refused: %s", ev.data.get("reason"))

@@ -54,6 +54,8 @@ EXPRESS = False
 COMPLETE_WAIT_S = 0.2
 #: Poll period while waiting on the channels (control grant, a late scan): rare paths only.
 POLL_S = 0.002
+#: How often take_control repeats an unanswered OPEN (s).
+OPEN_RESEND_S = 0.5
 #: Scans kept between two reads (a few cycles of every device); older ones are dropped.
 RANGES_RING = 16
 #: Events buffered between two reads. Full, it would stall this session's receive path, so it is
@@ -207,9 +209,16 @@ class RobotClient:
         return self._n
 
     def take_control(self, timeout: float = 3.0) -> None:
-        """Send OPEN and wait for the grant; declare our control liveliness token (once)."""
+        """Send OPEN and wait for the grant; declare our control liveliness token (once).
+
+        OPEN is sent again every ``OPEN_RESEND_S`` until answered: an OPEN or its answer lost in
+        flight (a router restarting at that moment) must not fail the run. A repeated OPEN from
+        the client that already holds control is granted again, so resending is harmless.
+        """
         self.send(Cmd.OPEN)
-        deadline = time.monotonic() + timeout
+        start = time.monotonic()
+        deadline = start + timeout
+        next_open = start + OPEN_RESEND_S
         seen = len(self._events)
         while True:
             for ev in self._events[seen:]:
@@ -229,6 +238,9 @@ class RobotClient:
                 raise NoServerError(
                     f"robot {self.robot_id!r}: no answer to OPEN within {timeout:.1f} s"
                 )
+            if time.monotonic() >= next_open:
+                self.send(Cmd.OPEN)
+                next_open = time.monotonic() + OPEN_RESEND_S
             self._take(min(remaining, POLL_S))
 
     def release_control(self) -> None:

@@ -58,6 +58,8 @@ from .networks import FuzzyNetwork
 
 #: Output-neuron forms (how y_OD, y_TA, y_TD become w_OA, w_TS), see CoordinationModule.weigh.
 OUTPUTS = ("additive", "gated_oa", "gated_ts")
+#: How monotony teaches OD (CoordinationModule, ``monotony_extinction``).
+MONOTONY_EXTINCTIONS = ("firing", "match")
 #: Events ``learn`` accepts; "monotony" is also fired by the module itself (``monotony_steps``).
 EVENTS = ("collision", "capture", "monotony")
 
@@ -80,6 +82,7 @@ class SectorPool:
         self._angles: np.ndarray | None = None
         self._source: np.ndarray | None = None  # the array last seen (identity cache)
         self._index = np.zeros((n, 1), dtype=np.int64)
+        self._padded = np.full(1, np.inf)
 
     def _build(self, angles: np.ndarray) -> None:
         phi = np.asarray(angles, dtype=np.float64)
@@ -100,6 +103,7 @@ class SectorPool:
             index[j, : len(m)] = m
         self._index = index
         self._angles = np.array(angles, copy=True)
+        self._padded = np.full(phi.size + 1, np.inf)  # the readings, then the padding
 
     def __call__(self, ranges: np.ndarray, angles: np.ndarray) -> np.ndarray:
         """``ranges`` (N,) (m) along ``angles`` (N,) -> the nearest reading per sector, (n,)."""
@@ -108,8 +112,9 @@ class SectorPool:
             if a is None or a.shape != angles.shape or not np.array_equal(a, angles):
                 self._build(angles)
             self._source = angles
-        padded = np.concatenate((np.asarray(ranges, dtype=np.float64), (np.inf,)))
-        return padded[self._index].min(axis=1)
+        padded = self._padded
+        padded[:-1] = ranges
+        return np.minimum.reduce(padded[self._index], axis=1)
 
 
 class CoordinationModule:
@@ -143,6 +148,13 @@ class CoordinationModule:
       keeps circling learns to let TS pull harder;
     - ``contact_learning``: while the SIP reports a stall (still in contact after a
       collision), OD learns the current landscape as dangerous every cycle;
+    - ``monotony_extinction``: how monotony teaches OD that the current landscape is harmless:
+      ``"firing"`` weakens the neuron that sets ``y_OD`` (:meth:`FuzzyNetwork.extinguish`),
+      ``"match"`` learns it like any event (adapts the best match if it is at least
+      ``vigilance``, which an OR neuron's partial match never is);
+    - ``oa_hold``: OA's last turn is held for up to this many cycles while OA proposes no turn
+      (nothing in reach, or "straight on" beside an obstacle), so an obstacle a sparse ranger
+      sees only every other cycle is still turned away from (0: off, the innate OA as is);
     - ``output``/``contrast``: the output neuron's form (OUTPUTS) and an exponent on both
       weights (1: the plain weighted mean);
     - ``capacity``: neurons per network at most;
@@ -186,6 +198,8 @@ class CoordinationModule:
         prune_below: float = 0.05,
         monotony_steps: int = 100,
         contact_learning: bool = True,
+        oa_hold: int = 10,
+        monotony_extinction: str = "firing",
         output: str = "gated_ts",
         contrast: float = 3.0,
         capacity: int = 200,
@@ -214,6 +228,13 @@ class CoordinationModule:
             raise ValueError(f"contrast must be > 0, got {contrast!r}")
         if monotony_steps < 0:
             raise ValueError(f"monotony_steps must be >= 0, got {monotony_steps!r}")
+        if oa_hold < 0:
+            raise ValueError(f"oa_hold must be >= 0, got {oa_hold!r}")
+        if monotony_extinction not in MONOTONY_EXTINCTIONS:
+            raise ValueError(
+                f"monotony_extinction must be one of {MONOTONY_EXTINCTIONS}, "
+                f"got {monotony_extinction!r}"
+            )
         self.vigilance = float(vigilance)
         self.rate = float(rate)
         self.weight_rate = float(weight_rate)
@@ -241,6 +262,8 @@ class CoordinationModule:
         self.prune_below = float(prune_below)
         self.monotony_steps = int(monotony_steps)
         self.contact_learning = bool(contact_learning)
+        self.oa_hold = int(oa_hold)
+        self.monotony_extinction = monotony_extinction
         self.output = output
         self.contrast = float(contrast)
         self.capacity = int(capacity)
@@ -318,6 +341,8 @@ class CoordinationModule:
         self._ring_n = 0  # entries filled (at most r)
         self._ring_i = 0  # next slot
         self._quiet = 0  # decisions since the last event (for monotony)
+        self._held: Proposal | None = None  # OA's last turn (oa_hold)
+        self._held_age = 0  # cycles it has been held
         self._last: dict[str, float] = {
             "y_OD": 0.0,
             "y_TA": 0.0,
@@ -332,7 +357,7 @@ class CoordinationModule:
     def step(self, obs: Observation) -> Action:
         """One decision: propose (OA, TS) -> weigh (CM) -> resolve (output neuron)."""
         o, a, b = self.fields(obs)
-        p_oa, p_ts = self.oa.propose(obs), self.ts.propose(obs)
+        p_oa, p_ts = self._hold(self.oa.propose(obs)), self.ts.propose(obs)
         y_od, y_ta, y_td = self.od.output(o), self.ta.output(a), self.td.output(b)
         w_oa, w_ts = self.weigh(y_od, y_ta, y_td)
         dhead = resolve((p_oa, p_ts), (w_oa, w_ts))
@@ -385,7 +410,10 @@ class CoordinationModule:
             o, a, b = self._recent(1, obs)
             self.ta.reinforce(a, [1.0] * len(a), 1.0)
             self.td.reinforce(b, [1.0] * len(b), 1.0)
-            if ext:
+            if ext and self.monotony_extinction == "firing":
+                for x in o:
+                    self.od.extinguish(x, ext)
+            elif ext:
                 self.od.reinforce(o, [1.0] * len(o), 0.0, ext)
 
     def introspect(self) -> dict[str, float]:
@@ -426,6 +454,28 @@ class CoordinationModule:
         if self.contrast != 1.0:
             w_oa, w_ts = w_oa**self.contrast, w_ts**self.contrast
         return w_oa, w_ts
+
+    def _hold(self, p: Proposal) -> Proposal:
+        """OA's proposal, or its last turn while it proposes none (``oa_hold`` cycles at most).
+
+        A turn (strength > 0, dhead != 0) is remembered; while OA then has no opinion or only
+        "straight on", the remembered turn stands in for it, up to ``oa_hold`` cycles after the
+        last real one. With 7 single-ray sonars a corner flickers in and out of a ray from one
+        cycle to the next as the robot turns; without the hold OA falls silent every other
+        cycle and TS turns the robot back into it (docs/CONTROLLER.md, "oa_hold").
+        """
+        if not self.oa_hold:
+            return p
+        if p.strength > 0.0 and p.dhead != 0.0:
+            self._held, self._held_age = p, 0
+            return p
+        if self._held is None:
+            return p
+        self._held_age += 1
+        if self._held_age > self.oa_hold:
+            self._held = None
+            return p
+        return self._held
 
     # ------------------------------------------------------------ the ring
 
@@ -566,6 +616,8 @@ PARAM_NAMES = (
     "prune_below",
     "monotony_steps",
     "contact_learning",
+    "oa_hold",
+    "monotony_extinction",
     "output",
     "contrast",
     "capacity",

@@ -67,8 +67,12 @@ def obstacle_field(
     if reach <= 0.0:
         raise ValueError(f"reach must be > 0, got {reach!r}")
     d = np.asarray(ranges, dtype=np.float64)
-    seen = np.isfinite(d) & (d < max_range)
-    o = 1.0 - np.clip(d, 0.0, reach) / reach
+    seen = np.isfinite(d)
+    seen &= d < max_range
+    # 1 - clip(d, 0, R)/R, without np.clip's Python-level overhead (the same values)
+    o = np.minimum(np.maximum(d, 0.0), reach)
+    o /= reach
+    np.subtract(1.0, o, out=o)
     return np.where(seen, o, 0.0)
 
 

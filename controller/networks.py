@@ -248,18 +248,30 @@ class FuzzyNetwork:
             else:  # prototypes are never all-zero (reinforce skips empty fields)
                 z /= self._sq[:m]
                 np.minimum(z, 1.0, out=z)
+        elif sim == "or_min":
+            # z_m = max_k min(u_k, r_mk) >= 0: the sensors with u_k = 0 add min(0, .) = 0, so
+            # when few are active only those rows are read (exact; an obstacle field is mostly
+            # dark: nothing within reach in most directions)
+            k = np.count_nonzero(u)
+            if k == 0:
+                return np.zeros(m)
+            if 4 * k < u.shape[0]:
+                active = np.flatnonzero(u)
+                t = np.minimum(self._proto_t[active, :m], u[active, None])
+            else:
+                t = self._scratch[:, :m]
+                np.minimum(self._proto_t[:, :m], u[:, None], out=t)
+            z = np.maximum.reduce(t, axis=0)  # = t.max(axis=0), without its wrapper
         else:
             rt, t, uc = self._proto_t[:, :m], self._scratch[:, :m], u[:, None]
-            if sim == "or_min":
-                np.minimum(rt, uc, out=t)
-            elif sim == "or_product":
+            if sim == "or_product":
                 np.multiply(rt, uc, out=t)
             else:  # l1
                 np.subtract(rt, uc, out=t)
                 np.abs(t, out=t)
                 z = 1.0 - t.sum(axis=0) / (u.shape[0] * self.width)
                 return np.maximum(z, 0.0, out=z)
-            z = t.max(axis=0)
+            z = np.maximum.reduce(t, axis=0)
         if self.width != 1.0:
             np.power(z, 1.0 / self.width, out=z)
         return z
@@ -281,7 +293,7 @@ class FuzzyNetwork:
             return float(z @ v) / (self.background + float(z.sum()))
         t = v * z if self.tnorm == "product" else np.minimum(v, z)
         if self.snorm == "max":
-            return float(t.max())
+            return float(np.maximum.reduce(t))
         return float(1.0 - np.prod(1.0 - t))
 
     def output(self, x: np.ndarray) -> float:
@@ -337,6 +349,32 @@ class FuzzyNetwork:
         if target < 1.0:
             self.prune()
         return added
+
+    def extinguish(self, x: np.ndarray, step: float) -> bool:
+        """Weaken the neuron that sets the output for ``x``: ``m* = argmax_m T(v_m, z_m)``,
+        ``v_m* += weight_rate * step * z_m* * (0 - v_m*)``; prune. False if nothing fired.
+
+        :meth:`reinforce` toward 0 adapts only a neuron matching ``x`` at least ``vigilance``;
+        with a max output no new neuron can lower ``y``. So a landscape that matches a danger
+        neuron only partly (an OR neuron's match is the current proximity: a wall 0.5 m away
+        matches a wall met at contact to 0.67) could never be learned harmless, however often
+        nothing happens there. This acts on the neuron responsible, in proportion to how much
+        it fired.
+        """
+        if self.size == 0:
+            return False
+        u = self.prepare(np.asarray(x, dtype=np.float64))
+        if not u.any():
+            return False
+        z = self.match(u)
+        v = self.weights[: self.size]
+        fired = v * z if self.tnorm == "product" else np.minimum(v, z)
+        best = int(np.argmax(fired))
+        c = step * z[best]
+        w = self.weights[best]
+        self.weights[best] = min(1.0, max(0.0, w + self.weight_rate * c * (0.0 - w)))
+        self.prune()
+        return True
 
     def decay(self, factor: float) -> None:
         """Multiply every weight by ``factor`` in [0, 1] (slow forgetting); prune."""

@@ -7,7 +7,7 @@ damaged or foreign file must be refused, never half-read and never overwritten b
 load. The format is a numpy ``.npz`` archive (a zip of raw ``.npy`` arrays, no pickles) with one
 extra member, ``__header__``, a UTF-8 JSON document::
 
-    {"format": "hsoc-controller-state", "version": 1, "controller": "CM",
+    {"format": "hsoc-controller-state", "version": 2, "controller": "CM",
      "params": {...}, "counters": {...},
      "arrays": {"od_prototypes": {"dtype": "<f8", "shape": [12, 50]}, ...},
      "sha256": "..."}
@@ -46,9 +46,18 @@ import numpy as np
 if TYPE_CHECKING:
     from .cm import CoordinationModule
 
-#: The format tag and version this build writes and reads.
+#: The format tag and the version this build writes. Version 2 added the CM parameters
+#: ``oa_hold`` and ``monotony_extinction``; a version-1 file is still read, with the values that
+#: make it act as it did when it was saved (``oa_hold = 0``, ``monotony_extinction =
+#: "match"``), see :data:`MIGRATIONS`.
 FORMAT = "hsoc-controller-state"
-VERSION = 1
+VERSION = 2
+#: Versions this build reads, and what an older file's parameters lack: the value that makes
+#: the loaded module act exactly as it did when it was saved.
+MIGRATIONS: dict[int, dict[str, Any]] = {
+    1: {"oa_hold": 0, "monotony_extinction": "match"},
+    2: {},
+}
 #: The archive member holding the JSON header.
 HEADER = "__header__"
 #: What a header's params and counters may hold: JSON scalars only.
@@ -72,6 +81,7 @@ class StateRecord:
     params: dict[str, Any]
     counters: dict[str, int]
     arrays: dict[str, np.ndarray]
+    version: int = VERSION
 
 
 # ---------------------------------------------------------------- checksum
@@ -190,8 +200,9 @@ def load_state(path: str | os.PathLike[str]) -> StateRecord:
     if not isinstance(header, dict) or header.get("format") != FORMAT:
         raise StateError(f"{target}: not an {FORMAT} file")
     version = header.get("version")
-    if version != VERSION:
-        raise StateError(f"{target}: format version {version!r}; this build reads {VERSION}")
+    if type(version) is not int or version not in MIGRATIONS:
+        readable = ", ".join(str(v) for v in sorted(MIGRATIONS))
+        raise StateError(f"{target}: format version {version!r}; this build reads {readable}")
     for key, kind in (
         ("controller", str),
         ("params", dict),
@@ -224,6 +235,7 @@ def load_state(path: str | os.PathLike[str]) -> StateRecord:
         params=dict(header["params"]),
         counters={k: int(v) for k, v in header["counters"].items()},
         arrays=raw,
+        version=version,
     )
 
 
@@ -260,14 +272,19 @@ def load_controller(path: str | os.PathLike[str]) -> CoordinationModule:
     rec = load_state(target)
     if rec.controller != CoordinationModule.name:
         raise StateError(f"{target}: holds a {rec.controller!r} state; only 'CM' is loadable")
-    missing = sorted(set(PARAM_NAMES) - set(rec.params))
-    unknown = sorted(set(rec.params) - set(PARAM_NAMES))
+    params = dict(rec.params)
+    for k, v in MIGRATIONS[rec.version].items():
+        if k in params:  # an old file cannot know a newer parameter
+            raise StateError(f"{target}: version {rec.version} file with parameter {k!r}")
+        params[k] = v
+    missing = sorted(set(PARAM_NAMES) - set(params))
+    unknown = sorted(set(params) - set(PARAM_NAMES))
     if missing or unknown:
         raise StateError(
             f"{target}: incompatible parameters (missing {missing}, unknown {unknown})"
         )
     try:
-        ctl = CoordinationModule(**rec.params)
+        ctl = CoordinationModule(**params)
     except (TypeError, ValueError) as e:
         raise StateError(f"{target}: invalid parameters: {e}") from e
     expected = {f"{k}_{p}" for k in ("od", "ta", "td") for p in ("prototypes", "weights", "wins")}

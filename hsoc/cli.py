@@ -6,11 +6,13 @@
     hsoc server sim --robot r1 --world table1 --ranger laser --model ideal --clock realtime
     hsoc client --robot r1 --controller oa --steps 5000 --json
     hsoc bench perf --json
+    hsoc bench paper --out results/           # the paper's Tables I-IV, ours beside theirs
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
 import os
@@ -137,6 +139,54 @@ def _make_endpoint(args: argparse.Namespace, server: object, sim: object) -> obj
     return ep
 
 
+def _add_multi_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("many robots in one process (server/multi.py)")
+    g.add_argument(
+        "--robots",
+        type=int,
+        default=1,
+        metavar="N",
+        help="serve N robots, ids PREFIX1..PREFIXN (default 1: the one robot of --robot)",
+    )
+    g.add_argument("--robot-prefix", default="r", help="id prefix with --robots (default r)")
+    g.add_argument(
+        "--shared-world",
+        action="store_true",
+        help="with --robots: one world where the robots see and block each other (default: "
+        "each robot in its own copy of the world)",
+    )
+
+
+def _make_multi_server(args: argparse.Namespace, session: object, world: object) -> object:
+    from server.multi import MultiSimServer, make_sims
+    from server.sim import WorldError
+
+    if args.pioneer_tcp is not None or args.laser_tcp is not None:
+        raise SystemExit("hsoc: --pioneer-tcp/--laser-tcp serve one robot; not with --robots")
+    try:
+        sims = make_sims(
+            world,  # type: ignore[arg-type]
+            args.robots,
+            shared=args.shared_world,
+            prefix=args.robot_prefix,
+            seed=args.seed,
+            ranger=args.ranger,
+            model=args.model,
+            cycle=args.cycle,
+            step_budget=args.step_budget,
+        )
+    except (WorldError, ValueError) as e:
+        raise SystemExit(f"hsoc: {e}") from None
+    return MultiSimServer(
+        session,  # type: ignore[arg-type]
+        sims,
+        clock=args.clock,
+        speedup=args.speedup,
+        watchdog=args.watchdog,
+        shared=args.shared_world,
+    )
+
+
 def _make_sim_server(args: argparse.Namespace, session: object) -> object:
     from server.core import RobotServer
     from server.sim import Simulator, WorldError, load_world
@@ -146,6 +196,8 @@ def _make_sim_server(args: argparse.Namespace, session: object) -> object:
         world = load_world(args.world)
     except WorldError as e:
         raise SystemExit(f"hsoc: {e}") from None
+    if getattr(args, "robots", 1) != 1 or getattr(args, "shared_world", False):
+        return _make_multi_server(args, session, world)
     sim = Simulator(
         world,
         ranger=args.ranger,
@@ -173,9 +225,10 @@ def cmd_server_sim(args: argparse.Namespace) -> int:
     session = open_session(ZenohOptions.from_args(args, "server"))
     try:
         server = _make_sim_server(args, session)
+        ids = getattr(server, "ids", None)
+        who = f"robot {args.robot}" if ids is None else f"{len(ids)} robots {ids[0]}..{ids[-1]}"
         print(
-            f"hsoc: robot {args.robot} ({args.world}, {args.ranger}, {args.model}, "
-            f"{args.clock}) serving",
+            f"hsoc: {who} ({args.world}, {args.ranger}, {args.model}, {args.clock}) serving",
             flush=True,
         )
         server.run(stop)  # type: ignore[attr-defined]
@@ -243,78 +296,95 @@ def _add_client_args(p: argparse.ArgumentParser, standalone: bool = True) -> Non
     p.add_argument("--freeze", action="store_true", help="act without learning")
     p.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the server")
     p.add_argument("--json", action="store_true", help="print the result as one JSON line")
+    p.add_argument(
+        "--data-dir",
+        default=None,
+        metavar="DIR",
+        help="run history and learned states (default $HSOC_DATA or ~/.local/share/hsoc)",
+    )
+
+
+def _data_dir_arg(args: argparse.Namespace) -> str | None:
+    return getattr(args, "data_dir", None)
 
 
 def _run_client(args: argparse.Namespace, session: object, stop: threading.Event) -> int:
-    from client.daemon import RunConfig, RunResult, run_controller
-    from client.robot import ClientError, RobotClient
+    """One run (``hsoc client``, and each of ``hsoc up``'s), recorded in the history of
+    ``--data-dir`` and published as telemetry, through the daemon's own code path."""
+    from pathlib import Path
 
-    robot = RobotClient(session, args.robot, name=args.name)  # type: ignore[arg-type]
-    try:
-        try:
-            info = robot.wait_info(timeout=args.timeout)
-        except ClientError as e:
-            print(f"hsoc: {e}", file=sys.stderr)
-            return 2
-        if not args.json:
-            print(f"hsoc: connected to {info.name} ({info.kind}, {info.clock}, world {info.world})")
-        try:
-            controller, checkpoint = _controller_with_state(args)
-        except ValueError as e:
-            print(f"hsoc: {e}", file=sys.stderr)
-            return 2
-        progress = _Progress(enabled=not args.json)
-        cfg = RunConfig(
-            steps=args.steps,
-            seed=None if args.no_reset else args.seed,
-            until_done=not args.keep_going,
+    from client.history import History, HistoryError
+    from client.robot import RobotClient
+    from client.service import RunFailed, Runner, declare_run_publishers
+    from protocol.runs import LEARNING_CONTROLLERS, RunRequest
+
+    state = getattr(args, "state", None)
+    if state is not None and args.controller not in LEARNING_CONTROLLERS:
+        print(
+            f"hsoc: --state: controller {args.controller!r} has no learned state", file=sys.stderr
         )
+        return 2
+    try:
+        history = History(_data_dir_arg(args))
+    except HistoryError as e:
+        print(f"hsoc: {e}", file=sys.stderr)
+        return 2
+    robot = RobotClient(session, args.robot, name=args.name)  # type: ignore[arg-type]
+    tel, changed = declare_run_publishers(session, robot.name)  # type: ignore[arg-type]
+    try:
+        req = RunRequest(
+            robot=args.robot,
+            controller=args.controller,
+            seed=None if args.no_reset else args.seed,
+            steps=args.steps,
+            learning=not getattr(args, "freeze", False),
+            until_done=not args.keep_going,
+            operator=os.environ.get("USER", ""),
+        )
+        progress = _Progress(enabled=not args.json)
+        runner = Runner(
+            session,  # type: ignore[arg-type]
+            robot,
+            req,
+            client=robot.name,
+            source="cli",
+            history=history,
+            state_file=None if state is None else Path(state),
+            telemetry=tel,
+            changed=changed,
+            progress=progress,
+        )
+        loading = state is not None and os.path.exists(state)
         try:
-            result: RunResult = run_controller(
-                robot,
-                controller,
-                cfg,
-                on_progress=progress,
-                should_stop=stop.is_set,
-                checkpoint=checkpoint,
-            )
-        except ClientError as e:
-            print(f"\nhsoc: {e}", file=sys.stderr)
+            runner.prepare(timeout=args.timeout)
+        except RunFailed as e:
+            print(f"hsoc: {e}", file=sys.stderr)
+            return 2
+        if loading:
+            print(f"hsoc: learned state loaded from {state}", file=sys.stderr)
+        info = runner.info
+        if not args.json and info is not None:
+            print(f"hsoc: connected to {info.name} ({info.kind}, {info.clock}, world {info.world})")
+        summary = runner.execute(stop.is_set)
+        if summary.status == "failed":
+            print(f"\nhsoc: {summary.error}", file=sys.stderr)
             return 3
+        result = runner.result
+        assert result is not None
         progress.finish(result)
-        summary = result.summary()
         if args.json:
-            print(json.dumps(summary), flush=True)
+            out = result.summary()
+            out.update(run_id=summary.run_id, status=summary.status)
+            print(json.dumps(out), flush=True)
         return 0
     finally:
         robot.close()
-
-
-def _controller_with_state(args: argparse.Namespace) -> tuple[Any, Any]:
-    """The controller of ``--controller``, loaded from ``--state`` if that file exists, and the
-    checkpoint that saves it (None without ``--state``). A corrupt or incompatible file is
-    refused (ValueError with the reason) and left untouched."""
-    from controller import registry
-
-    controller: Any = registry.make(args.controller)
-    path = getattr(args, "state", None)
-    if path is None:
-        if getattr(args, "freeze", False) and hasattr(controller, "learning"):
-            controller.learning = False
-        return controller, None
-    if not hasattr(controller, "save"):
-        raise ValueError(f"--state: controller {args.controller!r} has no learned state")
-    if os.path.exists(path):
-        controller = type(controller).load(path)  # raises with the file and the reason
-        print(f"hsoc: learned state loaded from {path}", file=sys.stderr)
-    if getattr(args, "freeze", False):
-        controller.learning = False
-
-    def checkpoint() -> None:
-        if getattr(controller, "learning", True):
-            controller.save(path)
-
-    return controller, checkpoint
+        for pub in (tel, changed):
+            try:
+                pub.undeclare()
+            except Exception:  # the session may be closing
+                pass
+        history.close()
 
 
 class _Progress:
@@ -353,8 +423,12 @@ class _Progress:
 
 
 def cmd_client(args: argparse.Namespace) -> int:
+    if args.export_mcap:
+        return _export_mcap(args)
     stop = threading.Event()
     _stop_on_signals(stop)
+    if args.serve:
+        return _serve(args, stop)
     session = open_session(ZenohOptions.from_args(args, "client"))
     try:
         return _run_client(args, session, stop)
@@ -362,49 +436,396 @@ def cmd_client(args: argparse.Namespace) -> int:
         session.close()
 
 
+def _export_mcap(args: argparse.Namespace) -> int:
+    """``hsoc client --export-mcap RUN_ID FILE``: a run of the history as MCAP (docs/RUNS.md)."""
+    from client.history import HistoryError
+    from client.mcap_export import ExportError, export_run
+
+    run_id, path = args.export_mcap
+    try:
+        size = export_run(run_id, path, _data_dir_arg(args))
+    except (ExportError, HistoryError, ValueError) as e:
+        print(f"hsoc: {e}", file=sys.stderr)
+        return 1
+    print(f"hsoc: run {run_id} written to {path} ({size} bytes, MCAP)")
+    return 0
+
+
+def _serve(args: argparse.Namespace, stop: threading.Event) -> int:
+    """``hsoc client --serve``: the daemon, until SIGTERM/SIGINT (docs/RUNS.md)."""
+    from client.history import HistoryError
+    from client.service import RunService
+    from protocol import keys
+
+    robots = [r.strip() for r in (args.robots or args.robot).split(",") if r.strip()]
+    name = args.name or "hsoc-client"
+    try:
+        keys.check_id(name, "client name")
+        for r in robots:
+            keys.check_id(r)
+    except ValueError as e:
+        print(f"hsoc: {e}", file=sys.stderr)
+        return 2
+    session = open_session(ZenohOptions.from_args(args, "client"))
+    try:
+        try:
+            svc = RunService(session, name, _data_dir_arg(args), robots=robots)
+        except HistoryError as e:
+            print(f"hsoc: {e}", file=sys.stderr)
+            return 2
+        try:
+            svc.start()
+            for rid in svc.history.interrupted:
+                print(f"hsoc: run {rid} was interrupted (its process died)", file=sys.stderr)
+            print(
+                f"hsoc: client daemon {name} serving robots {', '.join(robots)}; "
+                f"history {svc.history.db_path}",
+                flush=True,
+            )
+            while not stop.wait(0.5):
+                pass
+        finally:
+            svc.close()
+    finally:
+        session.close()
+    return 0
+
+
 # ---------------------------------------------------------------- up
 
 
 def cmd_up(args: argparse.Namespace) -> int:
-    """The embedded default: a simulator and a controller client sharing one zenoh session."""
+    """The embedded default, in one process and one zenoh session: a simulator, the runs daemon
+    and the dashboard; prints the dashboard URL with a one-time operator token and runs the
+    default controller (the next run, seed + 1, when one finishes) so the robot moves."""
+    import secrets
+
+    from client.history import HistoryError
+    from client.service import RunFailed, RunService
+    from protocol.runs import RunRequest
+
+    if getattr(args, "state", None) is not None:
+        print(
+            "hsoc up: --state is for `hsoc client`; here every run's learned state is kept in "
+            "the history (start a run from an earlier one's in the dashboard)",
+            file=sys.stderr,
+        )
+        return 2
     stop = threading.Event()
     _stop_on_signals(stop)
     session = open_session(ZenohOptions.from_args(args, "server"))
     server_stop = threading.Event()
+    svc = None
+    web = None
     try:
         server = _make_sim_server(args, session)
         t = threading.Thread(target=server.run, args=(server_stop,), name="robot-server")  # type: ignore[attr-defined]
         t.start()
-        where = ", ".join(args.listen or [DEFAULT_ENDPOINT])
-        print(
-            f"hsoc up: robot {args.robot} in world {args.world} ({args.ranger}, {args.model}), "
-            f"controller {args.controller}; zenoh on {where}",
-            flush=True,
-        )
-        print("hsoc up: Ctrl-C to stop", flush=True)
         try:
+            try:
+                svc = RunService(
+                    session, args.name or "up", _data_dir_arg(args), robots=[args.robot]
+                )
+            except HistoryError as e:
+                print(f"hsoc: {e}", file=sys.stderr)
+                return 2
+            svc.start()
+            where = ", ".join(args.listen or [DEFAULT_ENDPOINT])
+            print(
+                f"hsoc up: robot {args.robot} in world {args.world} ({args.ranger}, "
+                f"{args.model}), controller {args.controller}; zenoh on {where}",
+                flush=True,
+            )
+            if not args.no_web:
+                login = secrets.token_urlsafe(24)
+                web = _start_web(args, session, login_token=login)
+                print(
+                    f"hsoc up: dashboard {web.url}/  operator login (one-time): "
+                    f"{web.url}/login?token={login}",
+                    flush=True,
+                )
+            print(f"hsoc up: history in {svc.history.db_path}; Ctrl-C to stop", flush=True)
+            if args.no_run:
+                while not stop.wait(0.5):
+                    pass
+                return 0
             rc = 0
+            first = True
             while not stop.is_set():
-                rc = _run_client(args, session, stop)
-                if args.once or rc != 0 or stop.is_set():
+                req = RunRequest(
+                    robot=args.robot,
+                    controller=args.controller,
+                    seed=None if args.no_reset else args.seed,
+                    steps=args.steps,
+                    learning=not args.freeze,
+                    operator="hsoc up",
+                    until_done=not args.keep_going,
+                )
+                try:
+                    run_id = svc.start_run(req).run_id
+                except RunFailed as e:
+                    print(f"hsoc up: run not started: {e}", file=sys.stderr)
+                    if first or args.once:
+                        return 3
+                    # e.g. an operator drives the robot: the dashboard starts the next run
+                    while not stop.wait(0.5):
+                        pass
+                    break
+                first = False
+                status = _follow_run(svc, run_id, stop, as_json=args.json)
+                if status != "finished":
+                    rc = 0 if status == "stopped" else 3
+                    if not stop.is_set() and not args.once:
+                        # stopped (from the dashboard) or failed: the rest is the operators'
+                        print(
+                            f"hsoc up: run {status}; start the next one from the dashboard",
+                            flush=True,
+                        )
+                        while not stop.wait(0.5):
+                            pass
+                        rc = 0
+                    break
+                if args.once:
                     break
                 args.seed += 1
                 print(f"hsoc up: next run, seed {args.seed}", flush=True)
             return rc
         finally:
+            if web is not None:
+                web.stop()
+            if svc is not None:
+                svc.close()
             server_stop.set()
             t.join(timeout=5)
     finally:
         session.close()
 
 
+def _follow_run(svc: Any, run_id: str, stop: threading.Event, as_json: bool = False) -> str:
+    """Print a run's progress once a second until it ends (or ``stop``: then stop it); with
+    ``as_json`` only its summary at the end, as one JSON line."""
+    from protocol.runs import RunStop, summary_dict
+
+    progress = _Progress(enabled=not as_json)
+    while True:
+        if stop.is_set():
+            with contextlib.suppress(Exception):
+                svc.stop_run(RunStop(run_id=run_id))
+        s = svc.history.summary(run_id)
+        if s is not None and s.status != "running":
+            progress.finish(s)
+            if as_json:
+                print(json.dumps(summary_dict(s)), flush=True)
+            if s.error:
+                print(f"hsoc up: run {run_id} {s.status}: {s.error}", file=sys.stderr)
+            return str(s.status)
+        if s is not None:
+            progress(s)
+        time.sleep(0.25)
+
+
+# ---------------------------------------------------------------- web
+
+
+def _add_web_args(p: argparse.ArgumentParser, prefix: str = "") -> None:
+    g = p.add_argument_group("dashboard (docs/WEB.md)")
+    g.add_argument(f"--{prefix}host", default="127.0.0.1", help="address to serve on")
+    g.add_argument(
+        f"--{prefix}port", type=int, default=8080, help="HTTP port (default 8080; busy: the next)"
+    )
+    g.add_argument(
+        "--token",
+        action="append",
+        default=[],
+        metavar="[NAME:]TOKEN",
+        help="an operator token (repeatable; also $HSOC_WEB_TOKENS, comma-separated)",
+    )
+    g.add_argument(
+        "--stream-hz", type=float, default=10.0, help="highest frame rate per viewer (default 10)"
+    )
+    g.add_argument(
+        "--allow-origin",
+        action="append",
+        default=[],
+        metavar="ORIGIN",
+        help="another origin allowed to act and open WebSockets (e.g. https://robots.example)",
+    )
+
+
+class _Web:
+    """The dashboard served by uvicorn on a thread of this process (``hsoc up``)."""
+
+    def __init__(self, server: Any, thread: threading.Thread, url: str) -> None:
+        self.server = server
+        self.thread = thread
+        self.url = url
+
+    def stop(self) -> None:
+        self.server.should_exit = True
+        self.thread.join(timeout=10)
+
+
+def _bind(host: str, port: int, tries: int = 10) -> Any:
+    """A listening socket on ``port`` or, if it is taken, one of the next ``tries`` ports."""
+    import socket
+
+    last: OSError | None = None
+    for p in range(port, port + tries) if port else [0]:
+        sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            sock.bind((host, p))
+        except OSError as e:
+            sock.close()
+            last = e
+            continue
+        sock.listen(128)
+        sock.set_inheritable(True)
+        return sock
+    raise SystemExit(
+        f"hsoc: cannot serve the dashboard on {host}:{port}..{port + tries - 1}: {last}"
+    )
+
+
+def _web_settings(args: argparse.Namespace, session: Any, login_token: str | None) -> Any:
+    from web.settings import Settings, SettingsError
+
+    try:
+        return Settings.from_env(
+            zenoh=ZenohOptions.from_args(args, "client"),
+            tokens=args.token,
+            login_token=login_token,
+            stream_hz=args.stream_hz,
+            allowed_origins=tuple(args.allow_origin),
+            session=session,
+        )
+    except SettingsError as e:
+        raise SystemExit(f"hsoc: {e}") from None
+
+
+def _uvicorn(app: Any) -> Any:
+    import uvicorn
+
+    config = uvicorn.Config(app, log_level="warning", lifespan="on", ws="websockets-sansio")
+    return uvicorn.Server(config)
+
+
+def _start_web(args: argparse.Namespace, session: Any, login_token: str | None) -> _Web:
+    from web.app import create_app
+
+    app = create_app(_web_settings(args, session, login_token))
+    sock = _bind(args.web_host, args.web_port)
+    host, port = sock.getsockname()[:2]
+    server = _uvicorn(app)
+    thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, name="web")
+    thread.start()
+    deadline = time.monotonic() + 10
+    while not server.started and thread.is_alive() and time.monotonic() < deadline:
+        time.sleep(0.02)
+    if not server.started:
+        raise SystemExit("hsoc: the dashboard did not start (see the log above)")
+    return _Web(server, thread, f"http://{host}:{port}")
+
+
+def cmd_web(args: argparse.Namespace) -> int:
+    """``hsoc web``: the dashboard alone, a client-role zenoh node (session in the lifespan)."""
+    import secrets
+
+    from web.app import create_app
+
+    settings = _web_settings(args, None, None)
+    login = None
+    if not settings.tokens:
+        login = settings.login_token = secrets.token_urlsafe(24)
+    sock = _bind(args.host, args.port)
+    host, port = sock.getsockname()[:2]
+    url = f"http://{host}:{port}"
+    if login is not None:
+        print(
+            f"hsoc web: dashboard {url}/  operator login (one-time; no --token or "
+            f"$HSOC_WEB_TOKENS given): {url}/login?token={login}",
+            flush=True,
+        )
+    else:
+        print(f"hsoc web: dashboard {url}/  ({len(settings.tokens)} operator token(s))", flush=True)
+    server = _uvicorn(create_app(settings))
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        if server.should_exit:  # a second Ctrl-C: do not wait for open connections
+            server.force_exit = True
+        server.should_exit = True
+
+    # our handlers, not uvicorn's (which re-raise the signal after shutdown: exit status -15)
+    server.capture_signals = contextlib.nullcontext
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    server.run(sockets=[sock])  # the lifespan closes the zenoh session on the way out
+    return 0
+
+
+# ---------------------------------------------------------------- router
+
+
+def cmd_router(args: argparse.Namespace) -> int:
+    from hsoc.router import run_router
+
+    stop = threading.Event()
+    _stop_on_signals(stop)
+    run_router(ZenohOptions.from_args(args, "router"), stop)
+    return 0
+
+
 # ---------------------------------------------------------------- bench
+
+
+def cmd_bench_web(args: argparse.Namespace) -> int:
+    from hsoc.bench_web import main_web
+
+    if args.viewers < 1:
+        raise SystemExit("hsoc: --viewers must be at least 1")
+    return main_web(args.viewers, 5.0 if args.quick else args.seconds, args.json)
+
+
+def cmd_bench_soak(args: argparse.Namespace) -> int:
+    from hsoc.bench_soak import main_soak
+
+    seconds = args.seconds if args.seconds is not None else args.minutes * 60
+    return main_soak(seconds, args.viewers, args.sample, args.json, router=args.router)
 
 
 def cmd_bench_perf(args: argparse.Namespace) -> int:
     from hsoc.bench import run_perf
 
     figures = run_perf(quick=args.quick, out=None if args.json else sys.stdout)
+    if args.json:
+        print(json.dumps(figures))
+    return 0
+
+
+def cmd_bench_paper(args: argparse.Namespace) -> int:
+    from hsoc.bench_paper import main_paper
+
+    return main_paper(
+        quick=args.quick,
+        as_json=args.json,
+        out_dir=args.out,
+        workers=args.workers,
+        seeds=args.seeds,
+        markdown=args.markdown,
+        from_file=args.load,
+    )
+
+
+def cmd_bench_ablate(args: argparse.Namespace) -> int:
+    from hsoc.bench_paper import main_ablate
+
+    return main_ablate(quick=args.quick, as_json=args.json, out_dir=args.out, workers=args.workers)
+
+
+def cmd_bench_scale(args: argparse.Namespace) -> int:
+    from hsoc.bench_scale import run_scale
+
+    figures = run_scale(quick=args.quick, out=None if args.json else sys.stdout)
     if args.json:
         print(json.dumps(figures))
     return 0
@@ -424,13 +845,22 @@ def build_parser() -> argparse.ArgumentParser:
     _add_sim_args(up)
     _add_client_args(up, standalone=False)
     up.add_argument("--once", action="store_true", help="exit after one run")
+    up.add_argument("--no-run", action="store_true", help="start no run (the dashboard will)")
+    up.add_argument("--no-web", action="store_true", help="without the dashboard")
+    _add_web_args(up, prefix="web-")
     up.set_defaults(func=cmd_up, speedup=1.0)
     add_zenoh_args(up)
+
+    web = sub.add_parser("web", help="the dashboard (FastAPI): robots, live view, runs, teleop")
+    _add_web_args(web)
+    add_zenoh_args(web)
+    web.set_defaults(func=cmd_web)
 
     srv = sub.add_parser("server", help="a robot server")
     srv_sub = srv.add_subparsers(dest="backend", required=True)
     sim = srv_sub.add_parser("sim", help="a simulated robot")
     _add_sim_args(sim)
+    _add_multi_args(sim)
     add_zenoh_args(sim)
     sim.set_defaults(func=cmd_server_sim)
 
@@ -449,8 +879,32 @@ def build_parser() -> argparse.ArgumentParser:
 
     cl = sub.add_parser("client", help="the controller client daemon for one robot")
     _add_client_args(cl)
+    cl.add_argument(
+        "--serve",
+        action="store_true",
+        help="daemon mode: wait for run requests over zenoh (docs/RUNS.md) instead of one run",
+    )
+    cl.add_argument(
+        "--robots",
+        default=None,
+        metavar="ID,ID",
+        help="with --serve: the robots the daemon may drive (default: --robot)",
+    )
+    cl.add_argument(
+        "--export-mcap",
+        nargs=2,
+        default=None,
+        metavar=("RUN_ID", "FILE"),
+        help="write a recorded run (of --data-dir) as an MCAP file for Foxglove, and exit",
+    )
     add_zenoh_args(cl)
     cl.set_defaults(func=cmd_client)
+
+    rt = sub.add_parser("router", help="a zenoh router (with optional auth, TLS and ACL)")
+    from hsoc.router import add_router_args
+
+    add_router_args(rt)
+    rt.set_defaults(func=cmd_router)
 
     bench = sub.add_parser("bench", help="benchmarks")
     bench_sub = bench.add_subparsers(dest="bench", required=True)
@@ -458,6 +912,48 @@ def build_parser() -> argparse.ArgumentParser:
     perf.add_argument("--json", action="store_true")
     perf.add_argument("--quick", action="store_true", help="fewer steps (a smoke run)")
     perf.set_defaults(func=cmd_bench_perf)
+    bweb = bench_sub.add_parser("web", help="dashboard load: WebSocket viewers on a 10 Hz robot")
+    bweb.add_argument("--viewers", type=int, default=20, help="concurrent viewers (default 20)")
+    bweb.add_argument("--seconds", type=float, default=20.0, help="seconds per phase")
+    bweb.add_argument("--quick", action="store_true", help="5 s per phase (a smoke run)")
+    bweb.add_argument("--json", action="store_true")
+    bweb.set_defaults(func=cmd_bench_web)
+    soak = bench_sub.add_parser(
+        "soak", help="a long real-time run: learning client, dashboard viewers, memory, losses"
+    )
+    soak.add_argument("--minutes", type=float, default=30.0, help="soak length (default 30)")
+    soak.add_argument("--seconds", type=float, default=None, help="soak length in seconds")
+    soak.add_argument("--viewers", type=int, default=5, help="WebSocket viewers (default 5)")
+    soak.add_argument("--sample", type=float, default=None, metavar="S", help="sample every S s")
+    soak.add_argument("--router", action="store_true", help="every process behind an hsoc router")
+    soak.add_argument("--json", action="store_true")
+    soak.set_defaults(func=cmd_bench_soak)
+    scale = bench_sub.add_parser(
+        "scale", help="robots stepped in real time by one process; latency through a router"
+    )
+    scale.add_argument("--json", action="store_true")
+    scale.add_argument("--quick", action="store_true", help="a smoke run")
+    scale.set_defaults(func=cmd_bench_scale)
+    paper = bench_sub.add_parser(
+        "paper", help="the paper's Tables I-IV and the transfer test, ours beside theirs"
+    )
+    ablate = bench_sub.add_parser(
+        "ablate", help="the coordination module's ablations (vigilance, rates, credit, output)"
+    )
+    for b in (paper, ablate):
+        b.add_argument("--json", action="store_true", help="one JSON document on stdout")
+        b.add_argument("--quick", action="store_true", help="few seeds and steps (a smoke run)")
+        b.add_argument("--out", metavar="DIR", default=None, help="write the result file here")
+        b.add_argument("--workers", type=int, default=2, help="worker processes (at most 2)")
+    paper.add_argument(
+        "--seeds", type=int, default=None, metavar="N", help="seeds 10..10+N-1 (default 10)"
+    )
+    paper.add_argument("--markdown", action="store_true", help="print the tables as Markdown")
+    paper.add_argument(
+        "--load", metavar="FILE", default=None, help="print/plot a results.json instead of running"
+    )
+    paper.set_defaults(func=cmd_bench_paper)
+    ablate.set_defaults(func=cmd_bench_ablate)
     return p
 
 

@@ -23,7 +23,7 @@ import multiprocessing
 import os
 import statistics
 import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -51,6 +51,12 @@ CONFIGS: tuple[tuple[str, str], ...] = (
 #: seeds of every configuration are different approaches to the same target sequence. Seed 0
 #: is the world's own start pose (what ``hsoc client --seed 0`` drives over zenoh).
 START_JITTER = (0.3, 30.0)
+
+#: ``hsoc bench paper`` (and ``other`` here) end a run once the robot has been pressed against
+#: an obstacle for this many consecutive cycles (50 s): it is stuck (only the fixed blend and TS
+#: alone ever are; no other run stalls for more than about 50 cycles in all), and the rest of
+#: the budget would only repeat the same numbers.
+STUCK_STEPS = 500
 
 #: At most this many worker processes: the machine is shared (2 cores).
 MAX_WORKERS = 2
@@ -121,6 +127,8 @@ def run_episode(
     save_state: str | os.PathLike[str] | None = None,
     trace: bool = False,
     start_jitter: tuple[float, float] | None = START_JITTER,
+    stuck_steps: int | None = None,
+    keep_going: bool = False,
 ) -> dict[str, Any]:
     """Run ``controller`` in ``world`` until every target is captured or the budget is spent.
 
@@ -131,7 +139,11 @@ def run_episode(
     ``save_state``: save the learned state there at the end (learning controllers only).
     ``trace``: also return the true path and the collision poses. ``start_jitter``: (m, deg)
     perturbation of the start pose for seeds >= 1 (:data:`START_JITTER`; None: the world's own
-    start every time).
+    start every time). ``stuck_steps``: end the run early once the robot has been pressed
+    against an obstacle (the SIP's stall flag) for this many consecutive cycles -- it is stuck,
+    the remaining targets are misses (``stuck`` True in the result); None: run out the budget.
+    ``keep_going``: run the whole budget even after the last capture (``hsoc client
+    --keep-going``: Table I's exploration; with no target left TS has no opinion).
 
     Returns a dict: ``captures``, ``collisions``, ``steps``, ``targets_total``, ``path_length``
     (m, true pose), ``stalled_steps``, ``collisions_first_half`` / ``collisions_second_half``
@@ -161,8 +173,10 @@ def run_episode(
     hits: list[tuple[float, float]] = []
     new_col = new_cap = False
     steps = 0
+    pressed = 0  # consecutive stalled cycles
+    stuck = False
     t0 = time.perf_counter()
-    while steps < steps_budget and not out.done:
+    while steps < steps_budget and (keep_going or not out.done):
         sip, scan = out.sip, out.scans[0]
         obs: Observation = observation_from(
             (sip.x, sip.y, sip.th),
@@ -196,6 +210,7 @@ def run_episode(
         if new_col or new_cap:
             curve.append((steps, captures, collisions))
         stalled += bool(out.sip.stall)
+        pressed = pressed + 1 if out.sip.stall else 0
         x, y, _ = sim.pose
         path += math.hypot(x - x0, y - y0)
         x0, y0 = x, y
@@ -203,6 +218,9 @@ def run_episode(
             xs.append((x, y))
             if new_col:
                 hits.append((x, y))
+        if stuck_steps is not None and pressed >= stuck_steps:
+            stuck = True
+            break
     elapsed = time.perf_counter() - t0
     neurons: dict[str, int] = {}
     intro = ctl.introspect()
@@ -229,6 +247,7 @@ def run_episode(
         "targets_total": total,
         "path_length": round(path, 3),
         "stalled_steps": stalled,
+        "stuck": stuck,
         "collisions_first_half": first_half,
         "collisions_second_half": second_half,
         "steps_per_capture": round(steps / captures, 1) if captures else None,
@@ -265,8 +284,10 @@ def _jitter_start(sim: Any, world: Any, seed: int, jitter: tuple[float, float]) 
 
 def _run_cell(args: tuple[Any, ...]) -> dict[str, Any]:
     """One grid cell in a worker: a picklable tuple in, a result dict out (no trajectory)."""
-    world, ranger, model, spec, seed, budget, learning, state = args
-    return run_episode(world, ranger, model, spec, seed, budget, learning=learning, state=state)
+    world, ranger, model, spec, seed, budget, learning, state, stuck = args
+    return run_episode(
+        world, ranger, model, spec, seed, budget, learning=learning, state=state, stuck_steps=stuck
+    )
 
 
 def run_grid(
@@ -278,15 +299,17 @@ def run_grid(
     learning: bool | None = None,
     state: str | os.PathLike[str] | None = None,
     workers: int = MAX_WORKERS,
+    stuck_steps: int | None = None,
 ) -> list[dict[str, Any]]:
     """Every (world, configuration, controller, seed) run, in up to ``workers`` processes.
 
     Each run starts from a fresh controller (or from ``state``), so cells are independent and
     the order of execution does not matter; results come back in the grid's order. Workers use
     the ``spawn`` context (no state inherited from the parent) and are capped at MAX_WORKERS.
+    ``stuck_steps``: as in :func:`run_episode`.
     """
     cells = [
-        (world, ranger, model, spec, seed, steps_budget, learning, state)
+        (world, ranger, model, spec, seed, steps_budget, learning, state, stuck_steps)
         for world in worlds
         for ranger, model in configs
         for spec in controllers
@@ -298,6 +321,43 @@ def run_grid(
     ctx = multiprocessing.get_context("spawn")
     with ctx.Pool(n) as pool:
         return pool.map(_run_cell, cells, chunksize=1)
+
+
+def _indexed(job: tuple[Any, Any, Any]) -> tuple[Any, Any]:
+    """A worker's wrapper: ``(index, fn, args)`` -> ``(index, fn(args))``."""
+    i, fn, args = job
+    return i, fn(args)
+
+
+def map_cells(
+    fn: Callable[[Any], Any],
+    cells: Sequence[Any],
+    workers: int = MAX_WORKERS,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[Any]:
+    """``[fn(c) for c in cells]`` in up to ``workers`` spawned processes, in the cells' order.
+
+    ``fn`` must be a module-level function (picklable). Cells are handed out one at a time as
+    workers come free (long cells first is the caller's business), and ``progress(done,
+    total)`` is called in this process after every finished cell.
+    """
+    n = max(1, min(workers, MAX_WORKERS, len(cells)))
+    out: list[Any] = [None] * len(cells)
+    if progress is not None:
+        progress(0, len(cells))
+    if n == 1:
+        for i, c in enumerate(cells):
+            out[i] = fn(c)
+            if progress is not None:
+                progress(i + 1, len(cells))
+        return out
+    jobs = [(i, fn, c) for i, c in enumerate(cells)]
+    with multiprocessing.get_context("spawn").Pool(n) as pool:
+        for done, (i, r) in enumerate(pool.imap_unordered(_indexed, jobs, chunksize=1), 1):
+            out[i] = r
+            if progress is not None:
+                progress(done, len(cells))
+    return out
 
 
 def _stat(values: Sequence[float]) -> dict[str, float]:
@@ -374,15 +434,16 @@ def bench_cm_decision(
     decisions: int = 2000,
     rounds: int = 5,
     seed: int = 0,
-) -> dict[str, float]:
+) -> dict[str, Any]:
     """Time one CM decision (OA + TS + OD/TA/TD + output neuron) on a laser field.
 
     Builds a CM whose three networks hold ``neurons`` neurons each (random prototypes from a
     seeded generator), then times ``step`` on 64 random ``beams``-beam observations, in
-    ``rounds`` rounds of ``decisions``. Returns the median microseconds per decision of the
-    quietest round (on a shared machine another process only ever adds time), the slowest
-    round's median, the 90th percentile over all decisions, and the median of ``learn`` at a
-    collision (10 inputs of credit). Not a test: a figure for docs/CONTROLLER.md.
+    ``rounds`` rounds of ``decisions``, with learning frozen (the networks keep exactly
+    ``neurons`` neurons; ``neurons_timed`` reports them). Returns the median microseconds
+    per decision of the quietest round (on a shared machine another process only ever adds
+    time), the slowest round's median, the 90th percentile over all decisions, and the median
+    of ``learn`` at a collision (10 inputs of credit). Not a test: a figure for the docs.
     """
     from controller.cm import CoordinationModule
 
@@ -401,6 +462,9 @@ def bench_cm_decision(
     cm = CoordinationModule()
     cm.step(obs[0])  # fixes the obstacle field's width
     cm.fill_random(neurons, rng, n_obstacle=beams)
+    # frozen while deciding: no monotony event (every 100 decisions) changes the networks, so
+    # every timed decision reads exactly ``neurons`` neurons in each of OD, TA and TD
+    cm.learning = False
     for o in obs:
         cm.step(o)
     times = np.empty((rounds, decisions))
@@ -410,6 +474,8 @@ def bench_cm_decision(
             cm.step(obs[i & 63])
             times[k, i] = time.perf_counter() - t
     medians = np.median(times, axis=1) * 1e6
+    sizes = (cm.od.size, cm.ta.size, cm.td.size)
+    cm.learning = True
     learn_times = np.empty(200)
     for i in range(200):
         cm.step(obs[i & 63])
@@ -418,6 +484,7 @@ def bench_cm_decision(
         learn_times[i] = time.perf_counter() - t
     return {
         "neurons": float(neurons),
+        "neurons_timed": [float(n) for n in sizes],
         "beams": float(beams),
         "decision_us_median": round(float(medians.min()), 1),
         "decision_us_median_worst_round": round(float(medians.max()), 1),
@@ -487,21 +554,59 @@ def paper_tables(
     return run_grid(worlds, controllers, list(seeds), workers=workers)
 
 
-def _run_transfer_cell(args: tuple[Any, ...]) -> dict[str, Any]:
-    """Learn in ``train`` (one run each, one module), save, load, run frozen in ``test``."""
+def run_chain(
+    spec: ControllerSpec,
+    ranger: str,
+    model: str,
+    seed: int,
+    train: Sequence[str],
+    test: str,
+    steps_budget: int = STEP_BUDGET,
+    test_budget: int | None = None,
+    stuck_steps: int | None = None,
+) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """One module learns ``train`` in order (one run each, learning on), is saved to a file,
+    loaded back and run frozen in ``test`` (for ``test_budget`` steps, default
+    ``steps_budget``): (the training runs, the frozen run). ``stuck_steps``: as in
+    :func:`run_episode`.
+
+    The first training run is an ordinary from-scratch run; each later one starts with the
+    experience of the ones before. The state goes through a file (save, then
+    ``load_controller``), as a robot would carry it from one run to the next.
+    """
     import tempfile
 
-    spec, ranger, model, seed, train, test, budget = args
     ctl = make_controller(spec)
-    learned = [run_episode(w, ranger, model, ctl, seed, budget) for w in train]
+    learned = [
+        run_episode(w, ranger, model, ctl, seed, steps_budget, stuck_steps=stuck_steps)
+        for w in train
+    ]
     with tempfile.TemporaryDirectory() as d:
         path = os.path.join(d, "cm.state")
         save = getattr(ctl, "save", None)
         if save is None:
             raise TypeError(f"{spec_label(spec)} has no learned state to transfer")
         save(path)
-        frozen = run_episode(test, ranger, model, spec, seed, budget, learning=False, state=path)
+        budget = steps_budget if test_budget is None else test_budget
+        frozen = run_episode(
+            test,
+            ranger,
+            model,
+            spec,
+            seed,
+            budget,
+            learning=False,
+            state=path,
+            stuck_steps=stuck_steps,
+        )
     frozen["controller"] = f"{spec_label(spec)} frozen after {'+'.join(train)}"
+    return learned, frozen
+
+
+def _run_transfer_cell(args: tuple[Any, ...]) -> dict[str, Any]:
+    """Learn in ``train`` (one run each, one module), save, load, run frozen in ``test``."""
+    spec, ranger, model, seed, train, test, budget = args
+    learned, frozen = run_chain(spec, ranger, model, seed, train, test, budget)
     frozen["training"] = [
         {k: r[k] for k in ("world", "captures", "collisions", "steps")} for r in learned
     ]
@@ -532,6 +637,20 @@ def transfer(
         return [_run_transfer_cell(c) for c in cells]
     with multiprocessing.get_context("spawn").Pool(n) as pool:
         return pool.map(_run_transfer_cell, cells, chunksize=1)
+
+
+def learning_curve(run: Mapping[str, Any]) -> list[int]:
+    """One run's cumulative collisions against captures: element k (k = 0..captures) is the
+    number of collisions the run had suffered when it captured its (k+1)-th target -- for the
+    last element, by the end of the run. So ``curve[0]`` are the collisions on the way to the
+    first target and ``curve[-1] == collisions``.
+    """
+    out: list[int] = []
+    for _, caps, cols in run["curve"]:
+        while len(out) < caps:  # this event made the len(out)+1-th capture (maybe with a hit)
+            out.append(int(cols))
+    out.append(int(run["collisions"]))
+    return out
 
 
 def collisions_by_capture(rows: Sequence[Mapping[str, Any]]) -> list[tuple[int, float, float]]:
@@ -611,6 +730,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             TABLE_CONTROLLERS,
             list(seeds or REPORT_SEEDS),
             workers=a.workers,
+            stuck_steps=STUCK_STEPS,
         )
         print(format_table(summarise(rows)))
     elif a.what == "transfer":

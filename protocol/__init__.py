@@ -3,7 +3,7 @@
 Pure encode/decode/validate: no I/O and no zenoh sessions live here.
 """
 
-from . import keys
+from . import keys, runs
 from .codec import decode, encode
 from .commands import SHARED_COMMANDS, SIM_COMMANDS, Cmd, parse_cmd
 from .errors import ProtocolError
@@ -41,4 +41,5 @@ __all__ = [
     "encode",
     "keys",
     "parse_cmd",
+    "runs",
 ]

@@ -42,6 +42,7 @@ class Cmd(IntEnum):
     SIM_RESET = 225  # arg: optional seed (int): restart the world
     SIM_LOAD_WORLD = 240  # arg: world name or path (str); hsoc's own number
     GOAL = 241  # arg [x, y] in the odometry frame: place a target (hsoc's own number)
+    SIM_CONFIGURE = 242  # arg "model=realistic;ranger=sonar" (str): swap model/ranger, reset
 
 
 #: Argument kinds accepted per command. "none": no argument; "num": a real number; "int": an
@@ -77,6 +78,7 @@ ARG_KIND: dict[Cmd, str] = {
     Cmd.SIM_RESET: "opt_int",
     Cmd.SIM_LOAD_WORLD: "str",
     Cmd.GOAL: "vec2",
+    Cmd.SIM_CONFIGURE: "str",
 }
 
 #: Commands that move the robot or change its world: only the client holding control may send them.
@@ -84,7 +86,9 @@ ARG_KIND: dict[Cmd, str] = {
 SHARED_COMMANDS = frozenset({Cmd.PULSE, Cmd.CONFIG})
 
 #: Simulator-only commands; a real robot refuses them with a clear event.
-SIM_COMMANDS = frozenset({Cmd.SIM_STEP, Cmd.SIM_SET_POSE, Cmd.SIM_RESET, Cmd.SIM_LOAD_WORLD})
+SIM_COMMANDS = frozenset(
+    {Cmd.SIM_STEP, Cmd.SIM_SET_POSE, Cmd.SIM_RESET, Cmd.SIM_LOAD_WORLD, Cmd.SIM_CONFIGURE}
+)
 
 
 def parse_cmd(value: object) -> Cmd:

@@ -87,3 +87,54 @@ def robot_id_of(key: str) -> str | None:
     if len(parts) >= 3 and parts[0] in (PREFIX, "@" + PREFIX) and parts[1] == "robot":
         return parts[2]
     return None
+
+
+# ---------------------------------------------------------------- the client daemon (RUNS.md)
+
+
+def client_status(name: str) -> str:
+    """Queryable: the daemon's name, robots and running runs (ClientStatus)."""
+    return f"{client(name)}/status"
+
+
+def run_start(name: str) -> str:
+    """Queryable: RunRequest -> RunStarted, or a RunError reply."""
+    return f"{client(name)}/run/start"
+
+
+def run_stop(name: str) -> str:
+    """Queryable: RunStop -> RunStopped, or a RunError reply."""
+    return f"{client(name)}/run/stop"
+
+
+def run_changed(name: str = "*") -> str:
+    """Publication: a RunSummary each time a run starts or ends."""
+    n = name if name == "*" else check_id(name, "client name")
+    return f"{PREFIX}/client/{n}/run/changed"
+
+
+def runs(name: str) -> str:
+    """Queryable: RunQuery (optional) -> RunList."""
+    return f"{client(name)}/runs"
+
+
+def run_record(name: str, run_id: str = "*") -> str:
+    """Queryable: the full RunRecord of one run."""
+    r = run_id if run_id == "*" else check_id(run_id, "run id")
+    return f"{client(name)}/runs/{r}"
+
+
+def run_state(name: str, run_id: str = "*") -> str:
+    """Queryable: the learned-state file bytes of one run (controller/state.py format)."""
+    return f"{run_record(name, run_id)}/state"
+
+
+def run_mcap(name: str, run_id: str = "*") -> str:
+    """Queryable: the run's record as an MCAP file (client/mcap_export.py; Foxglove opens it)."""
+    return f"{run_record(name, run_id)}/mcap"
+
+
+def telemetry(name: str = "*") -> str:
+    """Publication: Telemetry of the runs of one client (``*``: of every client)."""
+    n = name if name == "*" else check_id(name, "client name")
+    return f"{PREFIX}/client/{n}/telemetry"

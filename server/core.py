@@ -60,7 +60,9 @@ MAX_LAG_CYCLES = 5
 LATENCY_SAMPLES = 10_000
 
 
-_WORLD_CHANGING = frozenset({Cmd.SIM_LOAD_WORLD, Cmd.SIM_RESET, Cmd.SIM_SET_POSE, Cmd.GOAL})
+_WORLD_CHANGING = frozenset(
+    {Cmd.SIM_LOAD_WORLD, Cmd.SIM_RESET, Cmd.SIM_SET_POSE, Cmd.GOAL, Cmd.SIM_CONFIGURE}
+)
 
 
 class StepResult(Protocol):
@@ -112,7 +114,10 @@ class RobotServer:
         watchdog: float = 2.0,
         cycle: float | None = None,
         on_step: Callable[[StepResult], None] | None = None,
+        wake: threading.Event | None = None,
     ) -> None:
+        """``wake``: set whenever a command or control change is queued (a loop serving many
+        robots waits on one event for all of them, server/multi.py)."""
         if clock not in ("realtime", "lockstep"):
             raise ValueError(f"clock must be realtime or lockstep, got {clock!r}")
         if clock == "lockstep" and backend.kind != "sim":
@@ -126,6 +131,7 @@ class RobotServer:
         self.speedup = speedup
         self.watchdog = watchdog
         self.on_step = on_step
+        self._wake = wake
         self.stats = ServerStats()
         self.holder: str | None = None
         self._inbox: queue.SimpleQueue[tuple[str, Any]] = queue.SimpleQueue()
@@ -162,12 +168,17 @@ class RobotServer:
             keys.event(rid), congestion_control=zenoh.CongestionControl.BLOCK, express=EXPRESS
         )
         inbox = self._inbox
+        wake = self._wake
 
         def on_cmd(sample: zenoh.Sample) -> None:
             inbox.put(("cmd", (sample.payload.to_bytes(), time.perf_counter())))
+            if wake is not None:
+                wake.set()
 
         def on_control(sample: zenoh.Sample) -> None:
             inbox.put(("control", (str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)))
+            if wake is not None:
+                wake.set()
 
         self._entities = [
             self._pub_sip,
@@ -312,6 +323,8 @@ class RobotServer:
             else:
                 self._refuse(c.client, f"robot is controlled by {self.holder!r}", name)
             return 0
+        if c.cmd == Cmd.E_STOP and c.client and c.client != self.holder:
+            return self._emergency_stop(c)
         if c.client != self.holder or self.holder is None:
             if c.cmd in SHARED_COMMANDS:
                 return 0
@@ -344,6 +357,26 @@ class RobotServer:
         if c.cmd in _WORLD_CHANGING:
             self._refresh_descriptions()
             self._publish(self.backend.observe())  # the new state and its RESET/TARGET events
+        return 0
+
+    def _emergency_stop(self, c: Command) -> int:
+        """E_STOP from a client that does not hold control: any client may stop the robot.
+
+        An emergency stop that only the controlling client could send would not be one (the
+        dashboard's E-stop must work whoever drives). The robot stops and the holder loses
+        control, so its next motion commands are refused instead of driving on.
+        """
+        by = c.client
+        self.stats.commands += 1
+        self.stats.by_cmd["E_STOP"] = self.stats.by_cmd.get("E_STOP", 0) + 1
+        log.warning("robot %s: emergency stop by %r", self.robot_id, by)
+        try:
+            self.backend.apply(c)
+        except Exception:
+            log.exception("robot %s: backend refused E_STOP; stopping instead", self.robot_id)
+        self.backend.stop()
+        if self.holder is not None:
+            self._release(f"emergency stop by {by!r}")
         return 0
 
     def _note_valid(self) -> None:
@@ -413,19 +446,25 @@ class RobotServer:
                 log.warning("watchdog: no command for %.1f s, robot stopped", self.watchdog)
                 self._event(EventKind.WATCHDOG, client=self.holder, period=self.watchdog)
 
-    def _step(self) -> None:
+    def _fault(self, e: Exception) -> None:
+        """A backend bug or a dead device: stop, tell, keep serving."""
+        self.stats.faults += 1
+        if self.stats.faults <= 10 or self.stats.faults % 1000 == 0:
+            log.error("robot %s: backend step failed", self.robot_id, exc_info=e)
         try:
-            out = self.backend.step()
-        except Exception as e:  # a backend bug or a dead device: stop, tell, keep serving
-            self.stats.faults += 1
-            if self.stats.faults <= 10 or self.stats.faults % 1000 == 0:
-                log.exception("robot %s: backend step failed", self.robot_id)
+            self.backend.stop()
+        except Exception:
+            pass
+        self._event(EventKind.FAULT, message=f"{type(e).__name__}: {e}")
+
+    def _step(self, out: StepResult | None = None) -> None:
+        """One cycle: step the backend (or take ``out``, a cycle stepped by the caller), publish."""
+        if out is None:
             try:
-                self.backend.stop()
-            except Exception:
-                pass
-            self._event(EventKind.FAULT, message=f"{type(e).__name__}: {e}")
-            return
+                out = self.backend.step()
+            except Exception as e:
+                self._fault(e)
+                return
         self.stats.steps += 1
         version = getattr(self.backend, "info_version", 0)
         if version != self._info_version:  # e.g. a bridge learnt the robot's identity
@@ -437,6 +476,38 @@ class RobotServer:
                 self.on_step(out)
             except Exception:  # an attached endpoint must not stop the robot loop
                 log.exception("robot %s: on_step hook failed", self.robot_id)
+
+    # ------------------------------------------------------------ driven by another loop
+
+    # A process serving many robots (server/multi.py) runs one loop for all of them and drives
+    # each robot's server through these; ``run`` below is the same sequence for one robot.
+
+    def open(self) -> None:
+        """Declare the zenoh entities and start the watchdog period."""
+        self._declare()
+        self._last_cmd = time.monotonic()
+
+    def close(self) -> None:
+        self._undeclare()
+
+    def poll(self, block: float | None = None) -> int:
+        """Handle the queued commands; return how many SIM_STEP cycles they ask for."""
+        return self._drain(block)
+
+    def check_watchdog(self) -> None:
+        self._check_watchdog()
+
+    def publish_step(self, out: StepResult) -> None:
+        """Count and publish a cycle the caller stepped itself (a batched step)."""
+        self._step(out)
+
+    def publish_state(self) -> None:
+        """Publish the current state without stepping (a lockstep server's initial state)."""
+        self._publish(self.backend.observe())
+
+    def fault(self, e: Exception) -> None:
+        """The caller's step of this robot raised ``e``: stop the robot, publish FAULT."""
+        self._fault(e)
 
     # ------------------------------------------------------------ the loop
 

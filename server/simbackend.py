@@ -11,7 +11,9 @@ from server.sim import Simulator, StepOutput
 
 #: Commands whose setpoints the robot resumes after a watchdog stop.
 _MOTION = frozenset({Cmd.VEL, Cmd.RVEL, Cmd.ROTATE})
-_CLEARS = frozenset({Cmd.STOP, Cmd.E_STOP, Cmd.SIM_LOAD_WORLD, Cmd.SIM_RESET, Cmd.SIM_SET_POSE})
+_CLEARS = frozenset(
+    {Cmd.STOP, Cmd.E_STOP, Cmd.SIM_LOAD_WORLD, Cmd.SIM_RESET, Cmd.SIM_SET_POSE, Cmd.SIM_CONFIGURE}
+)
 
 
 class SimBackend:

@@ -94,3 +94,23 @@ def test_decision_timing_helper_reports_microseconds() -> None:
     assert b["neurons"] == 20.0 and b["beams"] == 361.0
     assert 0.0 < b["decision_us_median"] <= b["decision_us_p90"]
     assert b["learn_us_median"] > 0.0
+
+
+def test_the_harness_is_the_client_over_zenoh_number_for_number() -> None:
+    """The harness drives the simulator as the client daemon's sync loop does: the learning CM
+    (noisy sonar, collisions, captures, contact and monotony learning) gives the same numbers
+    in process as ``hsoc client`` against a lockstep ``hsoc server sim`` in two processes."""
+    from zenoh_helpers import free_port, run_client, start_server, stop
+
+    world, ranger, model, steps = "table3", "sonar", "realistic", 1500
+    port = free_port()
+    args = ("--world", world, "--ranger", ranger, "--model", model, "--clock", "lockstep")
+    proc = start_server(port, *args)
+    try:
+        b = run_client(port, "--controller", "cm", "--steps", str(steps), "--seed", "0")
+    finally:
+        stop(proc)
+    a = ex.run_episode(world, ranger, model, "cm", 0, steps_budget=steps)
+    keys = ("captures", "collisions", "steps", "targets_total")
+    assert {k: a[k] for k in keys} == {k: b[k] for k in keys}
+    assert a["captures"] >= 1 and a["collisions"] >= 1  # it learned something on the way

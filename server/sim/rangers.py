@@ -21,8 +21,12 @@ import numpy as np
 
 from protocol import SensorGeometry
 
+from .batch import cast_discs_many
 from .geometry import Pose
 from .raycast import Beams, Caster, Segments, cast, prepare_beams
+
+#: Other robots seen as obstacles (a shared world, server/multi.py): centres ``(K, 2)``, radius.
+Discs = tuple[np.ndarray, float]
 
 # ---- SICK PLS (the paper: 180 deg, 0.5 deg resolution, 50 m range, 131 mm error)
 #: 361 readings from -90 to +90 deg, as a PLS reports them.
@@ -77,6 +81,27 @@ class Ranger:
         self._beams: Beams = prepare_beams(self.angles)
         #: The ray caster: the fast one; the benchmark swaps in ``cast_brute`` to compare.
         self.caster: Caster = cast
+        #: Whether a batched cast (server/sim/batch.py) followed by :meth:`finish` gives this
+        #: ranger's reading: true unless the reading needs more than ranges (realistic sonar).
+        self.batchable = True
+
+    @property
+    def beams(self) -> Beams:
+        """The prepared beam fan (for a batched cast)."""
+        return self._beams
+
+    def finish(self, raw: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """Exact ranges ``(N,)`` of one sweep -> the reading (float32): the error model's part."""
+        return raw.astype(np.float32)
+
+    def _with_discs(
+        self, ranges: np.ndarray, pose: Pose, beams: Beams, discs: Discs | None
+    ) -> np.ndarray:
+        """``ranges`` lowered where a beam meets another robot's disc first."""
+        if discs is None or len(discs[0]) == 0:
+            return ranges
+        near = cast_discs_many(np.array([pose]), beams, discs[0], discs[1], self.max_range)[0]
+        return np.minimum(ranges, near)
 
     def geometry(self) -> SensorGeometry:
         """What a client needs to interpret the readings (for RobotInfo)."""
@@ -88,11 +113,16 @@ class Ranger:
         )
 
     def read(
-        self, pose: Pose, segs: Segments, unit_edges: np.ndarray, rng: np.random.Generator
+        self,
+        pose: Pose,
+        segs: Segments,
+        unit_edges: np.ndarray,
+        rng: np.random.Generator,
+        discs: Discs | None = None,
     ) -> np.ndarray:
-        """One sweep from the true ``pose``: float32 ranges ``(N,)``. Exact unless overridden."""
+        """One sweep from the true ``pose``: float32 ranges ``(N,)`` (``discs``: other robots)."""
         ranges, _ = self.caster(pose, self._beams, segs, self.max_range, False)
-        return ranges.astype(np.float32)
+        return self.finish(self._with_discs(ranges, pose, self._beams, discs), rng)
 
 
 class IdealRanger(Ranger):
@@ -115,10 +145,8 @@ class LaserRanger(Ranger):
     def __init__(self, realistic: bool) -> None:
         super().__init__(LASER_ANGLES_DEG, LASER_MAX_RANGE, realistic)
 
-    def read(
-        self, pose: Pose, segs: Segments, unit_edges: np.ndarray, rng: np.random.Generator
-    ) -> np.ndarray:
-        ranges, _ = self.caster(pose, self._beams, segs, self.max_range, False)
+    def finish(self, raw: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        ranges = raw
         if self.realistic:
             noise = np.clip(
                 rng.normal(0.0, LASER_SIGMA, ranges.size), -LASER_ERROR_MAX, LASER_ERROR_MAX
@@ -143,6 +171,7 @@ class SonarRanger(Ranger):
 
     def __init__(self, realistic: bool, repeats: int = SONAR_REPEATS) -> None:
         super().__init__(SONAR_ANGLES_DEG, SONAR_MAX_RANGE, realistic)
+        self.batchable = not realistic
         if repeats < 1:
             raise ValueError(f"sonar repeats must be >= 1, got {repeats}")
         self.repeats = repeats
@@ -157,14 +186,26 @@ class SonarRanger(Ranger):
             self._cos_inc_min = math.cos(math.radians(SONAR_SPECULAR_DEG))
 
     def read(
-        self, pose: Pose, segs: Segments, unit_edges: np.ndarray, rng: np.random.Generator
+        self,
+        pose: Pose,
+        segs: Segments,
+        unit_edges: np.ndarray,
+        rng: np.random.Generator,
+        discs: Discs | None = None,
     ) -> np.ndarray:
         if not self.realistic:
-            return super().read(pose, segs, unit_edges, rng)
+            return super().read(pose, segs, unit_edges, rng, discs)
         n_sonar = self.angles.size
         # 1. all cone rays at once, back in sonar-major order
         r_sorted, h_sorted = self.caster(pose, self._ray_beams, segs, self.max_range, True)
         assert h_sorted is not None
+        robot_echo = None
+        if discs is not None and len(discs[0]):
+            # another robot is round: the ray meets its surface head-on and always echoes
+            near = self._with_discs(r_sorted, pose, self._ray_beams, discs)
+            robot_echo = np.empty(near.size, dtype=bool)
+            robot_echo[self._order] = near < r_sorted
+            r_sorted = near
         ranges = np.empty_like(r_sorted)
         hits = np.empty_like(h_sorted)
         ranges[self._order] = r_sorted
@@ -174,6 +215,8 @@ class SonarRanger(Ranger):
         edge = unit_edges[np.maximum(hits, 0)]  # (R, 2); rows of misses are ignored below
         cos_inc = np.abs(np.cos(ray_world) * edge[:, 1] - np.sin(ray_world) * edge[:, 0])
         echo = (hits >= 0) & (cos_inc >= self._cos_inc_min)
+        if robot_echo is not None:
+            echo |= robot_echo
         # 3. nearest echo per sonar
         true = np.where(echo, ranges, self.max_range).reshape(n_sonar, -1).min(axis=1)
         # 4. repeated noisy pings, averaged over those that returned

@@ -254,6 +254,38 @@ class _Collider:
         return 1.0
 
 
+def _disc_free_fraction(
+    x0: float, y0: float, x1: float, y1: float, centres: np.ndarray, reach: float
+) -> float:
+    """How much of the move (x0, y0) -> (x1, y1) keeps the robot's centre ``reach`` (two radii)
+    from every other robot's centre ``(K, 2)``: 1.0 if all of it. Robots already overlapping
+    (placed so by a reset) may move apart but not closer."""
+    if len(centres) == 0:
+        return 1.0
+    dx, dy = x1 - x0, y1 - y0
+    fx = x0 - centres[:, 0]
+    fy = y0 - centres[:, 1]
+    a = dx * dx + dy * dy
+    if a == 0.0:
+        return 1.0
+    b = fx * dx + fy * dy  # half the linear coefficient
+    c = fx * fx + fy * fy - reach * reach
+    inside = c <= 0.0
+    closing = b < 0.0
+    frac = 1.0
+    if np.any(inside & closing):
+        return 0.0
+    disc = b * b - a * c
+    hit = ~inside & (disc >= 0.0) & closing
+    if np.any(hit):
+        s = (-b[hit] - np.sqrt(disc[hit])) / a
+        s = s[(s >= 0.0) & (s <= 1.0)]
+        if s.size:
+            # stop just short of contact, as the segment collider's bisection does
+            frac = max(0.0, float(s.min()) - 1e-9)
+    return frac
+
+
 class Simulator:
     """A simulated robot in a world: ``reset()``, then ``step(commands)`` once per cycle.
 
@@ -289,6 +321,7 @@ class Simulator:
         self.model = model
         self.cycle = float(cycle)
         self.step_budget = step_budget
+        self._ideal_beams = ideal_beams
         self._ranger: Ranger = make_ranger(ranger, model, ideal_beams)
         self._drive: Drive = (
             PioneerDrive(self.cycle) if model == "realistic" else IdealDrive(self.cycle)
@@ -298,6 +331,10 @@ class Simulator:
         self._pending: list[tuple[EventKind, dict[str, object]]] = []
         self._last_scan: RangeScan | None = None
         self._last_scan_pose: Pose | None = None
+        #: In a shared world (server/multi.py): the true centres ``(K, 2)`` of the other robots,
+        #: discs of this world's robot radius that block motion and rangers. None: alone.
+        self.others: Callable[[], np.ndarray] | None = None
+        self._advanced: list[tuple[EventKind, dict[str, object]]] | None = None
         first = self.reset(seed)
         # A caller that steps without calling reset() first still gets RESET and TARGET.
         self._pending = [(e.kind, e.data) for e in first.events]
@@ -319,6 +356,7 @@ class Simulator:
             Cmd.SIM_SET_POSE: self._cmd_set_pose,
             Cmd.SIM_RESET: self._cmd_reset,
             Cmd.SIM_LOAD_WORLD: self._cmd_load_world,
+            Cmd.SIM_CONFIGURE: self._cmd_configure,
             Cmd.GOAL: self._cmd_goal,
         }
 
@@ -358,6 +396,11 @@ class Simulator:
     def odometry(self) -> Pose:
         """The odometric pose, as the SIP reports it."""
         return self._odo
+
+    @property
+    def segments(self) -> Segments:
+        """The world's segments prepared for the ray caster (replaced with the world)."""
+        return self._segs
 
     @property
     def ranger(self) -> Ranger:
@@ -420,6 +463,12 @@ class Simulator:
 
         A bad command raises SimCommandError before the cycle advances (earlier ones applied).
         """
+        self.advance(commands)
+        return self.complete()
+
+    def advance(self, commands: Sequence[Command] = ()) -> None:
+        """Steps 1-5 of :meth:`step`; :meth:`complete` does step 6. Split so that a process
+        hosting many robots moves them all, then casts all their rangers in one batch."""
         for c in commands:
             self.apply(c)
         pending, self._pending = self._pending, []
@@ -433,8 +482,19 @@ class Simulator:
             self._done_reported = True
             reason = "targets" if self._targets_done else "budget"
             raw.append((EventKind.DONE, self._done_data(reason)))
+        self._advanced = raw
+
+    def complete(self, raw_ranges: np.ndarray | None = None) -> StepOutput:
+        """Step 6 of :meth:`step` after :meth:`advance`: read the ranger and build the output.
+
+        ``raw_ranges``: this cycle's exact ranges from a batched cast (``ranger.batchable``);
+        None casts here.
+        """
+        raw, self._advanced = self._advanced, None
+        if raw is None:
+            raise RuntimeError("Simulator.complete() needs a Simulator.advance() first")
         events = [self._event(k, d) for k, d in raw]
-        self._last_scan = self._scan()
+        self._last_scan = self._scan(raw_ranges)
         return StepOutput(self._sip(), [self._last_scan], events, self.done)
 
     def observe(self) -> StepOutput:
@@ -576,6 +636,36 @@ class Simulator:
         self._set_world(world)
         self._cmd_reset(None)
 
+    def _cmd_configure(self, arg: object) -> None:
+        """SIM_CONFIGURE "model=realistic;ranger=sonar": swap the model and/or the ranger, reset.
+
+        Every key is checked before anything changes, so a bad argument leaves the state as it
+        was. The reset keeps the seed and the world (a RESET event tells the clients).
+        """
+        wanted = {"model": self.model, "ranger": self.ranger_kind}
+        allowed = {"model": MODELS, "ranger": RANGERS}
+        for part in str(arg).split(";"):
+            if not part.strip():
+                continue
+            key, sep, value = (s.strip() for s in part.partition("="))
+            if not sep or key not in allowed:
+                raise SimCommandError(
+                    f"SIM_CONFIGURE: {part.strip()!r} is not key=value with key model or ranger"
+                )
+            if value not in allowed[key]:
+                raise SimCommandError(
+                    f"SIM_CONFIGURE: {key} must be one of {', '.join(allowed[key])}, got {value!r}"
+                )
+            wanted[key] = value
+        self.model = wanted["model"]
+        self.ranger_kind = wanted["ranger"]
+        self._ranger = make_ranger(self.ranger_kind, self.model, self._ideal_beams)
+        # a fresh drive, as a server started with this model has (SETV/SETA limits start over)
+        self._drive = (
+            PioneerDrive(self.cycle) if self.model == "realistic" else IdealDrive(self.cycle)
+        )
+        self._cmd_reset(None)
+
     def _cmd_goal(self, arg: object) -> None:
         gx, gy = cast(tuple[float, float], arg)
         world_from_odo = compose(self._pose, inverse(self._odo))
@@ -667,6 +757,7 @@ class Simulator:
     def _move(self, raw: list[tuple[EventKind, dict[str, object]]]) -> None:
         """Steps 2-4: kinematics, collision, odometry."""
         x, y, th = self._pose
+        r = self._world.robot_radius
         m = self._drive.advance(self._sp, self._odo[2])
         ds = m.ds
         self._stall = False
@@ -675,6 +766,8 @@ class Simulator:
             nx = x + ds * math.cos(heading)
             ny = y + ds * math.sin(heading)
             frac = self._collider.free_fraction(x, y, nx, ny)
+            if self.others is not None:
+                frac = min(frac, _disc_free_fraction(x, y, nx, ny, self._other_centres(), 2 * r))
             if frac < 1.0:
                 ds *= frac
                 x += frac * (nx - x)
@@ -689,8 +782,14 @@ class Simulator:
             else:
                 x, y = nx, ny
                 if self._in_contact:
-                    gap = self._world.robot_radius + CONTACT_GAP
+                    gap = r + CONTACT_GAP
                     self._in_contact = self._collider.clearance2(x, y) <= gap * gap
+                    if not self._in_contact and self.others is not None:
+                        near = self._other_centres() - (x, y)
+                        reach = 2 * r + CONTACT_GAP
+                        self._in_contact = bool(
+                            np.any(np.einsum("ij,ij->i", near, near) <= reach**2)
+                        )
         self._pose = (x, y, wrap(th + m.dth))
         # odometry: the encoders' view of the same motion
         ox, oy, oth = self._odo
@@ -770,8 +869,20 @@ class Simulator:
             collisions=self.collisions,
         )
 
-    def _scan(self) -> RangeScan:
-        ranges = self._ranger.read(self._pose, self._segs, self._unit_edges, self._sensor_rng)
+    def _other_centres(self) -> np.ndarray:
+        assert self.others is not None
+        return np.asarray(self.others(), dtype=np.float64).reshape(-1, 2)
+
+    def _scan(self, raw: np.ndarray | None = None) -> RangeScan:
+        if raw is not None:
+            ranges = self._ranger.finish(raw, self._sensor_rng)
+        else:
+            discs = (
+                None if self.others is None else (self._other_centres(), self.world.robot_radius)
+            )
+            ranges = self._ranger.read(
+                self._pose, self._segs, self._unit_edges, self._sensor_rng, discs
+            )
         return RangeScan(
             seq=self._seq,
             t=self.t,

@@ -230,6 +230,8 @@ def test_unknown_events_and_bad_parameters_are_refused() -> None:
         {"contrast": 0.0},
         {"bias": -1.0},
         {"monotony_steps": -1},
+        {"oa_hold": -1},
+        {"monotony_extinction": "all"},
         {"decay": 1.0},
         {"similarity": "cosine"},
     ):
@@ -242,3 +244,25 @@ def test_params_are_the_constructor_arguments() -> None:
     p = cm.params()
     assert p["vigilance"] == 0.8 and p["history"] == 7
     assert CoordinationModule(**p).params() == p
+
+
+def test_oa_hold_keeps_the_last_turn_while_oa_proposes_none() -> None:
+    """A sparse ranger sees a corner every other cycle: OA's last turn stands in for ``oa_hold``
+    cycles while OA proposes no turn, then TS alone steers again; ``oa_hold=0`` is the innate OA
+    as is; ``reset`` forgets the held turn."""
+    seen = obs(wall_ahead(SONAR, 0.8), bearing=0.2, angles=SONAR)
+    dark = obs(None, bearing=0.2, angles=SONAR)
+    for hold in (0, 3):
+        cm = quiet(oa_hold=hold)
+        turn = cm.step(seen).info["dhead_oa"]
+        assert turn != 0.0
+        for k in range(1, 6):
+            act = cm.step(dark)
+            if k <= hold:
+                assert act.info["dhead_oa"] == turn and act.info["w_OA"] > 0.0
+                assert act.dhead == pytest.approx((turn + 0.2) / 2)  # untrained: equal weights
+            else:
+                assert act.info["w_OA"] == 0.0 and act.dhead == pytest.approx(0.2)  # TS alone
+        cm.step(seen)
+        cm.reset()
+        assert cm.step(dark).dhead == pytest.approx(0.2)

@@ -194,3 +194,25 @@ def test_load_validates_and_round_trips() -> None:
         net.load(p, w * 2.0, c)
     with pytest.raises(ValueError):
         net.load(p[:, :7], w, c)
+
+
+def test_extinction_weakens_the_neuron_that_fires_even_on_a_partial_match() -> None:
+    """A wall met at contact (proximity 0.9) matches the same wall 0.75 m away (0.5) to 0.5:
+    below the vigilance, so learning "harmless" there adds a neuron a max output ignores;
+    ``extinguish`` weakens the danger neuron itself, by ``weight_rate * step * z``."""
+    net = FuzzyNetwork("OD", N, similarity="or_min", vigilance=0.9, weight_rate=0.5)
+    net.reinforce([field((24, 0.9), (25, 0.9))], [1.0])
+    net.reinforce([field((5, 0.9))], [1.0])  # another danger, elsewhere
+    far = field((24, 0.5), (25, 0.5))
+    assert net.output(far) == pytest.approx(0.5)
+    net.reinforce([far], [1.0], 0.0, 0.3)  # the ordinary rule: no effect on y
+    assert net.output(far) == pytest.approx(0.5)
+    assert net.extinguish(far, 0.3)
+    assert net.weights[0] == pytest.approx(1.0 - 0.5 * 0.3 * 0.5)  # the firing neuron only
+    assert net.weights[1] == 1.0
+    assert net.output(far) < 0.5
+    for _ in range(200):
+        net.extinguish(far, 1.0)
+    assert net.size <= 2 and net.output(field((5, 0.9))) == pytest.approx(0.9)  # pruned, kept
+    assert not net.extinguish(field(), 1.0)  # an empty field carries no pattern
+    assert not FuzzyNetwork("OD", N).extinguish(far, 1.0)  # nothing learned yet

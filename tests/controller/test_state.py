@@ -273,3 +273,58 @@ def test_params_and_counters_must_be_plain_values(tmp_path: Path) -> None:
     with pytest.raises(StateError, match="not a JSON scalar"):
         save_state(tmp_path / "x", "CM", {"a": [1, 2]}, {}, {})
     assert not (tmp_path / "x").exists()
+
+
+def _write_version(src: Path, dst: Path, version: int, drop: tuple[str, ...] = ()) -> None:
+    """``src`` rewritten as a file of another format version (valid checksum), without the
+    parameters in ``drop`` -- as an older build would have written it."""
+    from controller.state import _digest
+
+    rec = load_state(src)
+    params = {k: v for k, v in rec.params.items() if k not in drop}
+    save_state(dst, rec.controller, params, rec.arrays, rec.counters)
+    with np.load(dst) as npz:
+        members = {k: npz[k] for k in npz.files}
+    header = json.loads(members[HEADER].tobytes())
+    header["version"] = version
+    header["sha256"] = _digest(header, {k: v for k, v in members.items() if k != HEADER})
+    members[HEADER] = np.frombuffer(json.dumps(header).encode(), np.uint8)
+    buf = io.BytesIO()
+    np.savez(buf, **members)
+    dst.write_bytes(buf.getvalue())
+
+
+def test_a_version_1_file_loads_and_acts_as_it_was_saved(tmp_path: Path) -> None:
+    """Version 2 added ``oa_hold`` and ``monotony_extinction``; a version-1 state (written
+    before them) still loads, with the hold off and the old monotony rule, so the module acts
+    exactly as the one that saved it; anything else is refused."""
+    assert VERSION == 2
+    cm = experienced()
+    cm.oa_hold, cm.monotony_extinction = 0, "match"  # what a version-1 build did
+    new = tmp_path / "v2.state"
+    cm.save(new)
+    old = tmp_path / "v1.state"
+    _write_version(new, old, 1, drop=("oa_hold", "monotony_extinction"))
+    before = old.read_bytes()
+    back = load_controller(old)
+    assert old.read_bytes() == before  # a load never writes
+    assert back.oa_hold == 0 and back.monotony_extinction == "match"
+    assert_same_state(cm, back)
+    cm.reset()  # the transient state (field ring, OA's side) is not saved
+    rng = np.random.default_rng(5)
+    for _ in range(30):
+        o = Observation(
+            ranges=rng.uniform(0.2, 3.0, 361).astype(np.float32),
+            angles=LASER,
+            max_range=5.0,
+            target_bearing=float(rng.uniform(-3.0, 3.0)),
+            target_distance=float(rng.uniform(0.2, 9.0)),
+        )
+        assert cm.step(o) == back.step(o)
+    # a version-1 file cannot know the version-2 parameter; a version-0 file is unknown
+    bad = tmp_path / "v1-with-hold.state"
+    _write_version(new, bad, 1)
+    _refused(bad, "version 1 file with parameter 'oa_hold'")
+    zero = tmp_path / "v0.state"
+    _write_version(new, zero, 0, drop=("oa_hold", "monotony_extinction"))
+    _refused(zero, "format version 0; this build reads 1, 2")

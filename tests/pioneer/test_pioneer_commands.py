@@ -52,7 +52,7 @@ def test_numbers_match_the_reference_table() -> None:
 
 def test_zenoh_command_numbers_are_pioneer_numbers() -> None:
     for c in Cmd:
-        if c in (Cmd.SIM_STEP, Cmd.SIM_LOAD_WORLD, Cmd.GOAL):
+        if c in (Cmd.SIM_STEP, Cmd.SIM_LOAD_WORLD, Cmd.GOAL, Cmd.SIM_CONFIGURE):
             continue
         assert PioneerCmd[c.name] == c.value
     assert PioneerCmd.STEP == Cmd.SIM_STEP

@@ -100,3 +100,56 @@ def test_simulator_commands_are_refused_by_a_real_robot(session: zenoh.Session) 
 def test_lockstep_needs_a_simulator(session: zenoh.Session) -> None:
     with pytest.raises(ValueError, match="only a simulator"):
         RobotServer(session, "r1", BrokenSim(kind="pioneer"), clock="lockstep")
+
+
+def test_any_client_may_emergency_stop_and_the_holder_loses_control(
+    session: zenoh.Session,
+) -> None:
+    backend = BrokenSim()
+    server, stop = _serve(session, backend)
+    try:
+        driver = RobotClient(session, "r1", name="driver")
+        driver.wait_info()
+        driver.take_control()
+        driver.send(Cmd.VEL, 0.3)
+        assert wait_until(lambda: backend.sim.observe().sip.v > 0.1, 3)
+        bystander = RobotClient(session, "r1", name="operator")
+        bystander.wait_info()
+        bystander.send(Cmd.E_STOP)
+        assert wait_until(lambda: server.holder is None, 3)
+        assert wait_until(lambda: abs(backend.sim.observe().sip.v) < 1e-9, 3)
+        driver.send(Cmd.VEL, 0.3)  # the former holder's commands are refused now
+        time.sleep(0.5)
+        assert abs(backend.sim.observe().sip.v) < 1e-9
+        assert server.stats.by_cmd.get("E_STOP") == 1
+        bystander.close()
+        driver.close()
+    finally:
+        stop.set()
+
+
+def test_an_unanswered_open_is_sent_again_until_the_server_answers(
+    session: zenoh.Session,
+) -> None:
+    """OPEN sent before the server listens (as when a router restarts in flight) is not lost."""
+    robot = RobotClient(session, "r1", name="early")
+    result: list[BaseException | None] = []
+
+    def take() -> None:
+        try:
+            robot.take_control(timeout=6.0)
+            result.append(None)
+        except BaseException as e:
+            result.append(e)
+
+    t = threading.Thread(target=take)
+    t.start()
+    time.sleep(1.2)  # the first OPEN and one resend go nowhere
+    server, stop = _serve(session, BrokenSim())
+    try:
+        t.join(10)
+        assert result == [None]
+        assert server.holder == "early"
+        robot.close()
+    finally:
+        stop.set()

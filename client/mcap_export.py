@@ -1,0 +1,552 @@
+"""A run's record as an MCAP recording that Foxglove and Lichtblick open (docs/RUNS.md).
+
+::
+
+    from client.mcap_export import record_to_mcap, shipped_world
+
+    data = record_to_mcap(record, shipped_world(record.summary.world))  # RunRecord or its dict
+    Path("run.mcap").write_bytes(data)
+    export_run(run_id, "run.mcap", data_dir)    # from a history on disk (hsoc client --export-mcap)
+
+Messages are JSON (``message_encoding`` ``json``) with JSON schemas (``jsonschema``): Foxglove's
+well-known types by their names, so its 3D, Log and Plot panels draw them with nothing to
+install, and plain hsoc maps for the rest. Channels:
+
+========================  ==========================  ============================================
+topic                     schema                      messages
+========================  ==========================  ============================================
+``/tf``                   ``foxglove.FrameTransform`` ``world`` → ``base_link``, one per pose
+``/robot/pose``           ``foxglove.PoseInFrame``    the trajectory, one per pose (frame world)
+``/robot/trajectory``     ``foxglove.PosesInFrame``   the whole path, once, at the start
+``/world``                ``foxglove.SceneUpdate``    bounds, obstacles, numbered targets, once
+``/world/events``         ``foxglove.SceneUpdate``    a marker at each collision and capture
+``/run/log``              ``foxglove.Log``            every event as a log line (level by kind)
+``/run/events``           ``hsoc.RunEvent``           every event: step, t, kind, x, y, th, data
+``/run/curve``            ``hsoc.LearningCurve``      step, captures, collisions at each of them
+``/run/config``           ``hsoc.RunConfig``          the run's configuration, once, at the start
+``/run/summary``          ``hsoc.RunSummary``         the outcome, metrics and pauses, at the end
+========================  ==========================  ============================================
+
+``/world`` is there when the caller gives the world's geometry (:func:`shipped_world` for a
+shipped world). Log times follow the robot's cycle clock: the run's start (Unix time) plus
+``step`` x 0.1 s, for poses, events and curve points alike, so a lockstep run (faster than real
+time) plays at the simulated speed and everything lines up; each event keeps its wall-clock
+``t`` (seconds since the run started) in its message. Messages are written in log-time order;
+chunks are zstd-compressed, with the summary section (statistics, chunk and message indexes)
+and an ``hsoc.run`` metadata record.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import math
+import os
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import IO, Any
+
+import msgpack
+from mcap.writer import CompressionType, Writer
+
+from protocol import keys
+from protocol.packets import PROTOCOL_VERSION
+from protocol.runs import RunRecord, decode_run, record_dict
+
+#: Seconds per decision: the SIP cycle of every hsoc robot (10 Hz).
+CYCLE_S = 0.1
+WORLD_FRAME = "world"
+ROBOT_FRAME = "base_link"
+#: foxglove.Log levels of the event kinds (INFO for the rest).
+_LEVELS = {
+    "collision": 3,
+    "watchdog": 3,
+    "refused": 3,
+    "server_lost": 3,
+    "fault": 4,
+}
+LOG_INFO = 2
+
+# ---------------------------------------------------------------- schemas
+
+_TIME = {
+    "type": "object",
+    "title": "time",
+    "properties": {
+        "sec": {"type": "integer", "minimum": 0},
+        "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999},
+    },
+}
+_DURATION = {
+    "type": "object",
+    "title": "duration",
+    "properties": {
+        "sec": {"type": "integer"},
+        "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999},
+    },
+}
+
+
+def _obj(title: str, **props: Any) -> dict[str, Any]:
+    return {"title": title, "type": "object", "properties": props}
+
+
+def _num(*names: str) -> dict[str, Any]:
+    return {n: {"type": "number"} for n in names}
+
+
+_VEC3 = _obj("foxglove.Vector3", **_num("x", "y", "z"))
+_POINT3 = _obj("foxglove.Point3", **_num("x", "y", "z"))
+_QUAT = _obj("foxglove.Quaternion", **_num("x", "y", "z", "w"))
+_COLOR = _obj("foxglove.Color", **_num("r", "g", "b", "a"))
+_POSE = _obj("foxglove.Pose", position=_VEC3, orientation=_QUAT)
+
+
+def _array(items: dict[str, Any]) -> dict[str, Any]:
+    return {"type": "array", "items": items}
+
+
+FRAME_TRANSFORM = _obj(
+    "foxglove.FrameTransform",
+    timestamp=_TIME,
+    parent_frame_id={"type": "string"},
+    child_frame_id={"type": "string"},
+    translation=_VEC3,
+    rotation=_QUAT,
+)
+POSE_IN_FRAME = _obj(
+    "foxglove.PoseInFrame", timestamp=_TIME, frame_id={"type": "string"}, pose=_POSE
+)
+POSES_IN_FRAME = _obj(
+    "foxglove.PosesInFrame", timestamp=_TIME, frame_id={"type": "string"}, poses=_array(_POSE)
+)
+LOG = _obj(
+    "foxglove.Log",
+    timestamp=_TIME,
+    level={
+        "title": "foxglove.LogLevel",
+        "oneOf": [
+            {"title": t, "const": i}
+            for i, t in enumerate(("UNKNOWN", "DEBUG", "INFO", "WARNING", "ERROR", "FATAL"))
+        ],
+    },
+    message={"type": "string"},
+    name={"type": "string"},
+    file={"type": "string"},
+    line={"type": "integer", "minimum": 0},
+)
+_LINE = _obj(
+    "foxglove.LinePrimitive",
+    type={
+        "title": "foxglove.LineType",
+        "oneOf": [
+            {"title": t, "const": i} for i, t in enumerate(("LINE_STRIP", "LINE_LOOP", "LINE_LIST"))
+        ],
+    },
+    pose=_POSE,
+    thickness={"type": "number"},
+    scale_invariant={"type": "boolean"},
+    points=_array(_POINT3),
+    color=_COLOR,
+    colors=_array(_COLOR),
+    indices=_array({"type": "integer", "minimum": 0}),
+)
+_SHAPE = {"pose": _POSE, "size": _VEC3, "color": _COLOR}
+_TEXT = _obj(
+    "foxglove.TextPrimitive",
+    pose=_POSE,
+    billboard={"type": "boolean"},
+    font_size={"type": "number"},
+    scale_invariant={"type": "boolean"},
+    color=_COLOR,
+    text={"type": "string"},
+)
+_ENTITY = _obj(
+    "foxglove.SceneEntity",
+    timestamp=_TIME,
+    frame_id={"type": "string"},
+    id={"type": "string"},
+    lifetime=_DURATION,
+    frame_locked={"type": "boolean"},
+    metadata=_array(
+        _obj("foxglove.KeyValuePair", key={"type": "string"}, value={"type": "string"})
+    ),
+    arrows=_array({"title": "foxglove.ArrowPrimitive", "type": "object"}),
+    cubes=_array(_obj("foxglove.CubePrimitive", **_SHAPE)),
+    spheres=_array(_obj("foxglove.SpherePrimitive", **_SHAPE)),
+    cylinders=_array(
+        _obj("foxglove.CylinderPrimitive", **_SHAPE, **_num("bottom_scale", "top_scale"))
+    ),
+    lines=_array(_LINE),
+    triangles=_array({"title": "foxglove.TriangleListPrimitive", "type": "object"}),
+    texts=_array(_TEXT),
+    models=_array({"title": "foxglove.ModelPrimitive", "type": "object"}),
+)
+SCENE_UPDATE = _obj(
+    "foxglove.SceneUpdate",
+    deletions=_array(
+        _obj(
+            "foxglove.SceneEntityDeletion",
+            timestamp=_TIME,
+            type={"oneOf": [{"title": "MATCHING_ID", "const": 0}, {"title": "ALL", "const": 1}]},
+            id={"type": "string"},
+        )
+    ),
+    entities=_array(_ENTITY),
+)
+_OPT_NUM = {"type": ["number", "null"]}
+RUN_EVENT = _obj(
+    "hsoc.RunEvent",
+    step={"type": "integer", "minimum": 0},
+    t={"type": "number", "description": "wall-clock seconds since the run started"},
+    kind={"type": "string"},
+    x=_OPT_NUM,
+    y=_OPT_NUM,
+    th=_OPT_NUM,
+    data={"type": "object"},
+)
+LEARNING_CURVE = _obj(
+    "hsoc.LearningCurve",
+    **{k: {"type": "integer", "minimum": 0} for k in ("step", "captures", "collisions")},
+)
+RUN_CONFIG = _obj("hsoc.RunConfig", run_id={"type": "string"}, robot={"type": "string"})
+RUN_SUMMARY = _obj(
+    "hsoc.RunSummary",
+    run_id={"type": "string"},
+    status={"type": "string"},
+    metrics={"type": "object"},
+    pauses={"type": "array"},
+)
+
+#: topic -> schema, in the order the channels are registered.
+CHANNELS: dict[str, dict[str, Any]] = {
+    "/tf": FRAME_TRANSFORM,
+    "/robot/pose": POSE_IN_FRAME,
+    "/robot/trajectory": POSES_IN_FRAME,
+    "/world": SCENE_UPDATE,
+    "/world/events": SCENE_UPDATE,
+    "/run/log": LOG,
+    "/run/events": RUN_EVENT,
+    "/run/curve": LEARNING_CURVE,
+    "/run/config": RUN_CONFIG,
+    "/run/summary": RUN_SUMMARY,
+}
+_CONFIG_FIELDS = (
+    "run_id", "robot", "controller", "source", "client", "world", "model", "ranger", "seed",
+    "budget", "learning", "initial_state", "operator", "started", "targets_total",
+)  # fmt: skip
+
+
+# ---------------------------------------------------------------- message builders
+
+
+def _stamp(t: float) -> dict[str, int]:
+    ns = _ns(t)
+    return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
+
+
+def _ns(t: float) -> int:
+    return max(0, round(t * 1e9))
+
+
+def _quat(th: float) -> dict[str, float]:
+    return {"x": 0.0, "y": 0.0, "z": math.sin(th / 2), "w": math.cos(th / 2)}
+
+
+def _pose(x: float, y: float, th: float = 0.0) -> dict[str, Any]:
+    return {"position": {"x": x, "y": y, "z": 0.0}, "orientation": _quat(th)}
+
+
+def _rgba(r: float, g: float, b: float, a: float = 1.0) -> dict[str, float]:
+    return {"r": r, "g": g, "b": b, "a": a}
+
+
+def _entity(eid: str, t: float, **prims: list[dict[str, Any]]) -> dict[str, Any]:
+    e: dict[str, Any] = {
+        "timestamp": _stamp(t),
+        "frame_id": WORLD_FRAME,
+        "id": eid,
+        "lifetime": {"sec": 0, "nsec": 0},  # until replaced
+        "frame_locked": False,
+        "metadata": [],
+    }
+    for k in ("arrows", "cubes", "spheres", "cylinders", "lines", "triangles", "texts", "models"):
+        e[k] = prims.get(k, [])
+    return e
+
+
+def _loop(points: Iterable[Iterable[float]], color: dict[str, float]) -> dict[str, Any]:
+    return {
+        "type": 1,  # LINE_LOOP
+        "pose": _pose(0.0, 0.0),
+        "thickness": 0.04,
+        "scale_invariant": False,
+        "points": [{"x": float(p[0]), "y": float(p[1]), "z": 0.0} for p in map(list, points)],
+        "color": color,
+        "colors": [],
+        "indices": [],
+    }
+
+
+def _scene(world: Mapping[str, Any], t: float) -> dict[str, Any]:
+    try:
+        w, h = (float(v) for v in world["size"])
+        obstacles = [[(float(p[0]), float(p[1])) for p in poly] for poly in world["obstacles"]]
+        targets = [(float(p[0]), float(p[1])) for p in world["targets"]]
+        radius = float(world.get("target_radius", 0.3))
+        name = str(world.get("name", "world"))
+    except (KeyError, TypeError, ValueError, IndexError) as e:
+        raise ValueError(
+            f"world: expected size [w, h], obstacles [[[x, y], ...], ...], targets [[x, y], ...]"
+            f" and target_radius, got an error at {type(e).__name__}: {e}"
+        ) from None
+    grey = _rgba(0.45, 0.45, 0.5)
+    lines = [_loop([(0, 0), (w, 0), (w, h), (0, h)], _rgba(0.2, 0.2, 0.25))]
+    lines += [_loop(poly, grey) for poly in obstacles]
+    spheres = [
+        {
+            "pose": _pose(x, y),
+            "size": {"x": 2 * radius, "y": 2 * radius, "z": 0.02},
+            "color": _rgba(0.1, 0.65, 0.3, 0.5),
+        }
+        for x, y in targets
+    ]
+    texts = [
+        {
+            "pose": _pose(x, y),
+            "billboard": True,
+            "font_size": 14.0,
+            "scale_invariant": True,
+            "color": _rgba(0.1, 0.45, 0.2),
+            "text": str(i + 1),
+        }
+        for i, (x, y) in enumerate(targets)
+    ]
+    ent = _entity(f"world-{name}", t, lines=lines, spheres=spheres, texts=texts)
+    ent["metadata"] = [{"key": "world", "value": name}]
+    return {"deletions": [], "entities": [ent]}
+
+
+def _marker(kind: str, i: int, t: float, x: float, y: float) -> dict[str, Any]:
+    color = _rgba(0.85, 0.15, 0.1, 0.9) if kind == "collision" else _rgba(0.1, 0.6, 0.9, 0.9)
+    shape = {"pose": _pose(x, y), "size": {"x": 0.25, "y": 0.25, "z": 0.25}, "color": color}
+    return {"deletions": [], "entities": [_entity(f"{kind}-{i}", t, spheres=[shape])]}
+
+
+def _log_message(e: Mapping[str, Any]) -> str:
+    pose = e.get("pose")
+    where = f" at ({pose[0]:.2f}, {pose[1]:.2f})" if pose else ""
+    data = e.get("data") or {}
+    extra = " ".join(f"{k}={v}" for k, v in data.items() if isinstance(v, str | int | float))
+    return f"{e['kind']} at step {e['step']}{where}" + (f": {extra}" if extra else "")
+
+
+# ---------------------------------------------------------------- the export
+
+
+def _as_dict(record: RunRecord | Mapping[str, Any]) -> dict[str, Any]:
+    """The record in its wire form, validated field by field (ProtocolError names the field)."""
+    if isinstance(record, RunRecord):
+        return record_dict(record)
+    if not isinstance(record, Mapping):
+        raise TypeError(f"expected a RunRecord or its dict, got {type(record).__name__}")
+    body = {**record, "v": PROTOCOL_VERSION, "type": "run_record"}
+    try:
+        data = msgpack.packb(body, use_bin_type=True)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"run_record: not serialisable: {e}") from None
+    return record_dict(decode_run(data, RunRecord))
+
+
+def write_mcap(
+    record: RunRecord | Mapping[str, Any],
+    out: IO[bytes],
+    world: Mapping[str, Any] | None = None,
+) -> int:
+    """Write the MCAP of a run record to ``out`` (a binary file); return the message count.
+
+    ``record``: a :class:`RunRecord` or its :func:`protocol.runs.record_dict` form (validated:
+    a bad field raises ProtocolError naming it); ``world``: the world's geometry (the dict of
+    :func:`shipped_world`) for the ``/world`` scene, or None. ValueError for a malformed world;
+    nothing is written to ``out`` before both are checked.
+    """
+    rec = _as_dict(record)
+    t0 = float(rec["started"])
+    scene = None if world is None else _scene(world, t0)
+
+    def at(step: int) -> float:
+        return t0 + step * CYCLE_S
+
+    msgs: list[tuple[int, int, str, dict[str, Any]]] = []  # (log time ns, order, topic, msg)
+
+    def put(topic: str, t: float, msg: dict[str, Any]) -> None:
+        msgs.append((_ns(t), len(msgs), topic, msg))
+
+    config = {k: rec.get(k) for k in _CONFIG_FIELDS}
+    put("/run/config", t0, config)
+    if scene is not None:
+        put("/world", t0, scene)
+    traj = rec["trajectory"]
+    put(
+        "/robot/trajectory",
+        t0,
+        {
+            "timestamp": _stamp(t0),
+            "frame_id": WORLD_FRAME,
+            "poses": [_pose(x, y, th) for _, x, y, th in traj],
+        },
+    )
+    for step, x, y, th in traj:
+        t = at(step)
+        put(
+            "/tf",
+            t,
+            {
+                "timestamp": _stamp(t),
+                "parent_frame_id": WORLD_FRAME,
+                "child_frame_id": ROBOT_FRAME,
+                "translation": {"x": x, "y": y, "z": 0.0},
+                "rotation": _quat(th),
+            },
+        )
+        put(
+            "/robot/pose",
+            t,
+            {"timestamp": _stamp(t), "frame_id": WORLD_FRAME, "pose": _pose(x, y, th)},
+        )
+    name = str(rec.get("client") or rec.get("robot") or "hsoc")
+    for i, e in enumerate(rec["events"]):
+        t = at(e["step"])
+        pose = e.get("pose")
+        put(
+            "/run/events",
+            t,
+            {
+                "step": e["step"],
+                "t": e["t"],
+                "kind": e["kind"],
+                "x": pose[0] if pose else None,
+                "y": pose[1] if pose else None,
+                "th": pose[2] if pose else None,
+                "data": e.get("data") or {},
+            },
+        )
+        put(
+            "/run/log",
+            t,
+            {
+                "timestamp": _stamp(t),
+                "level": _LEVELS.get(e["kind"], LOG_INFO),
+                "message": _log_message(e),
+                "name": name,
+                "file": "",
+                "line": 0,
+            },
+        )
+        if pose and e["kind"] in ("collision", "capture"):
+            put("/world/events", t, _marker(e["kind"], i, t, pose[0], pose[1]))
+    for step, caps, cols in rec["curve"]:
+        put("/run/curve", at(step), {"step": step, "captures": caps, "collisions": cols})
+    last = max(
+        [int(rec.get("steps") or 0)]
+        + [int(r[0]) for r in traj[-1:]]
+        + [int(e["step"]) for e in rec["events"][-1:]]
+        + [int(c[0]) for c in rec["curve"][-1:]]
+    )
+    summary = {k: v for k, v in rec.items() if k not in ("events", "curve", "trajectory")}
+    put("/run/summary", at(last), summary)
+    msgs.sort(key=lambda m: (m[0], m[1]))
+
+    w = Writer(out, compression=CompressionType.ZSTD)
+    w.start(profile="", library="hsoc")
+    channels: dict[str, int] = {}
+    used = {m[2] for m in msgs}
+    for topic, schema in CHANNELS.items():
+        if topic not in used:
+            continue
+        sid = w.register_schema(
+            name=str(schema["title"]),
+            encoding="jsonschema",
+            data=json.dumps(schema, separators=(",", ":")).encode(),
+        )
+        channels[topic] = w.register_channel(topic=topic, message_encoding="json", schema_id=sid)
+    seqs = dict.fromkeys(channels, 0)
+    for ns, _, topic, msg in msgs:
+        data = json.dumps(msg, separators=(",", ":"), allow_nan=False).encode()
+        w.add_message(
+            channels[topic], log_time=ns, data=data, publish_time=ns, sequence=seqs[topic]
+        )
+        seqs[topic] += 1
+    w.add_metadata(
+        "hsoc.run",
+        {k: "" if v is None else str(v) for k, v in config.items()},
+    )
+    w.finish()
+    return len(msgs)
+
+
+def record_to_mcap(
+    record: RunRecord | Mapping[str, Any], world: Mapping[str, Any] | None = None
+) -> bytes:
+    """The MCAP bytes of a run record (see :func:`write_mcap`)."""
+    buf = io.BytesIO()
+    write_mcap(record, buf, world)
+    return buf.getvalue()
+
+
+def shipped_world(name: str | None) -> dict[str, Any] | None:
+    """A shipped world's geometry for the ``/world`` scene, or None (no name, not shipped)."""
+    if not name:
+        return None
+    from server.sim.world import load_world, world_names
+
+    if name not in world_names():
+        return None
+    w = load_world(name)
+    return {
+        "name": w.name,
+        "size": list(w.size),
+        "obstacles": [[list(p) for p in poly] for poly in w.obstacles],
+        "targets": [list(t) for t in w.targets],
+        "target_radius": w.target_radius,
+    }
+
+
+class ExportError(RuntimeError):
+    """An export could not be made: the message says why (no such run, unwritable file)."""
+
+
+def export_run(
+    run_id: str, path: str | os.PathLike[str], data_dir: str | os.PathLike[str] | None = None
+) -> int:
+    """Write run ``run_id`` of the history in ``data_dir`` to the MCAP file ``path``.
+
+    The file appears whole or not at all (written beside it, then renamed); returns its size.
+    ExportError if there is no such run or the file cannot be written; HistoryError if the
+    history cannot be opened.
+    """
+    from client.history import History
+
+    keys.check_id(run_id, "run id")
+    hist = History(data_dir)
+    try:
+        rec = hist.record(run_id)
+    finally:
+        hist.close()
+    if rec is None:
+        raise ExportError(f"no run {run_id!r} in {hist.db_path}")
+    data = record_to_mcap(rec, shipped_world(rec.summary.world))
+    dest = Path(path)
+    tmp = dest.with_name(f".{dest.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, dest)
+    except OSError as e:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise ExportError(f"{dest}: cannot write: {e.strerror or e}") from None
+    return len(data)

@@ -1,0 +1,832 @@
+"""``hsoc bench paper`` and ``hsoc bench ablate``: the paper's Tables I-IV, ours beside theirs.
+
+``hsoc bench paper`` runs, with the in-process harness (:mod:`hsoc.experiments`, the client's
+sync loop without zenoh), every table of the seed paper in the four configurations (ideal = RS,
+realistic = SS; laser = 361 beams, sonar = 7 Pioneer-1 sonars) over held-out seeds, with the
+same target sequences (the world files') for every controller:
+
+- **Table I** (``table1``, the exploration room): OA alone must not collide in the whole
+  budget; the other controllers run in the same room for comparison (they seek its two
+  targets, then explore on: every Table I run lasts the whole budget);
+- **Table II** (``table2``, a wall between robot and target): TS alone must capture nothing;
+- **Tables III and IV** (``table3``, ``table4``, 15 targets): the learning CM from scratch, the
+  fixed blend, priority arbitration and VFH; plus the CM that learned ``table3`` first and goes
+  on learning in ``table4`` (experience carried over, "cm after table3");
+- **transfer**: that module, saved to a file after ``table3`` + ``table4``, loaded and run
+  frozen (no learning at all) in ``transfer``, a world it has never seen; priority and VFH in
+  the same world for comparison;
+- the CM decision benchmark (:func:`hsoc.experiments.bench_cm_decision`), after the runs.
+
+It prints each table with the paper's numbers in the first line (median [min-max] over seeds),
+the issue's targets as checks, and with ``--out DIR`` writes ``DIR/results.json`` (everything,
+every run) and ``DIR/curves_<config>.png`` (cumulative collisions against captures, median and
+range over seeds, per controller; needs matplotlib, the ``plots`` extra). ``--json`` prints the
+same document as ``results.json`` to stdout. Runs are spread over at most two worker processes
+(``hsoc.experiments.MAX_WORKERS``: the machine is shared).
+
+``hsoc bench ablate`` varies one CM parameter at a time (vigilance, learning rate, credit
+history, the output neuron's form) over Tables III/IV on the tuning seeds, one line per setting.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import statistics
+import sys
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import asdict, dataclass, replace
+from typing import IO, Any
+
+from hsoc import experiments as ex
+
+#: The configurations as the paper names them: (ranger, model) -> label.
+CONFIG_LABELS: dict[tuple[str, str], str] = {
+    ("laser", "ideal"): "RS/laser",
+    ("laser", "realistic"): "SS/laser",
+    ("sonar", "ideal"): "RS/sonar",
+    ("sonar", "realistic"): "SS/sonar",
+}
+
+#: The seed paper's numbers (../shared/seed, Tables I-IV; ../shared/design/EXPERIMENTS.md):
+#: Table I collisions of OA alone, Table II captures of TS alone, Tables III/IV captures and
+#: collisions of the learning CM (15 targets).
+PAPER: dict[str, dict[str, dict[str, int]]] = {
+    "I": {c: {"collisions": 0} for c in CONFIG_LABELS.values()},
+    "II": {c: {"captures": 0} for c in CONFIG_LABELS.values()},
+    "III": {
+        "RS/laser": {"captures": 15, "collisions": 9},
+        "SS/laser": {"captures": 15, "collisions": 11},
+        "RS/sonar": {"captures": 15, "collisions": 10},
+        "SS/sonar": {"captures": 15, "collisions": 12},
+    },
+    "IV": {
+        "RS/laser": {"captures": 15, "collisions": 12},
+        "SS/laser": {"captures": 15, "collisions": 12},
+        "RS/sonar": {"captures": 15, "collisions": 11},
+        "SS/sonar": {"captures": 15, "collisions": 12},
+    },
+}
+
+#: The worlds of each table.
+WORLDS = {"I": "table1", "II": "table2", "III": "table3", "IV": "table4", "transfer": "transfer"}
+
+#: Controllers of each table (the row order of the printed tables). "cm after table3" is the
+#: module of the chain (table3 -> table4 -> frozen transfer), "cm frozen" its frozen run.
+CM_AFTER = "cm after table3"
+CM_FROZEN = "cm frozen"
+TABLE_ROWS: dict[str, tuple[str, ...]] = {
+    "I": ("oa", "cm", "priority", "blend", "vfh"),
+    "II": ("ts", "cm", "priority", "blend", "vfh"),
+    "III": ("cm", "priority", "blend", "vfh"),
+    "IV": ("cm", CM_AFTER, "priority", "blend", "vfh"),
+    "transfer": (CM_FROZEN, "priority", "vfh"),
+}
+#: The baselines the learning CM is compared with in Tables III/IV.
+BASELINES = ("blend", "priority", "vfh")
+#: Controllers drawn in the learning-curve plots.
+CURVE_CONTROLLERS = ("cm", CM_AFTER, "priority", "vfh", "blend")
+
+
+@dataclass(frozen=True)
+class Plan:
+    """What one bench run does: seeds, step budgets per table, decision-bench size."""
+
+    seeds: tuple[int, ...]
+    table1_steps: int
+    table2_steps: int
+    table34_steps: int
+    transfer_steps: int
+    bench_decisions: int
+    bench_rounds: int
+    stuck_steps: int = ex.STUCK_STEPS
+
+
+#: The full run: held-out seeds 10..19 (the defaults were tuned on 0..4), Table I for 5000 steps
+#: (150 m of exploring, as tests/integration), Table II for 3000, the 15-target runs for
+#: ``STEP_BUDGET``.
+FULL = Plan(ex.REPORT_SEEDS, 5000, 3000, ex.STEP_BUDGET, ex.STEP_BUDGET, 2000, 5)
+#: ``--quick``: two seeds and short budgets, a smoke run of the whole pipeline.
+QUICK = Plan((10, 11), 600, 500, 900, 900, 300, 2)
+
+
+# ---------------------------------------------------------------- progress
+
+
+class Progress:
+    """A plain-text progress bar on ``stream``: redrawn in place on a terminal, otherwise one
+    line every 10% (or nothing with ``quiet``)."""
+
+    def __init__(self, label: str, stream: IO[str] | None = None, quiet: bool = False) -> None:
+        self.label = label
+        self.stream = stream if stream is not None else sys.stderr
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.quiet = quiet and not self.tty
+        self.t0 = time.monotonic()
+        self._last_decile = -1
+
+    def __call__(self, done: int, total: int) -> None:
+        if self.quiet or total <= 0:
+            return
+        elapsed = time.monotonic() - self.t0
+        frac = done / total
+        eta = elapsed / frac - elapsed if done else math.nan
+        width = 30
+        bar = "#" * round(width * frac) + "." * (width - round(width * frac))
+        eta_s = f"eta {_clock(eta)}" if done and done < total else ""
+        line = f"{self.label} [{bar}] {done}/{total} {_clock(elapsed)} {eta_s}".rstrip()
+        if self.tty:
+            self.stream.write("\r" + line + ("\n" if done == total else ""))
+            self.stream.flush()
+            return
+        decile = int(frac * 10)
+        if decile != self._last_decile:
+            self._last_decile = decile
+            self.stream.write(line + "\n")
+            self.stream.flush()
+
+
+def _clock(seconds: float) -> str:
+    if not math.isfinite(seconds):
+        return "--:--"
+    m, s = divmod(int(seconds + 0.5), 60)
+    return f"{m}:{s:02d}"
+
+
+# ---------------------------------------------------------------- the runs
+
+
+def _episode_cell(args: tuple[Any, ...]) -> list[dict[str, Any]]:
+    """One run: ``(table, world, ranger, model, controller, seed, budget, stuck)`` -> [row]."""
+    table, world, ranger, model, spec, seed, budget, stuck = args
+    # Table I is exploration: the whole budget, after the room's targets too (--keep-going)
+    keep = table == "I"
+    r = ex.run_episode(world, ranger, model, spec, seed, budget, stuck_steps=stuck, keep_going=keep)
+    r["table"] = table
+    return [r]
+
+
+def _chain_cell(args: tuple[Any, ...]) -> list[dict[str, Any]]:
+    """The CM's chain: table3 from scratch (Table III's CM run), table4 with that experience
+    (Table IV's "cm after table3"), saved, loaded, frozen in ``transfer``."""
+    ranger, model, seed, budget34, budget_t, stuck = args
+    train = ("table3", "table4")
+    learned, frozen = ex.run_chain(
+        "cm", ranger, model, seed, train, WORLDS["transfer"], budget34, budget_t, stuck
+    )
+    t3, t4 = learned
+    t3["table"], t4["table"], frozen["table"] = "III", "IV", "transfer"
+    t3["controller"], t4["controller"] = "cm", CM_AFTER
+    frozen["controller"] = CM_FROZEN
+    frozen["training"] = [
+        {k: r[k] for k in ("world", "captures", "collisions", "steps")} for r in learned
+    ]
+    return [t3, t4, frozen]
+
+
+def _cells(plan: Plan) -> list[tuple[Callable[[Any], list[dict[str, Any]]], tuple[Any, ...]]]:
+    """Every cell of the bench, longest first (so two workers finish together)."""
+    chain: list[tuple[Callable[[Any], list[dict[str, Any]]], tuple[Any, ...]]] = []
+    long: list[tuple[Callable[[Any], list[dict[str, Any]]], tuple[Any, ...]]] = []
+    short: list[tuple[Callable[[Any], list[dict[str, Any]]], tuple[Any, ...]]] = []
+    stuck = plan.stuck_steps
+    for ranger, model in ex.CONFIGS:
+        for seed in plan.seeds:
+            chain.append(
+                (
+                    _chain_cell,
+                    (ranger, model, seed, plan.table34_steps, plan.transfer_steps, stuck),
+                )
+            )
+            long.append(
+                (
+                    _episode_cell,
+                    ("IV", WORLDS["IV"], ranger, model, "cm", seed, plan.table34_steps, stuck),
+                )
+            )
+            for table in ("III", "IV"):
+                for ctl in BASELINES:
+                    budget = plan.table34_steps
+                    args = (table, WORLDS[table], ranger, model, ctl, seed, budget, stuck)
+                    long.append((_episode_cell, args))
+            for ctl in ("priority", "vfh"):
+                tr = ("transfer", WORLDS["transfer"], ranger, model, ctl, seed)
+                short.append((_episode_cell, (*tr, plan.transfer_steps, stuck)))
+            for table, budget in (("I", plan.table1_steps), ("II", plan.table2_steps)):
+                for ctl in TABLE_ROWS[table]:
+                    args = (table, WORLDS[table], ranger, model, ctl, seed, budget, stuck)
+                    short.append((_episode_cell, args))
+    return chain + long + short
+
+
+def _run_cell(job: tuple[Callable[[Any], list[dict[str, Any]]], tuple[Any, ...]]) -> Any:
+    fn, args = job
+    return fn(args)
+
+
+def run_paper(
+    plan: Plan = FULL,
+    workers: int = ex.MAX_WORKERS,
+    progress: Callable[[int, int], None] | None = None,
+) -> dict[str, Any]:
+    """Run the whole bench; the result document (see :func:`document`)."""
+    t0 = time.perf_counter()
+    cells = _cells(plan)
+    results = ex.map_cells(_run_cell, cells, workers=workers, progress=progress)
+    runs = [r for rs in results for r in rs]
+    runs_wall = time.perf_counter() - t0
+    decision = ex.bench_cm_decision(decisions=plan.bench_decisions, rounds=plan.bench_rounds)
+    return document(runs, plan, workers, runs_wall, time.perf_counter() - t0, decision)
+
+
+# ---------------------------------------------------------------- summaries
+
+
+def _stat(values: Sequence[float]) -> dict[str, float]:
+    return {
+        "median": float(statistics.median(values)),
+        "min": float(min(values)),
+        "max": float(max(values)),
+    }
+
+
+def summarise(runs: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, dict[str, Any]]]:
+    """``{table: {controller: {config: summary}}}``; a summary holds median/min/max of the
+    metrics over seeds, the count of runs capturing everything, of runs with fewer collisions
+    in their second half, and the learning curve's median/min/max per capture count."""
+    groups: dict[tuple[str, str, str], list[Mapping[str, Any]]] = {}
+    for r in runs:
+        cfg = CONFIG_LABELS[(r["ranger"], r["model"])]
+        groups.setdefault((r["table"], r["controller"], cfg), []).append(r)
+    out: dict[str, dict[str, dict[str, Any]]] = {}
+    for (table, ctl, cfg), rs in sorted(groups.items()):
+        s: dict[str, Any] = {
+            "world": rs[0]["world"],
+            "runs": len(rs),
+            "seeds": [r["seed"] for r in rs],
+            "targets_total": rs[0]["targets_total"],
+            "steps_budget": rs[0]["steps_budget"],
+        }
+        for m in (
+            "captures",
+            "collisions",
+            "collisions_first_half",
+            "collisions_second_half",
+            "steps",
+            "path_length",
+        ):
+            s[m] = _stat([float(r[m]) for r in rs])
+        s["all_captured"] = sum(r["captures"] == r["targets_total"] for r in rs)
+        s["second_half_fewer"] = sum(
+            r["collisions_second_half"] < r["collisions_first_half"] for r in rs
+        )
+        s["collisions_first_half_sum"] = sum(r["collisions_first_half"] for r in rs)
+        s["collisions_second_half_sum"] = sum(r["collisions_second_half"] for r in rs)
+        curves = [ex.learning_curve(r) for r in rs]
+        s["curve"] = _curve_stats(curves)
+        neurons = [r["neurons"] for r in rs if r.get("neurons")]
+        if neurons:
+            s["neurons"] = {k: _stat([float(n[k]) for n in neurons]) for k in ("OD", "TA", "TD")}
+        out.setdefault(table, {}).setdefault(ctl, {})[cfg] = s
+    return out
+
+
+def _curve_stats(curves: Sequence[Sequence[int]]) -> list[dict[str, float]]:
+    """Per capture count k: the median, min and max collisions of the runs that got there."""
+    top = max((len(c) for c in curves), default=0)
+    out = []
+    for k in range(top):
+        at = [c[k] for c in curves if len(c) > k]
+        out.append({"captures": k, "runs": len(at), **_stat(at)})
+    return out
+
+
+def _med(s: Mapping[str, Any], metric: str) -> float:
+    return float(s[metric]["median"])
+
+
+def checks(summary: Mapping[str, Any], decision: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """The issue's targets, each with the measured value and whether it is met."""
+    out: list[dict[str, Any]] = []
+
+    def add(name: str, target: str, value: Any, met: bool) -> None:
+        out.append({"name": name, "target": target, "value": value, "met": bool(met)})
+
+    t1 = summary["I"]["oa"]
+    worst = {c: t1[c]["collisions"]["max"] for c in t1}
+    add(
+        "table1_oa_no_collisions",
+        "OA alone: 0 collisions (every run)",
+        worst,
+        max(worst.values()) == 0,
+    )
+    t2 = summary["II"]["ts"]
+    caps = {c: t2[c]["captures"]["max"] for c in t2}
+    hits = {c: t2[c]["collisions"]["min"] for c in t2}
+    add("table2_ts_no_captures", "TS alone: 0 captures (every run)", caps, max(caps.values()) == 0)
+    add("table2_ts_collides", "TS alone: >= 1 collision (every run)", hits, min(hits.values()) >= 1)
+    for table in ("III", "IV"):
+        cm = summary[table]["cm"]
+        caps_m = {c: _med(cm[c], "captures") for c in cm}
+        cols_m = {c: _med(cm[c], "collisions") for c in cm}
+        add(
+            f"table{table}_cm_captures",
+            "CM: 15/15 captures (median)",
+            caps_m,
+            min(caps_m.values()) >= 15,
+        )
+        add(
+            f"table{table}_cm_collisions",
+            "CM: <= 5 collisions (median)",
+            cols_m,
+            max(cols_m.values()) <= 5,
+        )
+        halves = {
+            c: [cm[c]["collisions_first_half_sum"], cm[c]["collisions_second_half_sum"]] for c in cm
+        }
+        add(
+            f"table{table}_cm_learns",
+            "CM: fewer collisions in the 2nd half (sum over seeds)",
+            halves,
+            all(b < a for a, b in halves.values()),
+        )
+        for base in ("blend", "priority"):
+            verdicts = {c: compare(cm[c], summary[table][base][c]) for c in cm}
+            add(
+                f"table{table}_cm_beats_{base}",
+                f"CM beats {base}: fewer collisions at equal or better captures (median)",
+                verdicts,
+                all(v == "cm better" for v in verdicts.values()),
+            )
+    fr = summary["transfer"][CM_FROZEN]
+    tr = {c: [_med(fr[c], "captures"), _med(fr[c], "collisions")] for c in fr}
+    add(
+        "transfer_frozen",
+        "frozen in an unseen world: >= 14/15 captures, <= 2 collisions (median)",
+        tr,
+        all(a >= 14 and b <= 2 for a, b in tr.values()),
+    )
+    us = decision["decision_us_median"]
+    add(
+        "cm_decision_us",
+        "one CM decision (361 beams, 200 neurons/network) <= 100 us median",
+        us,
+        us <= 100.0,
+    )
+    return out
+
+
+def compare(cm: Mapping[str, Any], base: Mapping[str, Any]) -> str:
+    """Medians of CM vs a baseline, Pareto on (captures up, collisions down): "cm better" (at
+    least as many captures and fewer collisions, or more captures and no more collisions),
+    "baseline better" (the reverse), "equal", or "mixed" (one has more captures, the other fewer
+    collisions)."""
+    dc = _med(cm, "captures") - _med(base, "captures")
+    dk = _med(cm, "collisions") - _med(base, "collisions")
+    if dc == 0 and dk == 0:
+        return "equal"
+    if dc >= 0 and dk <= 0:
+        return "cm better"
+    if dc <= 0 and dk >= 0:
+        return "baseline better"
+    return "mixed"
+
+
+def document(
+    runs: Sequence[Mapping[str, Any]],
+    plan: Plan,
+    workers: int,
+    runs_wall: float,
+    wall: float,
+    decision: Mapping[str, Any],
+) -> dict[str, Any]:
+    """The result document: meta, the paper's numbers, the summaries, checks, every run."""
+    summary = summarise(runs)
+    return {
+        "bench": "paper",
+        "meta": {
+            "plan": asdict(plan),
+            "workers": workers,
+            "configs": {v: {"ranger": k[0], "model": k[1]} for k, v in CONFIG_LABELS.items()},
+            "worlds": WORLDS,
+            "runs": len(runs),
+            "runs_wall_s": round(runs_wall, 1),
+            "wall_s": round(wall, 1),
+            "cpus": os.cpu_count(),
+            "python": platform.python_version(),
+        },
+        "paper": PAPER,
+        "summary": summary,
+        "decision_bench": dict(decision),
+        "checks": checks(summary, decision),
+        "runs": [{k: v for k, v in r.items() if k != "elapsed_s"} for r in runs],
+    }
+
+
+# ---------------------------------------------------------------- text
+
+
+def _cell(s: Mapping[str, Any] | None, metrics: Sequence[str]) -> str:
+    if s is None:
+        return "-"
+    parts = []
+    for m in metrics:
+        st = s[m]
+        if st["min"] == st["max"]:
+            parts.append(f"{st['median']:g}")
+        else:
+            parts.append(f"{st['median']:g} [{st['min']:g}-{st['max']:g}]")
+    return " / ".join(parts)
+
+
+def format_tables(doc: Mapping[str, Any]) -> str:
+    """The tables as text: per table a line for the paper and one per controller, the four
+    configurations as columns, median [min-max] over seeds."""
+    summary, plan = doc["summary"], doc["meta"]["plan"]
+    cfgs = list(CONFIG_LABELS.values())
+    n = len(plan["seeds"])
+    lines: list[str] = []
+    heads = {
+        "I": (
+            f"Table I - OA alone exploring ({WORLDS['I']}, {plan['table1_steps']} steps): "
+            "captures / collisions",
+            ("captures", "collisions"),
+            "collisions",
+        ),
+        "II": (
+            f"Table II - an obstacle between robot and target ({WORLDS['II']}, "
+            f"{plan['table2_steps']} steps): captures / collisions",
+            ("captures", "collisions"),
+            "captures",
+        ),
+        "III": (
+            f"Table III - environment A ({WORLDS['III']}, 15 targets, learning on from the "
+            f"start, {plan['table34_steps']} steps): captures / collisions",
+            ("captures", "collisions"),
+            None,
+        ),
+        "IV": (
+            f"Table IV - environment B ({WORLDS['IV']}, 15 targets, {plan['table34_steps']} "
+            "steps): captures / collisions",
+            ("captures", "collisions"),
+            None,
+        ),
+        "transfer": (
+            f"Transfer - learned table3 + table4, saved, loaded, run frozen in the "
+            f"unseen '{WORLDS['transfer']}' ({plan['transfer_steps']} steps): "
+            "captures / collisions",
+            ("captures", "collisions"),
+            None,
+        ),
+    }
+    w0, w = 22, 26
+    for table, (title, metrics, paper_metric) in heads.items():
+        lines.append(f"{title}; median [min-max] over {n} seeds")
+        lines.append(f"{'':{w0}}" + "".join(f"{c:{w}}" for c in cfgs))
+        if table in PAPER:
+            row = []
+            for c in cfgs:
+                p = PAPER[table][c]
+                if paper_metric is None:
+                    row.append(f"{p['captures']} / {p['collisions']}")
+                else:
+                    row.append(f"{paper_metric} {p[paper_metric]}")
+            who = {"I": "paper (OA)", "II": "paper (TS)"}.get(table, "paper (CM)")
+            lines.append((f"{who:{w0}}" + "".join(f"{x:{w}}" for x in row)).rstrip())
+        for ctl in TABLE_ROWS[table]:
+            rows = summary.get(table, {}).get(ctl)
+            if rows is None:
+                continue
+            lines.append(
+                f"{ctl:{w0}}" + "".join(f"{_cell(rows.get(c), metrics):{w}}" for c in cfgs)
+            )
+            if table in ("III", "IV") and ctl.startswith("cm"):
+                halves = [
+                    f"{rows[c]['collisions_first_half_sum']}->{rows[c]['collisions_second_half_sum']}"
+                    f" ({rows[c]['second_half_fewer']}/{rows[c]['runs']})"
+                    for c in cfgs
+                ]
+                lines.append(f"{'  1st->2nd half':{w0}}" + "".join(f"{x:{w}}" for x in halves))
+        lines.append("")
+    lines.append("CM (learning from scratch) vs baselines, medians (captures up, collisions down):")
+    for table in ("III", "IV"):
+        for base in BASELINES:
+            v = [compare(summary[table]["cm"][c], summary[table][base][c]) for c in cfgs]
+            lines.append(f"  {table:4} vs {base:9}" + "".join(f"{x:{w - 2}}" for x in v))
+    lines.append("")
+    d = doc["decision_bench"]
+    lines.append(
+        f"CM decision (361 beams, {d['neurons']:g} neurons per network): median "
+        f"{d['decision_us_median']} us (slowest round {d['decision_us_median_worst_round']}, "
+        f"p90 {d['decision_us_p90']}); learning at a collision {d['learn_us_median']} us"
+    )
+    lines.append("")
+    lines.append("Checks (the issue's targets):")
+    for c in doc["checks"]:
+        mark = "ok  " if c["met"] else "MISS"
+        lines.append(f"  {mark} {c['name']}: {c['target']} -> {json.dumps(c['value'])}")
+    m = doc["meta"]
+    lines.append("")
+    lines.append(
+        f"{m['runs']} runs in {m['runs_wall_s']} s with {m['workers']} workers "
+        f"({m['cpus']} CPUs); total {m['wall_s']} s"
+    )
+    return "\n".join(line.rstrip() for line in lines)
+
+
+def format_markdown(doc: Mapping[str, Any]) -> str:
+    """The tables of :func:`format_tables` as Markdown (for docs/RESULTS.md): per table, the
+    paper's line first, then one line per controller; cells "captures / collisions", each
+    median [min-max] over seeds; below Tables III/IV the 1st -> 2nd half collision sums and
+    the runs with fewer collisions in the 2nd half."""
+    summary, plan = doc["summary"], doc["meta"]["plan"]
+    cfgs = list(CONFIG_LABELS.values())
+    out: list[str] = []
+    for table in ("I", "II", "III", "IV", "transfer"):
+        title = {"transfer": "Transfer (frozen, unseen world)"}.get(table, f"Table {table}")
+        budget = {
+            "I": plan["table1_steps"],
+            "II": plan["table2_steps"],
+            "transfer": plan["transfer_steps"],
+        }.get(table, plan["table34_steps"])
+        out.append(f"**{title}** — `{WORLDS[table]}`, {budget} steps, captures / collisions")
+        out.append("")
+        out.append("| controller | " + " | ".join(cfgs) + " |")
+        out.append("|---" * (len(cfgs) + 1) + "|")
+        if table in PAPER:
+            who = {"I": "paper: OA", "II": "paper: TS"}.get(table, "paper: CM")
+            cells = []
+            for c in cfgs:
+                p = PAPER[table][c]
+                cells.append(
+                    f"{p['collisions']} collisions"
+                    if table == "I"
+                    else f"{p['captures']} captures"
+                    if table == "II"
+                    else f"{p['captures']} / {p['collisions']}"
+                )
+            out.append(f"| *{who}* | " + " | ".join(f"*{x}*" for x in cells) + " |")
+        for ctl in TABLE_ROWS[table]:
+            rows = summary.get(table, {}).get(ctl)
+            if rows is None:
+                continue
+            cells = [_cell(rows.get(c), ("captures", "collisions")) for c in cfgs]
+            name = f"**{ctl}**" if ctl == "cm" else ctl
+            out.append(f"| {name} | " + " | ".join(cells) + " |")
+            if table in ("III", "IV") and ctl.startswith("cm"):
+                halves = [
+                    f"{rows[c]['collisions_first_half_sum']} → "
+                    f"{rows[c]['collisions_second_half_sum']} ({rows[c]['second_half_fewer']}/"
+                    f"{rows[c]['runs']})"
+                    for c in cfgs
+                ]
+                out.append(f"| ↳ {ctl}: 1st → 2nd half | " + " | ".join(halves) + " |")
+        out.append("")
+    return "\n".join(out)
+
+
+# ---------------------------------------------------------------- plots
+
+
+def write_plots(doc: Mapping[str, Any], out_dir: str) -> list[str] | str:
+    """``curves_<config>.png`` per configuration (Tables III and IV side by side): the
+    cumulative collisions against captures of each controller, median line and min-max band
+    over seeds, the paper's final count as a star. Returns the files written, or the reason
+    none were (matplotlib missing)."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return "matplotlib is not installed (pip install 'hsoc[plots]'): no PNG written"
+    summary = doc["summary"]
+    colours = {"cm": "C3", CM_AFTER: "C1", "priority": "C0", "vfh": "C2", "blend": "C7"}
+    # dashed and dotted, so the baselines stay visible where they lie on top of each other
+    styles = {"priority": "--", "vfh": ":", "blend": "-."}
+    written = []
+    for cfg in CONFIG_LABELS.values():
+        fig, axes = plt.subplots(1, 2, figsize=(9.0, 3.4), sharey=True)
+        for ax, table in zip(axes, ("III", "IV"), strict=True):
+            for ctl in CURVE_CONTROLLERS:
+                s = summary.get(table, {}).get(ctl, {}).get(cfg)
+                if s is None:
+                    continue
+                pts = s["curve"]
+                k = [p["captures"] for p in pts]
+                med = [p["median"] for p in pts]
+                lo = [p["min"] for p in pts]
+                hi = [p["max"] for p in pts]
+                col = colours.get(ctl, "k")
+                # one more point half a capture on, so the last level (a lone k = 0 too) shows
+                k.append(k[-1] + 0.5)
+                med, lo, hi = med + med[-1:], lo + lo[-1:], hi + hi[-1:]
+                ls = styles.get(ctl, "-")
+                ax.step(k, med, where="post", color=col, label=ctl, lw=1.6, ls=ls)
+                ax.fill_between(k, lo, hi, step="post", color=col, alpha=0.15, lw=0)
+                ax.plot([k[-2]], [med[-1]], "o", color=col, ms=3)
+            p = PAPER[table][cfg]
+            ax.plot([p["captures"]], [p["collisions"]], "k*", ms=9, label="paper (end)")
+            ax.set_title(f"Table {table} ({WORLDS[table]}), {cfg}", fontsize=9)
+            ax.set_xlabel("captures", fontsize=8)
+            ax.set_xlim(-0.3, 15.3)
+            ax.tick_params(labelsize=7)
+            ax.grid(alpha=0.3)
+        axes[0].set_ylabel("cumulative collisions", fontsize=8)
+        axes[1].legend(fontsize=7, loc="upper left")
+        fig.suptitle(
+            "collisions against captures, median and range over "
+            f"{len(doc['meta']['plan']['seeds'])}"
+            " seeds",
+            fontsize=9,
+        )
+        fig.tight_layout()
+        path = os.path.join(out_dir, f"curves_{cfg.replace('/', '_')}.png")
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        written.append(path)
+    return written
+
+
+# ---------------------------------------------------------------- ablation
+
+
+#: ``hsoc bench ablate``: one line per setting, each changing one default (docs/CONTROLLER.md
+#: has the wider sweep of ``python -m hsoc.experiments ablation``). Groups: vigilance, learning
+#: rate, credit history, output-neuron form, OA's hold, monotony's extinction rule, and the
+#: version-1 module (both of the last two off).
+ABLATE: tuple[tuple[str, ex.ControllerSpec], ...] = (
+    ("defaults", "cm"),
+    ("vigilance", ("cm", {"vigilance": 0.7})),
+    ("vigilance", ("cm", {"vigilance": 0.8})),
+    ("vigilance", ("cm", {"vigilance": 0.95})),
+    ("learning rate", ("cm", {"rate": 0.05})),
+    ("learning rate", ("cm", {"rate": 0.5})),
+    ("learning rate", ("cm", {"weight_rate": 0.1})),
+    ("learning rate", ("cm", {"weight_rate": 0.6})),
+    ("credit history", ("cm", {"history": 3})),
+    ("credit history", ("cm", {"history": 20})),
+    ("credit history", ("cm", {"credit_decay": 0.7})),
+    ("credit history", ("cm", {"capture_history": 30, "capture_decay": 1.0})),
+    ("output neuron", ("cm", {"output": "additive", "contrast": 1.0})),
+    ("output neuron", ("cm", {"output": "additive"})),
+    ("output neuron", ("cm", {"output": "gated_oa"})),
+    ("output neuron", ("cm", {"contrast": 1.0})),
+    ("output neuron", ("cm", {"contrast": 2.0})),
+    ("output neuron", ("cm", {"contrast": 4.0})),
+    ("oa hold", ("cm", {"oa_hold": 0})),
+    ("oa hold", ("cm", {"oa_hold": 5})),
+    ("oa hold", ("cm", {"oa_hold": 20})),
+    ("monotony", ("cm", {"monotony_extinction": "match"})),
+    ("version 1", ("cm", {"oa_hold": 0, "monotony_extinction": "match"})),
+)
+#: The tuning seeds (the report seeds 10..19 stay held out).
+ABLATE_SEEDS = tuple(range(5))
+
+
+def _ablate_cell(args: tuple[Any, ...]) -> dict[str, Any]:
+    world, ranger, model, spec, seed, budget = args
+    return ex.run_episode(world, ranger, model, spec, seed, budget, stuck_steps=ex.STUCK_STEPS)
+
+
+def run_ablate(
+    quick: bool = False,
+    workers: int = ex.MAX_WORKERS,
+    progress: Callable[[int, int], None] | None = None,
+    settings: Sequence[tuple[str, ex.ControllerSpec]] = ABLATE,
+    seeds: Sequence[int] | None = None,
+) -> dict[str, Any]:
+    """Every setting over table3 + table4 x the four configurations x the tuning seeds."""
+    t0 = time.perf_counter()
+    worlds: tuple[str, ...]
+    if quick:
+        settings = [s for s in settings if s[0] in ("defaults", "output neuron")][:3]
+        seeds = seeds or (0,)
+        worlds, budget, configs = ("table3",), 900, ex.CONFIGS[:2]
+    else:
+        seeds = seeds or ABLATE_SEEDS
+        worlds, budget, configs = ("table3", "table4"), ex.STEP_BUDGET, ex.CONFIGS
+    cells = [
+        (w, ranger, model, spec, seed, budget)
+        for _, spec in settings
+        for w in worlds
+        for ranger, model in configs
+        for seed in seeds
+    ]
+    rows = ex.map_cells(_ablate_cell, cells, workers=workers, progress=progress)
+    lines = ex.ablation_table(rows)
+    group = {ex.spec_label(spec): g for g, spec in settings}
+    for line in lines:
+        line["group"] = group[line["setting"]]
+    return {
+        "bench": "ablate",
+        "meta": {
+            "worlds": list(worlds),
+            "configs": [CONFIG_LABELS[c] for c in configs],
+            "seeds": list(seeds),
+            "steps_budget": budget,
+            "runs": len(rows),
+            "wall_s": round(time.perf_counter() - t0, 1),
+            "workers": workers,
+        },
+        "table": lines,
+        "runs": [{k: v for k, v in r.items() if k != "elapsed_s"} for r in rows],
+    }
+
+
+def format_ablate(doc: Mapping[str, Any]) -> str:
+    m = doc["meta"]
+    n = m["runs"] // max(1, len(doc["table"]))
+    lines = [
+        f"CM ablations: {'+'.join(m['worlds'])} x {len(m['configs'])} configurations x seeds "
+        f"{m['seeds']} ({n} runs per setting, {m['steps_budget']} steps)",
+        f"{'group':15} {'setting':42} {'all 15/15':>9} {'captured':>8} "
+        f"{'collisions med/mean/max':>24} {'1st->2nd half':>14}",
+    ]
+    for line in doc["table"]:
+        cols = (
+            f"{line['collisions_median']:g} / {line['collisions_mean']:.1f} / "
+            f"{line['collisions_max']}"
+        )
+        lines.append(
+            f"{line['group']:15} {line['setting'][:42]:42} "
+            f"{line['all_captured']:>4}/{line['runs']:<4} {line['captures_fraction']:>8.2f} "
+            f"{cols:>24} {line['first_half']:>6}->{line['second_half']:<7}"
+        )
+    lines.append(f"{m['runs']} runs in {m['wall_s']} s with {m['workers']} workers")
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------- the commands
+
+
+def _write_json(path: str, doc: Mapping[str, Any]) -> None:
+    tmp = path + ".tmp"
+    with open(tmp, "w", encoding="utf-8") as f:
+        json.dump(doc, f)
+        f.write("\n")
+    os.replace(tmp, path)
+
+
+def main_paper(
+    quick: bool = False,
+    as_json: bool = False,
+    out_dir: str | None = None,
+    workers: int = ex.MAX_WORKERS,
+    seeds: int | None = None,
+    markdown: bool = False,
+    from_file: str | None = None,
+) -> int:
+    """``hsoc bench paper``: run (or read ``from_file``, a results.json), print (text, Markdown
+    or JSON), write results.json and the PNGs."""
+    plan = QUICK if quick else FULL
+    if seeds is not None:
+        plan = replace(plan, seeds=tuple(range(plan.seeds[0], plan.seeds[0] + seeds)))
+    if from_file is not None:
+        with open(from_file, encoding="utf-8") as f:
+            doc = json.load(f)
+    else:
+        doc = run_paper(plan, workers=workers, progress=Progress("bench paper", quiet=as_json))
+    notes: list[str] = []
+    if out_dir is not None:
+        os.makedirs(out_dir, exist_ok=True)
+        plots = write_plots(doc, out_dir)
+        if isinstance(plots, str):
+            notes.append(plots)
+            doc["plots"] = {"written": [], "note": plots}
+        else:
+            doc["plots"] = {"written": [os.path.basename(p) for p in plots]}
+        path = os.path.join(out_dir, "results.json")
+        _write_json(path, doc)
+        notes.append(
+            f"wrote {path}" + (f" and {len(plots)} PNGs" if isinstance(plots, list) else "")
+        )
+    if as_json:
+        print(json.dumps(doc))
+    elif markdown:
+        print(format_markdown(doc))
+    else:
+        print(format_tables(doc))
+    for note in notes:
+        print(f"bench paper: {note}", file=sys.stderr)
+    return 0
+
+
+def main_ablate(
+    quick: bool = False,
+    as_json: bool = False,
+    out_dir: str | None = None,
+    workers: int = ex.MAX_WORKERS,
+) -> int:
+    """``hsoc bench ablate``: run, print (text or JSON), write ablation.json."""
+    doc = run_ablate(quick=quick, workers=workers, progress=Progress("bench ablate", quiet=as_json))
+    if out_dir is not None:
+        os.makedirs(out_dir, exist_ok=True)
+        path = os.path.join(out_dir, "ablation.json")
+        _write_json(path, doc)
+        print(f"bench ablate: wrote {path}", file=sys.stderr)
+    print(json.dumps(doc) if as_json else format_ablate(doc))
+    return 0

@@ -1,0 +1,149 @@
+"""The run interface's packets: round trips, and bad input refused naming the field."""
+
+from __future__ import annotations
+
+import msgpack
+import pytest
+
+from controller import registry
+from protocol import ProtocolError
+from protocol.runs import (
+    CONTROLLERS,
+    ActiveRun,
+    ClientStatus,
+    RunError,
+    RunEvent,
+    RunList,
+    RunPacket,
+    RunQuery,
+    RunRecord,
+    RunRequest,
+    RunStarted,
+    RunStop,
+    RunStopped,
+    RunSummary,
+    Telemetry,
+    decode_run,
+    encode_run,
+    field_of,
+)
+
+
+def _summary() -> RunSummary:
+    return RunSummary(
+        run_id="20261214T105230-3f2a9c1e",
+        robot="r1",
+        controller="cm",
+        status="finished",
+        source="cli",
+        client="ctl",
+        world="table1",
+        model="realistic",
+        ranger="sonar",
+        seed=4,
+        budget=300,
+        learning=True,
+        started=1.5,
+        ended=2.5,
+        steps=300,
+        captures=2,
+        collisions=5,
+        targets_total=4,
+        has_state=True,
+    )
+
+
+@pytest.mark.parametrize(
+    "packet",
+    [
+        RunRequest(robot="r1"),
+        RunRequest(
+            robot="r2",
+            controller="oa",
+            world="table2",
+            model="realistic",
+            ranger="sonar",
+            seed=None,
+            steps=0,
+            learning=False,
+            initial_state="20261214T105230-3f2a9c1e",
+            operator="ann",
+            until_done=False,
+        ),
+        RunStarted(run_id="x-1", robot="r1"),
+        RunStop(run_id="x-1"),
+        RunStop(robot="r1"),
+        RunStopped(run_id="x-1", status="stopped"),
+        RunQuery(),
+        RunQuery(robot="r1", controller="cm", status="failed", source="cli", limit=5, offset=10),
+        _summary(),
+        RunList(runs=[_summary()], total=9, limit=1, offset=0),
+        RunRecord(
+            summary=_summary(),
+            events=[
+                RunEvent(3, 0.3, "collision", (1.0, 2.0, 0.1), {"n": 1}),
+                RunEvent(4, 0.4, "x"),
+            ],
+            curve=[(3, 0, 1)],
+            trajectory=[(0, 1.0, 2.0, 0.0)],
+            pauses=[(10.0, 12.5), (20.0, None)],
+            metrics={"refused": 0, "controller": {"n_OD": 3.0}},
+        ),
+        Telemetry("x-1", "r1", "running", 10, 1, 2, y_od=0.5, neurons_od=7, pose=(1.0, 2.0, 3.0)),
+        ClientStatus("ctl", ["r1", "r2"], [ActiveRun("x-1", "r1", "cm", 10, 1, 2)], "/d", 1, "e"),
+        RunError("robot 'r9' is unknown", "unknown_robot", "robot"),
+    ],
+)
+def test_round_trip(packet: RunPacket) -> None:
+    assert decode_run(encode_run(packet), type(packet)) == packet
+
+
+def _req(**fields: object) -> bytes:
+    return msgpack.packb({"v": 1, "type": "run_request", "robot": "r1", **fields})
+
+
+@pytest.mark.parametrize(
+    ("fields", "field", "words"),
+    [
+        ({"steps": -1}, "steps", "must be >= 0"),
+        ({"steps": 10**9}, "steps", "must be <="),
+        ({"steps": "many"}, "steps", "must be an integer"),
+        ({"controller": "telepathy"}, "controller", "not one of"),
+        ({"model": "cartoon"}, "model", "not one of"),
+        ({"ranger": "radar"}, "ranger", "not one of"),
+        ({"world": "../etc/passwd"}, "world", "is invalid"),
+        ({"robot": "r/1"}, "robot", "is invalid"),
+        ({"robot": 7}, "robot", "must be a string"),
+        ({"seed": -2}, "seed", "must be >= 0"),
+        ({"learning": "yes"}, "learning", "true or false"),
+        ({"initial_state": "a b"}, "initial_state", "is invalid"),
+        ({"operator": "x" * 500}, "operator", "longer than"),
+    ],
+)
+def test_a_bad_request_names_its_field(fields: dict[str, object], field: str, words: str) -> None:
+    with pytest.raises(ProtocolError, match=words) as e:
+        decode_run(_req(**fields), RunRequest)
+    assert field_of(e.value) == field
+
+
+def test_malformed_payloads_are_protocol_errors() -> None:
+    for data in (b"\xc1garbage", msgpack.packb([1, 2]), msgpack.packb({"v": 9, "type": "x"})):
+        with pytest.raises(ProtocolError):
+            decode_run(data, RunRequest)
+    with pytest.raises(ProtocolError, match="expected a run_request packet"):
+        decode_run(encode_run(RunStop(run_id="a")), RunRequest)
+    with pytest.raises(ProtocolError, match="'robot' is missing"):
+        decode_run(msgpack.packb({"v": 1, "type": "run_request"}), RunRequest)
+
+
+def test_empty_payloads_take_the_defaults_where_there_are_any() -> None:
+    assert decode_run(None, RunQuery) == RunQuery()
+    assert decode_run(b"", RunQuery) == RunQuery()
+    with pytest.raises(ProtocolError, match="give run_id or robot"):
+        decode_run(b"", RunStop)
+    with pytest.raises(ProtocolError, match="limit"):
+        decode_run(msgpack.packb({"v": 1, "type": "run_query", "limit": 0}), RunQuery)
+
+
+def test_the_controller_list_is_the_registry() -> None:
+    assert list(CONTROLLERS) == registry.names()
