@@ -550,3 +550,40 @@ def export_run(
             tmp.unlink()
         raise ExportError(f"{dest}: cannot write: {e.strerror or e}") from None
     return len(data)
+
+
+def _bench(poses: int, events: int) -> str:
+    """Time the export of a synthetic record (the figures in docs/RUNS.md)."""
+    import random
+    import time
+
+    from protocol.runs import RunEvent, RunSummary
+
+    rnd = random.Random(1)
+    s = RunSummary(
+        run_id="20261214T000000-00000000", robot="r1", controller="cm", status="finished",
+        source="daemon", client="ctl", world="clutter30", started=1.7e9, steps=poses * 5,
+    )  # fmt: skip
+    traj = [
+        (i * 5, rnd.uniform(0, 20), rnd.uniform(0, 20), rnd.uniform(-3, 3)) for i in range(poses)
+    ]
+    kinds = ("collision", "capture", "target")
+    ev = [
+        RunEvent(step=i * 4, t=i * 0.4, kind=kinds[i % 3], pose=(1.0, 2.0, 0.3), data={"n": i})
+        for i in range(events)
+    ]
+    curve = [(i * 4, i // 2, i - i // 2) for i in range(events)]
+    rec = RunRecord(summary=s, events=ev, curve=curve, trajectory=traj, metrics={})
+    world = shipped_world("clutter30")
+    t = time.perf_counter()
+    data = record_to_mcap(rec, world)
+    dt = time.perf_counter() - t
+    return (
+        f"{poses} poses, {events} events, {events} curve points: "
+        f"{len(data) / 1e6:.2f} MB of MCAP in {dt:.2f} s"
+    )
+
+
+if __name__ == "__main__":  # python -m client.mcap_export: the export's cost
+    print(_bench(3600, 100))  # a 30-minute run at 10 Hz
+    print(_bench(30_000, 20_000))  # the largest record the history keeps

@@ -277,6 +277,12 @@ class RobotClient:
             if isinstance(pkt, Event):
                 self._events.append(pkt)
                 self._event_n = max(self._event_n, pkt.n)
+                if (
+                    pkt.kind == EventKind.CONTROL
+                    and not pkt.data.get("granted")
+                    and pkt.data.get("client") == self.name
+                ):
+                    self.in_control = False  # the server took it (E-stop, our token lost)
 
     def _take(self, timeout: float) -> Sip | Lost | Back | None:
         """Wait up to ``timeout`` for a SIP or a liveliness change and file it (scans and events

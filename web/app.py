@@ -28,6 +28,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, JSONResponse, RedirectResponse, Response
 from fastapi.staticfiles import StaticFiles
 
+from client.mcap_export import record_to_mcap
 from controller import registry
 from hsoc.zconf import open_session
 from protocol import ProtocolError, WorldDescription, decode, keys
@@ -36,7 +37,6 @@ from server.sim.world import load_world, world_names
 from web import auth as auth_mod
 from web.auth import COOKIE, Auth, Operator, operator, viewer
 from web.errors import ApiError
-from web.mcap_export import record_to_mcap
 from web.models import ID_PATTERN, DriveBody, LoginBody, RunBody, RunFilters, StopBody
 from web.robots import Directory, world_dict
 from web.runs import Runs, RunsError

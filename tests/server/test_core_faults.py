@@ -122,6 +122,7 @@ def test_any_client_may_emergency_stop_and_the_holder_loses_control(
         time.sleep(0.5)
         assert abs(backend.sim.observe().sip.v) < 1e-9
         assert server.stats.by_cmd.get("E_STOP") == 1
+        assert wait_until(lambda: driver.next_update(0.1) is not None and not driver.in_control, 3)
         bystander.close()
         driver.close()
     finally:
