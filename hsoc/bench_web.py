@@ -148,8 +148,28 @@ class _SipClock:
         self._sub.undeclare()
 
 
+def _server_stats(session: Any, rid: str, reset: bool) -> dict[str, Any]:
+    """The robot server's stats; with ``reset``, its latency and lateness windows start anew."""
+    import msgpack
+
+    from protocol import keys
+
+    for reply in session.get(keys.stats(rid) + ("?reset" if reset else ""), timeout=5.0):
+        if reply.ok is not None:
+            data = msgpack.unpackb(reply.ok.payload.to_bytes())
+            if isinstance(data, dict):
+                return data
+    raise RuntimeError(f"robot {rid!r}: no stats reply")
+
+
 def _phase(
-    clock: _SipClock, web_pid: int, ws_url: str, viewers: int, slow: int, seconds: float
+    clock: _SipClock,
+    web_pid: int,
+    ws_url: str,
+    viewers: int,
+    slow: int,
+    seconds: float,
+    session: Any = None,
 ) -> dict[str, Any]:
     proc = None
     parent = None
@@ -160,11 +180,18 @@ def _phase(
         proc.start()
         time.sleep(1.5)  # the viewers connect and take their snapshots
     cpu0, t0 = _cpu_s(web_pid), time.monotonic()
+    if session is not None:
+        _server_stats(session, "r1", reset=True)
     clock.start()
     time.sleep(seconds if not viewers else max(0.5, seconds - 1.5))
     sips = clock.stop()
     cpu = (_cpu_s(web_pid) - cpu0) / (time.monotonic() - t0) * 100
     out: dict[str, Any] = {"viewers": viewers, "slow_viewers": slow, **sips}
+    if session is not None:  # the loop's own jitter: how late its cycles started
+        st = _server_stats(session, "r1", reset=False)
+        for k in ("cycle_late_p50_ms", "cycle_late_p99_ms", "cycle_late_max_ms"):
+            if k in st:
+                out["server_" + k] = st[k]
     out["web_cpu_pct"] = round(cpu, 1)
     if proc is not None and parent is not None:
         results = parent.recv() if parent.poll(seconds + 30) else []
@@ -220,11 +247,11 @@ def run_web_bench(
         time.sleep(2.0)  # the controller is running
         ws_url = f"ws://127.0.0.1:{hport}/ws/robots/r1?ack=1"
         phases = [
-            ("no viewer", _phase(clock, web.pid, ws_url, 0, 0, seconds)),
-            (f"{viewers} viewers", _phase(clock, web.pid, ws_url, viewers, 0, seconds)),
+            ("no viewer", _phase(clock, web.pid, ws_url, 0, 0, seconds, session)),
+            (f"{viewers} viewers", _phase(clock, web.pid, ws_url, viewers, 0, seconds, session)),
             (
                 f"{viewers - 1} viewers + 1 slow",
-                _phase(clock, web.pid, ws_url, viewers, 1, seconds),
+                _phase(clock, web.pid, ws_url, viewers, 1, seconds, session),
             ),
         ]
         clock.close()
@@ -256,7 +283,10 @@ def _print(r: dict[str, Any], out: TextIO) -> None:
         f"hsoc bench web: robot at {r['cycle_ms']:.0f} ms cycles, stream limit "
         f"{r['stream_hz']:.0f} Hz, {r['seconds_per_phase']:.0f} s per phase\n"
     )
-    hdr = f"{'phase':28} {'fps min/med/max':>18} {'jitter p50/p99/max ms':>22} {'web CPU':>8}\n"
+    hdr = (
+        f"{'phase':28} {'fps min/med/max':>18} {'SIP jitter p50/p99/max':>22} "
+        f"{'loop late p50/p99/max':>22} {'web CPU':>8}\n"
+    )
     out.write(hdr)
     for name, p in r["phases"].items():
         fps = (
@@ -267,7 +297,13 @@ def _print(r: dict[str, Any], out: TextIO) -> None:
         jit = f"{p.get('jitter_p50_ms', 0):.1f}/{p.get('jitter_p99_ms', 0):.1f}/" + (
             f"{p.get('jitter_max_ms', 0):.1f}"
         )
-        out.write(f"{name:28} {fps:>18} {jit:>22} {p['web_cpu_pct']:>7.1f}%\n")
+        late = (
+            f"{p['server_cycle_late_p50_ms']:.1f}/{p['server_cycle_late_p99_ms']:.1f}/"
+            f"{p['server_cycle_late_max_ms']:.1f}"
+            if "server_cycle_late_p50_ms" in p
+            else "–"
+        )
+        out.write(f"{name:28} {fps:>18} {jit:>22} {late:>22} {p['web_cpu_pct']:>7.1f}%\n")
         if "stalled_viewer_fps" in p:
             out.write(f"{'':28} slow viewer: {p['stalled_viewer_fps'][0]:.2f} frames/s\n")
         if "bytes_per_frame" in p:

@@ -149,6 +149,8 @@ class RobotServer:
         self._info_version = getattr(backend, "info_version", 0)
         self._awaiting_reply = False
         self._latency: deque[float] = deque(maxlen=LATENCY_SAMPLES)
+        #: How late each realtime cycle started against its schedule (s): the loop's jitter.
+        self._late: deque[float] = deque(maxlen=LATENCY_SAMPLES)
 
     # ------------------------------------------------------------ zenoh plumbing
 
@@ -214,9 +216,13 @@ class RobotServer:
 
     def _on_stats_query(self, query: zenoh.Query) -> None:
         query.reply(query.key_expr, msgpack.packb(self.stats_snapshot()))
+        if query.parameters.get("reset") is not None:  # stats?reset: start a new window
+            self._latency.clear()  # (deque.clear is atomic; the loop only appends)
+            self._late.clear()
 
     def stats_snapshot(self) -> dict[str, object]:
-        """Counters and SIP->command latency percentiles (µs), as plain values."""
+        """Counters, SIP->command latency percentiles (µs) and, in real time, how late cycles
+        started against their schedule (ms: the loop's jitter), as plain values."""
         st = self.stats
         lat = sorted(self._latency)
         pct = (
@@ -227,6 +233,16 @@ class RobotServer:
             if lat
             else {}
         )
+        late = sorted(self._late)
+        if late:
+            pct |= {
+                f"cycle_late_p{p}_ms": round(
+                    late[min(len(late) - 1, int(len(late) * p / 100))] * 1e3, 3
+                )
+                for p in (50, 99)
+            }
+            pct["cycle_late_max_ms"] = round(late[-1] * 1e3, 3)
+            pct["cycle_samples"] = len(late)
         return {
             "v": 1,
             "robot": self.robot_id,
@@ -542,6 +558,7 @@ class RobotServer:
         period = self.cycle / self.speedup
         next_t = time.monotonic()
         while not stop.is_set():
+            self._late.append(max(0.0, time.monotonic() - next_t))
             self._drain()
             self._check_watchdog()
             self._step()

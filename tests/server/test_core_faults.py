@@ -154,3 +154,39 @@ def test_an_unanswered_open_is_sent_again_until_the_server_answers(
         robot.close()
     finally:
         stop.set()
+
+
+class SlowSim(BrokenSim):
+    """A simulator whose step takes ``delay`` s (a slow device or an overloaded host)."""
+
+    def __init__(self, delay: float) -> None:
+        super().__init__()
+        self.delay = delay
+
+    def step(self) -> StepOutput:
+        time.sleep(self.delay)
+        return super().step()
+
+
+def test_stats_report_how_late_realtime_cycles_start(session: zenoh.Session) -> None:
+    """Cycle lateness is the loop's jitter: small for a quick backend, a cycle or more for one
+    slower than its period (0.01 s at speed-up 10)."""
+    figures = []
+    for backend in (BrokenSim(), SlowSim(0.03)):
+        server, stop = _serve(session, backend)
+        try:
+            assert wait_until(lambda s=server: s.stats.steps >= 40, 10)
+            figures.append(server.stats_snapshot())
+            # stats?reset answers, then starts a new window
+            replies = list(session.get(keys.stats("r1") + "?reset", timeout=3))
+            assert replies and replies[0].ok is not None
+            assert server.stats_snapshot().get("cycle_samples", 0) < figures[-1]["cycle_samples"]
+        finally:
+            stop.set()
+            time.sleep(0.1)
+    quick, slow = figures
+    for f in figures:
+        p50, p99, top = (f[f"cycle_late_{k}_ms"] for k in ("p50", "p99", "max"))
+        assert isinstance(p50, float) and 0 <= p50 <= p99 <= top
+    assert slow["cycle_late_p50_ms"] > 5.0
+    assert quick["cycle_late_p50_ms"] < slow["cycle_late_p50_ms"]
