@@ -266,3 +266,16 @@ def test_oa_hold_keeps_the_last_turn_while_oa_proposes_none() -> None:
         cm.step(seen)
         cm.reset()
         assert cm.step(dark).dhead == pytest.approx(0.2)
+
+
+def test_introspection_keys_are_stable() -> None:
+    """The dashboard reads these names (issue 3): the same before and after a decision."""
+    keys = {
+        "y_OD", "y_TA", "y_TD", "w_OA", "w_TS", "dhead", "dhead_oa", "dhead_ts",
+        "n_OD", "n_TA", "n_TD",
+        "collisions_learned", "captures_learned", "monotonies", "contacts", "learning",
+    }  # fmt: skip
+    cm = quiet()
+    assert set(cm.introspect()) == keys
+    cm.step(obs(wall_ahead(LASER, 0.8)))
+    assert set(cm.introspect()) == keys

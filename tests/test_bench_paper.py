@@ -1,0 +1,177 @@
+"""``hsoc bench paper --quick``: the whole pipeline as a subprocess, its JSON, its files.
+
+The quick run is a smoke run (two seeds, short budgets), so the assertions are about structure
+and the behaviours that hold at any length: OA alone never collides in Table I, TS alone never
+captures in Table II, the frozen module really is frozen. The full run's numbers are in
+docs/RESULTS.md.
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from hsoc import bench_paper as bp
+from hsoc import experiments as ex
+
+ROOT = Path(__file__).resolve().parent.parent
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def _has_matplotlib() -> bool:
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, Any], Path, str]:
+    out = tmp_path_factory.mktemp("bench")
+    proc = subprocess.run(
+        [sys.executable, "-m", "hsoc", "bench", "paper", "--quick", "--json", "--out", str(out)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=110,
+    )
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout), out, proc.stderr
+
+
+def test_the_json_document_has_every_table_and_the_checks(
+    quick: tuple[dict[str, Any], Path, str],
+) -> None:
+    doc, _, _ = quick
+    assert doc["bench"] == "paper"
+    assert doc["meta"]["plan"]["seeds"] == list(bp.QUICK.seeds)
+    assert doc["meta"]["workers"] <= ex.MAX_WORKERS
+    assert doc["paper"]["III"]["RS/laser"] == {"captures": 15, "collisions": 9}
+    configs = set(bp.CONFIG_LABELS.values())
+    for table, rows in bp.TABLE_ROWS.items():
+        for ctl in rows:
+            cells = doc["summary"][table][ctl]
+            assert set(cells) == configs, (table, ctl)
+            for s in cells.values():
+                assert s["runs"] == len(bp.QUICK.seeds)
+                for m in ("captures", "collisions"):
+                    assert s[m]["min"] <= s[m]["median"] <= s[m]["max"]
+                assert s["curve"][0]["captures"] == 0
+                assert s["curve"][-1]["captures"] == s["captures"]["max"]
+    names = {c["name"] for c in doc["checks"]}
+    assert {"table1_oa_no_collisions", "transfer_frozen", "cm_decision_us"} <= names
+    assert all(isinstance(c["met"], bool) for c in doc["checks"])
+    assert doc["decision_bench"]["neurons"] == 200.0
+    assert doc["decision_bench"]["decision_us_median"] > 0.0
+
+
+def test_same_targets_for_every_controller_and_the_innate_modules_behave(
+    quick: tuple[dict[str, Any], Path, str],
+) -> None:
+    doc, _, _ = quick
+    s = doc["summary"]
+    for cfg in bp.CONFIG_LABELS.values():
+        assert s["I"]["oa"][cfg]["collisions"]["max"] == 0  # Table I: OA alone never collides
+        assert s["II"]["ts"][cfg]["captures"]["max"] == 0  # Table II: TS alone never captures
+        assert s["II"]["ts"][cfg]["collisions"]["min"] >= 1  # ... and hits the wall
+    checks = {c["name"]: c for c in doc["checks"]}
+    assert checks["table1_oa_no_collisions"]["met"] and checks["table2_ts_no_captures"]["met"]
+    # one target sequence per world: every controller's runs there have the same total
+    totals: dict[str, set[int]] = {}
+    for r in doc["runs"]:
+        totals.setdefault(r["world"], set()).add(r["targets_total"])
+    assert all(len(t) == 1 for t in totals.values()), totals
+    assert totals["table3"] == totals["table4"] == {15}
+    # Table I explores for the whole budget (after the room's targets too), unless stuck
+    budget = doc["meta"]["plan"]["table1_steps"]
+    for r in doc["runs"]:
+        if r["table"] == "I":
+            assert r["steps"] == budget or r["stuck"], r
+
+
+def test_the_frozen_transfer_run_does_not_learn(quick: tuple[dict[str, Any], Path, str]) -> None:
+    doc, _, _ = quick
+    frozen = [r for r in doc["runs"] if r["controller"] == bp.CM_FROZEN]
+    assert len(frozen) == 4 * len(bp.QUICK.seeds)
+    for r in frozen:
+        assert r["world"] == "transfer" and r["learning"] is False
+        assert [t["world"] for t in r["training"]] == ["table3", "table4"]
+    after = [r for r in doc["runs"] if r["controller"] == bp.CM_AFTER]
+    assert all(r["world"] == "table4" and r["learning"] for r in after)
+
+
+def test_results_json_and_the_learning_curves_are_written(
+    quick: tuple[dict[str, Any], Path, str],
+) -> None:
+    doc, out, _ = quick
+    written = json.loads((out / "results.json").read_text())
+    assert written["summary"] == doc["summary"] and len(written["runs"]) == len(doc["runs"])
+    pngs = sorted(out.glob("*.png"))
+    if not _has_matplotlib():
+        assert pngs == [] and "matplotlib" in doc["plots"]["note"]
+        return
+    assert [p.name for p in pngs] == sorted(
+        f"curves_{c.replace('/', '_')}.png" for c in bp.CONFIG_LABELS.values()
+    )
+    assert sorted(doc["plots"]["written"]) == [p.name for p in pngs]
+    for p in pngs:
+        data = p.read_bytes()
+        assert data[:8] == PNG_SIGNATURE
+        width, height = struct.unpack(">II", data[16:24])  # the IHDR chunk
+        assert data[12:16] == b"IHDR" and width >= 400 and height >= 200
+        assert 5_000 < len(data) < 300_000  # a small file, but a real plot
+
+
+def test_json_mode_keeps_stdout_clean(quick: tuple[dict[str, Any], Path, str]) -> None:
+    _, out, stderr = quick
+    assert "results.json" in stderr  # where it wrote, on stderr, never mixed into the JSON
+    assert str(out) in stderr
+
+
+def test_learning_curve_of_one_run() -> None:
+    run = {"curve": [(10, 0, 1), (20, 1, 1), (30, 1, 2), (40, 2, 3)], "collisions": 4}
+    assert ex.learning_curve(run) == [1, 3, 4]  # at the 1st capture, the 2nd, the end
+    assert ex.learning_curve({"curve": [], "collisions": 0}) == [0]
+    assert ex.learning_curve({"curve": [(5, 0, 1)], "collisions": 1}) == [1]
+
+
+def test_the_pareto_verdict() -> None:
+    def s(caps: float, cols: float) -> dict[str, Any]:
+        return {"captures": {"median": caps}, "collisions": {"median": cols}}
+
+    assert bp.compare(s(15, 2), s(15, 3)) == "cm better"
+    assert bp.compare(s(15, 2), s(6, 2)) == "cm better"
+    assert bp.compare(s(15, 2), s(15, 0)) == "baseline better"
+    assert bp.compare(s(15, 2), s(0, 1)) == "mixed"
+    assert bp.compare(s(15, 2), s(15, 2)) == "equal"
+
+
+def test_progress_bar_is_plain_text(tmp_path: Path) -> None:
+    path = tmp_path / "err.txt"
+    with path.open("w") as f:
+        bar = bp.Progress("bench", stream=f)
+        for i in range(0, 21):
+            bar(i, 20)
+    lines = path.read_text().splitlines()
+    assert 2 <= len(lines) <= 12  # not a tty: one line per tenth, not one per cell
+    assert lines[-1].startswith("bench [" + "#" * 30 + "] 20/20")
+    with path.open("w") as f:
+        quiet = bp.Progress("bench", stream=f, quiet=True)
+        quiet(1, 2)
+    assert path.read_text() == ""
+
+
+def test_ablate_quick_runs_and_names_its_groups() -> None:
+    doc = bp.run_ablate(quick=True, workers=1)
+    groups = {line["group"] for line in doc["table"]}
+    assert "defaults" in groups and "output neuron" in groups
+    assert all(line["runs"] == doc["meta"]["runs"] // len(doc["table"]) for line in doc["table"])
+    text = bp.format_ablate(doc)
+    assert "defaults" in text and "collisions" in text
