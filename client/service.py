@@ -80,6 +80,8 @@ MAX_EVENTS = 20_000
 START_TIMEOUT_S = 5.0
 #: How long a run/stop (and close) waits for the run's thread to end.
 STOP_TIMEOUT_S = 10.0
+#: How long a new run waits for the previous run on its robot, already ended, to let go (s).
+ENDING_JOIN_S = 5.0
 #: Queued queries per worker; beyond, a query is answered "unavailable" at once.
 QUERY_QUEUE = 256
 #: MCAP exports waiting (more are answered "unavailable": retry).
@@ -835,6 +837,12 @@ class RunService:
                 code="unknown_robot",
                 field="robot",
             )
+        with self._lock:
+            cur = self._running.get(req.robot)
+        if cur is not None and cur.thread.is_alive() and cur.runner.status != "running":
+            # its record says it ended; its thread is still letting go of the robot: a run
+            # started the moment the last one ended (hsoc up, a quick operator) waits for that
+            cur.thread.join(ENDING_JOIN_S)
         with self._lock:
             cur = self._running.get(req.robot)
             if cur is not None and cur.thread.is_alive():

@@ -551,6 +551,7 @@ def cmd_up(args: argparse.Namespace) -> int:
                 return 0
             rc = 0
             first = True
+            learned: str | None = None  # the last finished CM run: the next one goes on from it
             while not stop.is_set():
                 req = RunRequest(
                     robot=args.robot,
@@ -560,6 +561,7 @@ def cmd_up(args: argparse.Namespace) -> int:
                     learning=not args.freeze,
                     operator="hsoc up",
                     until_done=not args.keep_going,
+                    initial_state=learned,
                 )
                 try:
                     run_id = svc.start_run(req).run_id
@@ -588,7 +590,13 @@ def cmd_up(args: argparse.Namespace) -> int:
                 if args.once:
                     break
                 args.seed += 1
-                print(f"hsoc up: next run, seed {args.seed}", flush=True)
+                if args.controller == "cm":
+                    learned = run_id
+                print(
+                    f"hsoc up: next run, seed {args.seed}"
+                    + (f", from the state learned in run {learned}" if learned else ""),
+                    flush=True,
+                )
             return rc
         finally:
             if web is not None:
@@ -848,7 +856,8 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--no-run", action="store_true", help="start no run (the dashboard will)")
     up.add_argument("--no-web", action="store_true", help="without the dashboard")
     _add_web_args(up, prefix="web-")
-    up.set_defaults(func=cmd_up, speedup=1.0)
+    # the main job shows the learning controller at work in the paper's Table III room
+    up.set_defaults(func=cmd_up, speedup=1.0, controller="cm", world="table3")
     add_zenoh_args(up)
 
     web = sub.add_parser("web", help="the dashboard (FastAPI): robots, live view, runs, teleop")

@@ -43,6 +43,41 @@ def test_up_runs_simulator_and_client_and_reports_progress() -> None:
     assert last.startswith("step    150") and "captures" in last and "collisions" in last
 
 
+def test_up_by_default_runs_the_learning_controller_run_after_run(tmp_path: object) -> None:
+    """The main job: CM in table3, each run going on from the state the last one learned (the
+    next run starts the moment the last one ends, so the robot must be let go of in time)."""
+    from zenoh_helpers import start
+
+    up = start(
+        "up", "--no-web", "--steps", "200", "--speedup", "20", "--data-dir", str(tmp_path),
+        "--listen", endpoint(free_port()), log_level="warning",
+    )  # fmt: skip
+    try:
+        assert up.stdout is not None
+        chained = []
+        for _ in range(400):
+            line = up.stdout.readline()
+            if line.startswith("hsoc up: robot"):
+                assert "world table3" in line and "controller cm" in line, line
+            if "from the state learned in run" in line:
+                chained.append(line.rsplit(" ", 1)[-1].strip())
+                if len(chained) == 3:
+                    break
+        assert len(chained) == 3 and len(set(chained)) == 3, chained
+    finally:
+        _, err = stop(up)
+    assert "run not started" not in err, err[-2000:]
+    from client.history import History
+
+    h = History(str(tmp_path))
+    try:
+        got = [h.summary(r) for r in chained]
+    finally:
+        h.close()
+    assert all(s is not None and s.status == "finished" and s.has_state for s in got), got
+    assert got[-1] is not None and got[-1].initial_state == chained[-2]  # each from the last
+
+
 def test_client_without_server_fails_clearly() -> None:
     port = free_port()
     proc = subprocess.run(
