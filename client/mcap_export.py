@@ -496,7 +496,8 @@ def record_to_mcap(
 
 
 def shipped_world(name: str | None) -> dict[str, Any] | None:
-    """A shipped world's geometry for the ``/world`` scene, or None (no name, not shipped)."""
+    """A shipped world's geometry (for the ``/world`` scene and the dashboard's map), or None (no
+    name, not a shipped world)."""
     if not name:
         return None
     from server.sim.world import load_world, world_names
@@ -510,6 +511,8 @@ def shipped_world(name: str | None) -> dict[str, Any] | None:
         "obstacles": [[list(p) for p in poly] for poly in w.obstacles],
         "targets": [list(t) for t in w.targets],
         "target_radius": w.target_radius,
+        "robot_start": list(w.robot_start),
+        "robot_radius": w.robot_radius,
     }
 
 

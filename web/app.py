@@ -28,12 +28,12 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, JSONResponse, RedirectResponse, Response
 from fastapi.staticfiles import StaticFiles
 
-from client.mcap_export import record_to_mcap
+from client.mcap_export import record_to_mcap, shipped_world
 from controller import registry
 from hsoc.zconf import open_session
 from protocol import ProtocolError, WorldDescription, decode, keys
 from protocol.runs import RunQuery, RunRequest
-from server.sim.world import load_world, world_names
+from server.sim.world import world_names
 from web import auth as auth_mod
 from web.auth import COOKIE, Auth, Operator, operator, viewer
 from web.errors import ApiError
@@ -66,19 +66,10 @@ def _robot_or_404(request: Request, rid: str) -> Any:
 
 def _shipped_world(name: str) -> dict[str, Any] | None:
     """A shipped world's geometry as the page draws it, or None (not a shipped world)."""
-    if name not in world_names():
-        return None
-    w = load_world(name)
-    return {
-        "name": w.name,
-        "size": list(w.size),
-        "obstacles": [[list(p) for p in poly] for poly in w.obstacles],
-        "targets": [list(t) for t in w.targets],
-        "target_radius": w.target_radius,
-        "robot_start": list(w.robot_start),
-        "robot_radius": w.robot_radius,
-        "target_index": 0,
-    }
+    w = shipped_world(name)
+    if w is not None:
+        w["target_index"] = 0
+    return w
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
