@@ -475,26 +475,15 @@ def _no_ext(code: int, data: bytes) -> object:
     raise ProtocolError(f"msgpack extension type {code} is not part of the protocol")
 
 
-@overload
-def decode(data: bytes | bytearray | memoryview, expect: type[P]) -> P: ...
-@overload
-def decode(data: bytes | bytearray | memoryview, expect: None = None) -> Packet: ...
+def unpack_map(data: bytes | bytearray | memoryview) -> dict[Any, Any]:
+    """msgpack bytes -> the packet's map, its size and protocol version checked (ProtocolError).
 
-
-def decode(data: bytes | bytearray | memoryview, expect: type[P] | None = None) -> Packet:
-    """Decode and validate one packet; raise :class:`ProtocolError` for anything malformed.
-
-    With ``expect``, a valid packet of another type is refused too.
+    The first step of every decoder (robot packets here, run packets in ``protocol.runs``).
     """
     if len(data) > MAX_PAYLOAD:
         raise ProtocolError(f"payload of {len(data)} bytes exceeds the limit of {MAX_PAYLOAD}")
     try:
-        obj = msgpack.unpackb(
-            data,
-            raw=False,
-            strict_map_key=True,
-            ext_hook=_no_ext,
-        )
+        obj = msgpack.unpackb(data, raw=False, strict_map_key=True, ext_hook=_no_ext)
     except ProtocolError:
         raise
     except Exception as e:  # msgpack raises a zoo of types (ExtraData, FormatError, ...)
@@ -506,6 +495,21 @@ def decode(data: bytes | bytearray | memoryview, expect: type[P] | None = None) 
         raise ProtocolError(
             f"protocol version {v!r} is not supported (this side speaks {PROTOCOL_VERSION})"
         )
+    return obj
+
+
+@overload
+def decode(data: bytes | bytearray | memoryview, expect: type[P]) -> P: ...
+@overload
+def decode(data: bytes | bytearray | memoryview, expect: None = None) -> Packet: ...
+
+
+def decode(data: bytes | bytearray | memoryview, expect: type[P] | None = None) -> Packet:
+    """Decode and validate one packet; raise :class:`ProtocolError` for anything malformed.
+
+    With ``expect``, a valid packet of another type is refused too.
+    """
+    obj = unpack_map(data)
     tname = obj.get("type")
     if not isinstance(tname, str) or tname not in _DECODERS:
         raise ProtocolError(f"unknown packet type {tname!r}; known: {', '.join(_DECODERS)}")

@@ -21,7 +21,7 @@ from typing import Any, TypeVar
 
 import msgpack
 
-from .codec import MAX_PAYLOAD, _Reader, _tname
+from .codec import _Reader, _tname, unpack_map
 from .errors import ProtocolError
 from .keys import check_id
 from .packets import PROTOCOL_VERSION
@@ -741,24 +741,7 @@ def decode_run(data: bytes | bytearray | memoryview | None, expect: type[R]) -> 
     defaults where every field has one (RunQuery, RunStop refuses it with the reason).
     """
     tname = _ENCODERS[expect][0]
-    if data is None or len(data) == 0:
-        obj: object = {"v": PROTOCOL_VERSION, "type": tname}
-    else:
-        if len(data) > MAX_PAYLOAD:
-            raise ProtocolError(f"payload of {len(data)} bytes exceeds the limit of {MAX_PAYLOAD}")
-        try:
-            obj = msgpack.unpackb(data, raw=False, strict_map_key=True, ext_hook=_no_ext)
-        except ProtocolError:
-            raise
-        except Exception as e:
-            raise ProtocolError(f"not a msgpack packet: {type(e).__name__}: {e}") from None
-    if not isinstance(obj, dict):
-        raise ProtocolError(f"packet must be a msgpack map, got {_tname(obj)}")
-    v = obj.get("v")
-    if v != PROTOCOL_VERSION:
-        raise ProtocolError(
-            f"protocol version {v!r} is not supported (this side speaks {PROTOCOL_VERSION})"
-        )
+    obj = {"v": PROTOCOL_VERSION, "type": tname} if not data else unpack_map(data)
     got = obj.get("type")
     if got != tname:
         raise ProtocolError(f"expected a {tname} packet, got {got!r}")
@@ -780,10 +763,6 @@ def field_of(err: ProtocolError) -> str | None:
         return None
     end = msg.find("'", start + 7)
     return msg[start + 7 : end] if end > 0 else None
-
-
-def _no_ext(code: int, data: bytes) -> object:
-    raise ProtocolError(f"msgpack extension type {code} is not part of the protocol")
 
 
 def summary_dict(s: RunSummary) -> dict[str, Any]:
