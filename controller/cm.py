@@ -61,7 +61,9 @@ OUTPUTS = ("additive", "gated_oa", "gated_ts")
 #: How monotony teaches OD (CoordinationModule, ``monotony_extinction``).
 MONOTONY_EXTINCTIONS = ("firing", "match")
 #: Events ``learn`` accepts; "monotony" is also fired by the module itself (``monotony_steps``).
-EVENTS = ("collision", "capture", "monotony")
+EVENTS = ("collision", "capture", "monotony", "near_miss")
+#: A near miss re-arms once the path ahead is this many times the ``near_miss`` distance clear.
+NEAR_MISS_REARM = 2.0
 
 
 class SectorPool:
@@ -155,6 +157,11 @@ class CoordinationModule:
     - ``oa_hold``: OA's last turn is held for up to this many cycles while OA proposes no turn
       (nothing in reach, or "straight on" beside an obstacle), so an obstacle a sparse ranger
       sees only every other cycle is still turned away from (0: off, the innate OA as is);
+    - ``near_miss``: a virtual bumper (m): when the nearest obstacle in the body's path (OA's
+      corridor) comes within this distance of the body, OD learns the approach as at a
+      collision -- OD only, TA/TD keep their values and the monotony clock runs on -- once per
+      approach (it re-arms when the gap opens past NEAR_MISS_REARM times the distance); 0: off,
+      OD learns at real collisions only (the paper);
     - ``output``/``contrast``: the output neuron's form (OUTPUTS) and an exponent on both
       weights (1: the plain weighted mean);
     - ``capacity``: neurons per network at most;
@@ -162,7 +169,8 @@ class CoordinationModule:
       modules and ``controller.fields``.
 
     The learned state: ``od``, ``ta``, ``td`` (their ``prototypes``, ``weights``, ``wins``) and
-    the counters ``collisions``, ``captures``, ``monotonies``, ``contacts``, ``decisions``.
+    the counters ``collisions``, ``captures``, ``monotonies``, ``contacts``, ``near_misses``,
+    ``decisions``.
     ``learning`` False freezes it (the module acts; ``learn`` and the internal events do
     nothing).
     """
@@ -200,6 +208,7 @@ class CoordinationModule:
         contact_learning: bool = True,
         oa_hold: int = 10,
         monotony_extinction: str = "firing",
+        near_miss: float = 0.15,
         output: str = "gated_ts",
         contrast: float = 3.0,
         capacity: int = 200,
@@ -230,6 +239,8 @@ class CoordinationModule:
             raise ValueError(f"monotony_steps must be >= 0, got {monotony_steps!r}")
         if oa_hold < 0:
             raise ValueError(f"oa_hold must be >= 0, got {oa_hold!r}")
+        if near_miss < 0.0 or not math.isfinite(near_miss):
+            raise ValueError(f"near_miss must be >= 0 (m), got {near_miss!r}")
         if monotony_extinction not in MONOTONY_EXTINCTIONS:
             raise ValueError(
                 f"monotony_extinction must be one of {MONOTONY_EXTINCTIONS}, "
@@ -264,6 +275,7 @@ class CoordinationModule:
         self.contact_learning = bool(contact_learning)
         self.oa_hold = int(oa_hold)
         self.monotony_extinction = monotony_extinction
+        self.near_miss = float(near_miss)
         self.output = output
         self.contrast = float(contrast)
         self.capacity = int(capacity)
@@ -323,6 +335,7 @@ class CoordinationModule:
         self.captures = 0
         self.monotonies = 0
         self.contacts = 0
+        self.near_misses = 0
         self.decisions = 0
         self._ring_o = np.zeros((0, 0))
         self.reset()
@@ -343,6 +356,7 @@ class CoordinationModule:
         self._quiet = 0  # decisions since the last event (for monotony)
         self._held: Proposal | None = None  # OA's last turn (oa_hold)
         self._held_age = 0  # cycles it has been held
+        self._near_armed = True  # a near miss may fire (re-armed once the path is clear)
         self._last: dict[str, float] = {
             "y_OD": 0.0,
             "y_TA": 0.0,
@@ -358,10 +372,12 @@ class CoordinationModule:
         """One decision: propose (OA, TS) -> weigh (CM) -> resolve (output neuron)."""
         o, a, b = self.fields(obs)
         p_oa, p_ts = self._hold(self.oa.propose(obs)), self.ts.propose(obs)
+        self._remember(o, a, b)
+        if self.near_miss and self.learning:
+            self._near_miss_check(obs)
         y_od, y_ta, y_td = self.od.output(o), self.ta.output(a), self.td.output(b)
         w_oa, w_ts = self.weigh(y_od, y_ta, y_td)
         dhead = resolve((p_oa, p_ts), (w_oa, w_ts))
-        self._remember(o, a, b)
         self.decisions += 1
         self._quiet += 1
         if self.learning:
@@ -375,25 +391,34 @@ class CoordinationModule:
         return Action(dhead=dhead, vel=self.speed, info=info)
 
     def learn(self, event: str, obs: Observation | None = None) -> None:
-        """Reinforce at ``event`` ("collision", "capture" or "monotony"); nothing if frozen.
+        """Reinforce at ``event`` (one of EVENTS); nothing if frozen.
+
+        "collision" and "capture" come from the client; "monotony" and "near_miss" the module
+        fires itself (``monotony_steps``, ``near_miss``), and a near miss teaches OD only.
 
         Uses the ring of the fields of the last decisions (the inputs just before the event);
         only if no decision has been made yet does it fall back on ``obs``'s own fields.
         """
         if event not in EVENTS:
             raise ValueError(f"unknown event {event!r}; known: {', '.join(EVENTS)}")
-        self._quiet = 0
+        if event != "near_miss":  # a near miss is neither collision nor capture (monotony)
+            self._quiet = 0
         if not self.learning:
             return
         if self.decay:
             for net in (self.od, self.ta, self.td):
                 net.decay(1.0 - self.decay)
         ext = self.extinction
-        if event == "collision":
-            self.collisions += 1
+        if event in ("collision", "near_miss"):
             o, a, b = self._recent(self.history, obs)
             c = self._credits[: len(o)]
             self.od.reinforce(o, c, 1.0)
+            if event == "near_miss":
+                # OD only: the approach was risky; whether seeking there pays is for a real
+                # collision or a capture to say (TA/TD extinction here loses targets by walls)
+                self.near_misses += 1
+                return
+            self.collisions += 1
             if ext:
                 self.ta.reinforce(a, c, 0.0, ext)
                 self.td.reinforce(b, c, 0.0, ext)
@@ -477,6 +502,24 @@ class CoordinationModule:
             return p
         return self._held
 
+    def _near_miss_check(self, obs: Observation) -> None:
+        """Fire a "near_miss" when the path ahead closes to within ``near_miss`` of the body.
+
+        The path is OA's corridor (its free distance, the nearest obstacle ahead inside the
+        body's width); the gap is that distance less the body radius. One event per approach:
+        it re-arms once the gap opens past ``NEAR_MISS_REARM`` times the distance. A contact is
+        a collision, not a near miss (the client reports it).
+        """
+        if obs.stall:
+            self._near_armed = False
+            return
+        gap = self.oa.last_free - self.oa.robot_radius
+        if gap >= NEAR_MISS_REARM * self.near_miss:
+            self._near_armed = True
+        elif self._near_armed and gap < self.near_miss:
+            self._near_armed = False
+            self.learn("near_miss")
+
     # ------------------------------------------------------------ the ring
 
     def _remember(self, o: np.ndarray, a: np.ndarray, b: np.ndarray) -> None:
@@ -519,6 +562,7 @@ class CoordinationModule:
             "captures_learned": float(self.captures),
             "monotonies": float(self.monotonies),
             "contacts": float(self.contacts),
+            "near_misses": float(self.near_misses),
             "learning": float(self.learning),
         }
 
@@ -618,6 +662,7 @@ PARAM_NAMES = (
     "contact_learning",
     "oa_hold",
     "monotony_extinction",
+    "near_miss",
     "output",
     "contrast",
     "capacity",

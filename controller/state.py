@@ -47,17 +47,22 @@ if TYPE_CHECKING:
     from .cm import CoordinationModule
 
 #: The format tag and the version this build writes. Version 2 added the CM parameters
-#: ``oa_hold`` and ``monotony_extinction``; a version-1 file is still read, with the values that
-#: make it act as it did when it was saved (``oa_hold = 0``, ``monotony_extinction =
-#: "match"``), see :data:`MIGRATIONS`.
+#: ``oa_hold`` and ``monotony_extinction``, version 3 ``near_miss`` and the counter
+#: ``near_misses``; older files are still read, with the values that make them act as they did
+#: when they were saved (``oa_hold = 0``, ``monotony_extinction = "match"``, ``near_miss =
+#: 0``), see :data:`MIGRATIONS`.
 FORMAT = "hsoc-controller-state"
-VERSION = 2
+VERSION = 3
 #: Versions this build reads, and what an older file's parameters lack: the value that makes
 #: the loaded module act exactly as it did when it was saved.
 MIGRATIONS: dict[int, dict[str, Any]] = {
-    1: {"oa_hold": 0, "monotony_extinction": "match"},
-    2: {},
+    1: {"oa_hold": 0, "monotony_extinction": "match", "near_miss": 0.0},
+    2: {"near_miss": 0.0},
+    3: {},
 }
+#: Counters every version has; and those a version added (an older file starts them at 0).
+COUNTERS = ("collisions", "captures", "monotonies", "contacts", "decisions")
+NEW_COUNTERS: dict[str, int] = {"near_misses": 3}
 #: The archive member holding the JSON header.
 HEADER = "__header__"
 #: What a header's params and counters may hold: JSON scalars only.
@@ -250,13 +255,7 @@ def save_controller(ctl: CoordinationModule, path: str | os.PathLike[str]) -> No
         arrays[f"{key}_prototypes"] = prototypes
         arrays[f"{key}_weights"] = weights
         arrays[f"{key}_wins"] = wins
-    counters = {
-        "collisions": ctl.collisions,
-        "captures": ctl.captures,
-        "monotonies": ctl.monotonies,
-        "contacts": ctl.contacts,
-        "decisions": ctl.decisions,
-    }
+    counters = {k: getattr(ctl, k) for k in (*COUNTERS, *NEW_COUNTERS)}
     save_state(path, ctl.name, ctl.params(), arrays, counters)
 
 
@@ -300,8 +299,9 @@ def load_controller(path: str | os.PathLike[str]) -> CoordinationModule:
     except ValueError as e:
         raise StateError(f"{target}: {e}") from e
     counters = rec.counters
-    for k in ("collisions", "captures", "monotonies", "contacts", "decisions"):
-        if k not in counters:
+    for k in (*COUNTERS, *NEW_COUNTERS):
+        if k in counters:
+            setattr(ctl, k, counters[k])
+        elif rec.version >= NEW_COUNTERS.get(k, 0):
             raise StateError(f"{target}: counter {k!r} missing")
-        setattr(ctl, k, counters[k])
     return ctl

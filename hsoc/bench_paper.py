@@ -285,6 +285,10 @@ def summarise(runs: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, dict[str
         )
         s["collisions_first_half_sum"] = sum(r["collisions_first_half"] for r in rs)
         s["collisions_second_half_sum"] = sum(r["collisions_second_half"] for r in rs)
+        if all("near_misses" in r for r in rs):  # the learning CM's virtual-bumper events
+            s["near_misses"] = _stat([float(r["near_misses"]) for r in rs])
+            s["near_misses_first_half_sum"] = sum(r["near_misses_first_half"] for r in rs)
+            s["near_misses_second_half_sum"] = sum(r["near_misses_second_half"] for r in rs)
         curves = [ex.learning_curve(r) for r in rs]
         s["curve"] = _curve_stats(curves)
         neurons = [r["neurons"] for r in rs if r.get("neurons")]
@@ -349,9 +353,22 @@ def checks(summary: Mapping[str, Any], decision: Mapping[str, Any]) -> list[dict
         }
         add(
             f"table{table}_cm_learns",
-            "CM: fewer collisions in the 2nd half (sum over seeds)",
+            "CM: fewer collisions in the 2nd half, or none in either (sum over seeds)",
             halves,
-            all(b < a for a, b in halves.values()),
+            all(b < a or a == b == 0 for a, b in halves.values()),
+        )
+        events = {
+            c: [
+                cm[c]["collisions_first_half_sum"] + cm[c].get("near_misses_first_half_sum", 0),
+                cm[c]["collisions_second_half_sum"] + cm[c].get("near_misses_second_half_sum", 0),
+            ]
+            for c in cm
+        }
+        add(
+            f"table{table}_cm_learning_events",
+            "CM: fewer learning events (collisions + near misses) in the 2nd half (sum)",
+            events,
+            all(b < a for a, b in events.values()),
         )
         for base in ("blend", "priority"):
             verdicts = {c: compare(cm[c], summary[table][base][c]) for c in cm}
@@ -429,6 +446,26 @@ def document(
 # ---------------------------------------------------------------- text
 
 
+def _halves(
+    rows: Mapping[str, Mapping[str, Any]], cfgs: Sequence[str], arrow: str
+) -> tuple[list[str], list[str]]:
+    """Per configuration: collisions 1st -> 2nd half (runs with fewer in the 2nd), and the
+    near misses (median per run; 1st -> 2nd half, summed), empty if the runs have none."""
+    halves = [
+        f"{rows[c]['collisions_first_half_sum']}{arrow}{rows[c]['collisions_second_half_sum']}"
+        f" ({rows[c]['second_half_fewer']}/{rows[c]['runs']})"
+        for c in cfgs
+    ]
+    if not all("near_misses" in rows[c] for c in cfgs):
+        return halves, []
+    near = [
+        f"{rows[c]['near_misses']['median']:g}: {rows[c]['near_misses_first_half_sum']}{arrow}"
+        f"{rows[c]['near_misses_second_half_sum']}"
+        for c in cfgs
+    ]
+    return halves, near
+
+
 def _cell(s: Mapping[str, Any] | None, metrics: Sequence[str]) -> str:
     if s is None:
         return "-"
@@ -504,12 +541,10 @@ def format_tables(doc: Mapping[str, Any]) -> str:
                 f"{ctl:{w0}}" + "".join(f"{_cell(rows.get(c), metrics):{w}}" for c in cfgs)
             )
             if table in ("III", "IV") and ctl.startswith("cm"):
-                halves = [
-                    f"{rows[c]['collisions_first_half_sum']}->{rows[c]['collisions_second_half_sum']}"
-                    f" ({rows[c]['second_half_fewer']}/{rows[c]['runs']})"
-                    for c in cfgs
-                ]
+                halves, near = _halves(rows, cfgs, "->")
                 lines.append(f"{'  1st->2nd half':{w0}}" + "".join(f"{x:{w}}" for x in halves))
+                if near:
+                    lines.append(f"{'  near misses':{w0}}" + "".join(f"{x:{w}}" for x in near))
         lines.append("")
     lines.append("CM (learning from scratch) vs baselines, medians (captures up, collisions down):")
     for table in ("III", "IV"):
@@ -577,13 +612,10 @@ def format_markdown(doc: Mapping[str, Any]) -> str:
             name = f"**{ctl}**" if ctl == "cm" else ctl
             out.append(f"| {name} | " + " | ".join(cells) + " |")
             if table in ("III", "IV") and ctl.startswith("cm"):
-                halves = [
-                    f"{rows[c]['collisions_first_half_sum']} → "
-                    f"{rows[c]['collisions_second_half_sum']} ({rows[c]['second_half_fewer']}/"
-                    f"{rows[c]['runs']})"
-                    for c in cfgs
-                ]
+                halves, near = _halves(rows, cfgs, " → ")
                 out.append(f"| ↳ {ctl}: 1st → 2nd half | " + " | ".join(halves) + " |")
+                if near:
+                    out.append(f"| ↳ {ctl}: near misses | " + " | ".join(near) + " |")
         out.append("")
     return "\n".join(out)
 
@@ -681,7 +713,10 @@ ABLATE: tuple[tuple[str, ex.ControllerSpec], ...] = (
     ("oa hold", ("cm", {"oa_hold": 5})),
     ("oa hold", ("cm", {"oa_hold": 20})),
     ("monotony", ("cm", {"monotony_extinction": "match"})),
-    ("version 1", ("cm", {"oa_hold": 0, "monotony_extinction": "match"})),
+    ("near miss", ("cm", {"near_miss": 0.0})),
+    ("near miss", ("cm", {"near_miss": 0.1})),
+    ("near miss", ("cm", {"near_miss": 0.3})),
+    ("version 1", ("cm", {"oa_hold": 0, "monotony_extinction": "match", "near_miss": 0.0})),
 )
 #: The tuning seeds (the report seeds 10..19 stay held out).
 ABLATE_SEEDS = tuple(range(5))
@@ -744,7 +779,7 @@ def format_ablate(doc: Mapping[str, Any]) -> str:
         f"CM ablations: {'+'.join(m['worlds'])} x {len(m['configs'])} configurations x seeds "
         f"{m['seeds']} ({n} runs per setting, {m['steps_budget']} steps)",
         f"{'group':15} {'setting':42} {'all 15/15':>9} {'captured':>8} "
-        f"{'collisions med/mean/max':>24} {'1st->2nd half':>14}",
+        f"{'collisions med/mean/max':>24} {'1st->2nd half':>14} {'near misses':>11}",
     ]
     for line in doc["table"]:
         cols = (
@@ -754,7 +789,8 @@ def format_ablate(doc: Mapping[str, Any]) -> str:
         lines.append(
             f"{line['group']:15} {line['setting'][:42]:42} "
             f"{line['all_captured']:>4}/{line['runs']:<4} {line['captures_fraction']:>8.2f} "
-            f"{cols:>24} {line['first_half']:>6}->{line['second_half']:<7}"
+            f"{cols:>24} {line['first_half']:>6}->{line['second_half']:<7} "
+            f"{line.get('near_misses_mean', 0.0):>11.1f}"
         )
     lines.append(f"{m['runs']} runs in {m['wall_s']} s with {m['workers']} workers")
     return "\n".join(lines)

@@ -149,8 +149,10 @@ def run_episode(
     (m, true pose), ``stalled_steps``, ``collisions_first_half`` / ``collisions_second_half``
     (collisions while seeking targets 1..floor(T/2) / the rest, see :func:`_halves`),
     ``curve`` [(step, captures, collisions)] at every event, ``neurons`` {OD, TA, TD} at the end
-    (empty for innate controllers), ``steps_per_capture``, ``collisions_per_capture``, and the
-    run's identity (world, ranger, model, controller, seed, steps_budget, learning).
+    (empty for innate controllers), ``steps_per_capture``, ``collisions_per_capture``, for the
+    learning CM ``near_misses`` and its halves (``near_misses_first_half``/``_second_half``: its
+    virtual-bumper learning events, ``CoordinationModule.near_miss``), and the run's identity
+    (world, ranger, model, controller, seed, steps_budget, learning).
     """
     from protocol import Cmd, Command, EventKind
     from server.sim import Simulator, load_world
@@ -174,6 +176,8 @@ def run_episode(
     new_col = new_cap = False
     steps = 0
     pressed = 0  # consecutive stalled cycles
+    nm0 = _near_misses(ctl)  # the CM's own near-miss events (None: the controller has none)
+    nm_split: int | None = None
     stuck = False
     t0 = time.perf_counter()
     while steps < steps_budget and (keep_going or not out.done):
@@ -207,6 +211,8 @@ def run_episode(
                 second_half += 1
         if new_cap:
             captures += 1
+            if captures == split and nm0 is not None:
+                nm_split = _near_misses(ctl)
         if new_col or new_cap:
             curve.append((steps, captures, collisions))
         stalled += bool(out.sip.stall)
@@ -256,10 +262,22 @@ def run_episode(
         "neurons": neurons,
         "elapsed_s": round(elapsed, 3),
     }
+    nm_end = _near_misses(ctl)
+    if nm0 is not None and nm_end is not None:
+        first = (nm_split if nm_split is not None else nm_end) - nm0
+        result["near_misses"] = nm_end - nm0
+        result["near_misses_first_half"] = first
+        result["near_misses_second_half"] = nm_end - nm0 - first
     if trace:
         result["trajectory"] = xs
         result["collision_poses"] = hits
     return result
+
+
+def _near_misses(ctl: Controller) -> int | None:
+    """The controller's count of its own near-miss learning events, or None if it has none."""
+    v = ctl.introspect().get("near_misses")
+    return None if v is None else int(v)
 
 
 def _jitter_start(sim: Any, world: Any, seed: int, jitter: tuple[float, float]) -> Any:
@@ -700,6 +718,7 @@ def ablation_table(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
                 "collisions_max": max(r["collisions"] for r in rs),
                 "first_half": sum(r["collisions_first_half"] for r in rs),
                 "second_half": sum(r["collisions_second_half"] for r in rs),
+                "near_misses_mean": round(statistics.fmean(r.get("near_misses", 0) for r in rs), 1),
             }
         )
     return out

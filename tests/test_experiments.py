@@ -46,10 +46,11 @@ def test_runs_are_deterministic_and_seeds_jitter_the_start() -> None:
 def test_a_learning_controller_instance_carries_its_experience(tmp_path: Path) -> None:
     cm = CoordinationModule()
     first = ex.run_episode("table2", "laser", "ideal", cm, 0, steps_budget=600)
-    assert first["collisions"] >= 1 and first["learning"] is True
-    learned = cm.collisions
+    # it learned at the wall: a collision, or a near miss before one
+    assert first["collisions"] + first["near_misses"] >= 1 and first["learning"] is True
+    learned = (cm.collisions, cm.near_misses, cm.od.size)
     ex.run_episode("table2", "laser", "ideal", cm, 0, steps_budget=200, learning=False)
-    assert cm.collisions == learned and cm.learning is False
+    assert (cm.collisions, cm.near_misses, cm.od.size) == learned and cm.learning is False
     path = tmp_path / "s.state"
     cm.learning = True
     ex.run_episode("table2", "laser", "ideal", cm, 0, steps_budget=50, save_state=path)

@@ -456,7 +456,12 @@ class Simulator:
         ]
         if self.target is not None:
             events.append(self._event(EventKind.TARGET, self._target_data()))
-        return StepOutput(self._sip(), [self._scan()], events, self.done)
+        # the scan observe() returns next, too: a server publishes the reset with observe(),
+        # and a second reading would draw the realistic model's noise again (a different run
+        # over zenoh than in process for the same seed)
+        self._last_scan = self._scan()
+        self._last_scan_pose = self._pose
+        return StepOutput(self._sip(), [self._last_scan], events, self.done)
 
     def step(self, commands: Sequence[Command] = ()) -> StepOutput:
         """Apply ``commands`` in order, then advance one cycle (see the module docstring).

@@ -41,7 +41,8 @@ def obs(
 
 
 def quiet(**kw: object) -> CoordinationModule:
-    """A CM without its own monotony event, so only the test's events teach it."""
+    """A CM without its own monotony and near-miss events, so only the test's events teach it."""
+    kw.setdefault("near_miss", 0.0)
     return CoordinationModule(monotony_steps=0, **kw)  # type: ignore[arg-type]
 
 
@@ -129,6 +130,49 @@ def test_a_collision_teaches_od_that_the_approach_is_dangerous() -> None:
     assert before == [0.0] * 4
     assert all(a > 0.3 for a in after)
     assert after[-1] > after[0]  # closer is riskier
+
+
+def test_a_near_miss_teaches_od_once_per_approach_before_any_collision() -> None:
+    """The virtual bumper: the path closing to within ``near_miss`` of the body (radius 0.25 m)
+    teaches OD the approach as a collision would -- once, until the path opens again -- and
+    leaves TA/TD, the collision counter and the monotony clock alone."""
+    cm = CoordinationModule(near_miss=0.15, monotony_steps=0)
+    cm.learn("capture", obs(bearing=0.3))  # TA/TD know something, to see they are left alone
+    ta, td = cm.ta.state(), cm.td.state()
+    approach = [obs(wall_ahead(LASER, d)) for d in (1.0, 0.8, 0.6, 0.45)]
+    before = [cm.step(o).info["y_OD"] for o in approach]
+    assert before == [0.0] * 4 and cm.near_misses == 0  # gap 0.2 m: not yet
+    cm.step(obs(wall_ahead(LASER, 0.38)))  # gap 0.13 m < 0.15 m
+    assert cm.near_misses == 1 and cm.collisions == 0 and cm.od.size >= 1
+    assert all(np.array_equal(x, y) for x, y in zip(cm.ta.state(), ta, strict=True))
+    assert all(np.array_equal(x, y) for x, y in zip(cm.td.state(), td, strict=True))
+    assert cm.introspect()["near_misses"] == 1.0
+    assert cm.step(approach[3]).info["y_OD"] > 0.3  # OA will lead here now (gap 0.2 m)
+    cm.step(obs(wall_ahead(LASER, 0.36)))
+    assert cm.near_misses == 1  # the same approach: once
+    cm.step(obs(wall_ahead(LASER, 0.5)))  # gap 0.25 m < 2 x 0.15: not re-armed
+    cm.step(obs(wall_ahead(LASER, 0.37)))
+    assert cm.near_misses == 1
+    cm.step(obs(wall_ahead(LASER, 0.6)))  # gap 0.35 m: re-armed
+    cm.step(obs(wall_ahead(LASER, 0.37)))
+    assert cm.near_misses == 2
+
+
+def test_near_misses_keep_the_monotony_clock_and_never_fire_frozen_or_off() -> None:
+    cm = CoordinationModule(near_miss=0.15, monotony_steps=4)
+    for d in (0.6, 0.38, 0.38, 0.38):  # a near miss on the 2nd decision, monotony on the 4th
+        cm.step(obs(wall_ahead(LASER, d)))
+    assert cm.near_misses == 1 and cm.monotonies == 1
+    frozen = CoordinationModule(near_miss=0.15)
+    frozen.learning = False
+    off = quiet()
+    for c in (frozen, off):
+        for d in (0.6, 0.38, 0.3):
+            c.step(obs(wall_ahead(LASER, d)))
+        assert c.near_misses == 0 and c.od.size == 0
+    pressed = CoordinationModule(near_miss=0.15, contact_learning=False)
+    pressed.step(obs(wall_ahead(LASER, 0.26), stall=True))  # contact is a collision's business
+    assert pressed.near_misses == 0 and pressed.od.size == 0
 
 
 def test_contact_teaches_od_every_cycle_while_stalled() -> None:
@@ -231,6 +275,8 @@ def test_unknown_events_and_bad_parameters_are_refused() -> None:
         {"bias": -1.0},
         {"monotony_steps": -1},
         {"oa_hold": -1},
+        {"near_miss": -0.1},
+        {"near_miss": math.inf},
         {"monotony_extinction": "all"},
         {"decay": 1.0},
         {"similarity": "cosine"},
@@ -273,7 +319,8 @@ def test_introspection_keys_are_stable() -> None:
     keys = {
         "y_OD", "y_TA", "y_TD", "w_OA", "w_TS", "dhead", "dhead_oa", "dhead_ts",
         "n_OD", "n_TA", "n_TD",
-        "collisions_learned", "captures_learned", "monotonies", "contacts", "learning",
+        "collisions_learned", "captures_learned", "monotonies", "contacts", "near_misses",
+        "learning",
     }  # fmt: skip
     cm = quiet()
     assert set(cm.introspect()) == keys

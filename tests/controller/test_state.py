@@ -30,12 +30,16 @@ LASER = np.linspace(-np.pi / 2, np.pi / 2, 361).astype(np.float32)
 
 
 def experienced(seed: int = 0, steps: int = 60) -> CoordinationModule:
-    """A module that has been through collisions, captures, contacts and monotony."""
+    """A module that has been through collisions, captures, contacts, near misses and
+    monotony (every 9th cycle the way is clear, which re-arms the near miss)."""
     rng = np.random.default_rng(seed)
     cm = CoordinationModule(monotony_steps=20)
     for i in range(steps):
+        ranges = rng.uniform(0.2, 3.0, 361)
+        if i % 9 == 4:
+            ranges[:] = 3.0
         o = Observation(
-            ranges=rng.uniform(0.2, 3.0, 361).astype(np.float32),
+            ranges=ranges.astype(np.float32),
             angles=LASER,
             max_range=5.0,
             target_bearing=float(rng.uniform(-3.0, 3.0)),
@@ -59,13 +63,14 @@ def assert_same_state(a: CoordinationModule, b: CoordinationModule) -> None:
     ):
         assert x.dtype == y.dtype and x.shape == y.shape
         assert x.tobytes() == y.tobytes()  # bit-exact, NaN-proof
-    for k in ("collisions", "captures", "monotonies", "contacts", "decisions"):
+    for k in ("collisions", "captures", "monotonies", "contacts", "near_misses", "decisions"):
         assert getattr(a, k) == getattr(b, k)
 
 
 def test_round_trip_is_bit_exact_and_acts_the_same(tmp_path: Path) -> None:
     cm = experienced()
     assert cm.od.size and cm.ta.size and cm.td.size and cm.monotonies and cm.contacts
+    assert cm.near_misses
     path = tmp_path / "r1.state"
     cm.save(path)
     back = CoordinationModule.load(path)
@@ -277,12 +282,13 @@ def test_params_and_counters_must_be_plain_values(tmp_path: Path) -> None:
 
 def _write_version(src: Path, dst: Path, version: int, drop: tuple[str, ...] = ()) -> None:
     """``src`` rewritten as a file of another format version (valid checksum), without the
-    parameters in ``drop`` -- as an older build would have written it."""
+    parameters and counters in ``drop`` -- as an older build would have written it."""
     from controller.state import _digest
 
     rec = load_state(src)
     params = {k: v for k, v in rec.params.items() if k not in drop}
-    save_state(dst, rec.controller, params, rec.arrays, rec.counters)
+    counters = {k: v for k, v in rec.counters.items() if k not in drop}
+    save_state(dst, rec.controller, params, rec.arrays, counters)
     with np.load(dst) as npz:
         members = {k: npz[k] for k in npz.files}
     header = json.loads(members[HEADER].tobytes())
@@ -294,21 +300,32 @@ def _write_version(src: Path, dst: Path, version: int, drop: tuple[str, ...] = (
     dst.write_bytes(buf.getvalue())
 
 
-def test_a_version_1_file_loads_and_acts_as_it_was_saved(tmp_path: Path) -> None:
-    """Version 2 added ``oa_hold`` and ``monotony_extinction``; a version-1 state (written
-    before them) still loads, with the hold off and the old monotony rule, so the module acts
-    exactly as the one that saved it; anything else is refused."""
-    assert VERSION == 2
+V1_NEW = ("oa_hold", "monotony_extinction", "near_miss", "near_misses")
+
+
+@pytest.mark.parametrize("version", [1, 2])
+def test_an_older_file_loads_and_acts_as_it_was_saved(tmp_path: Path, version: int) -> None:
+    """Version 2 added ``oa_hold`` and ``monotony_extinction``, version 3 ``near_miss`` and
+    the counter ``near_misses``; an older state (written before them) still loads, with what
+    its build did (no hold, the old monotony rule, no near misses), so the module acts exactly
+    as the one that saved it; anything else is refused."""
+    assert VERSION == 3
     cm = experienced()
-    cm.oa_hold, cm.monotony_extinction = 0, "match"  # what a version-1 build did
-    new = tmp_path / "v2.state"
+    cm.near_miss, cm.near_misses = 0.0, 0  # what a version-1 or -2 build did
+    drop: tuple[str, ...] = ("near_miss", "near_misses")
+    if version == 1:
+        cm.oa_hold, cm.monotony_extinction = 0, "match"
+        drop = V1_NEW
+    new = tmp_path / "v3.state"
     cm.save(new)
-    old = tmp_path / "v1.state"
-    _write_version(new, old, 1, drop=("oa_hold", "monotony_extinction"))
+    old = tmp_path / f"v{version}.state"
+    _write_version(new, old, version, drop=drop)
     before = old.read_bytes()
     back = load_controller(old)
     assert old.read_bytes() == before  # a load never writes
-    assert back.oa_hold == 0 and back.monotony_extinction == "match"
+    assert back.near_miss == 0.0 and back.near_misses == 0
+    if version == 1:
+        assert back.oa_hold == 0 and back.monotony_extinction == "match"
     assert_same_state(cm, back)
     cm.reset()  # the transient state (field ring, OA's side) is not saved
     rng = np.random.default_rng(5)
@@ -321,10 +338,14 @@ def test_a_version_1_file_loads_and_acts_as_it_was_saved(tmp_path: Path) -> None
             target_distance=float(rng.uniform(0.2, 9.0)),
         )
         assert cm.step(o) == back.step(o)
-    # a version-1 file cannot know the version-2 parameter; a version-0 file is unknown
-    bad = tmp_path / "v1-with-hold.state"
-    _write_version(new, bad, 1)
-    _refused(bad, "version 1 file with parameter 'oa_hold'")
+    # an old file cannot know a newer parameter; a version-0 file is unknown
+    bad = tmp_path / "old-with-new.state"
+    _write_version(new, bad, version)
+    _refused(bad, f"version {version} file with parameter ")
     zero = tmp_path / "v0.state"
-    _write_version(new, zero, 0, drop=("oa_hold", "monotony_extinction"))
-    _refused(zero, "format version 0; this build reads 1, 2")
+    _write_version(new, zero, 0, drop=V1_NEW)
+    _refused(zero, "format version 0; this build reads 1, 2, 3")
+    # a version-3 file must have the version-3 counter
+    nocount = tmp_path / "v3-no-counter.state"
+    _write_version(new, nocount, 3, drop=("near_misses",))
+    _refused(nocount, "counter 'near_misses' missing")

@@ -491,3 +491,24 @@ def test_observe_reports_the_current_state_and_pending_events_once() -> None:
     assert not np.array_equal(now.scans[0].ranges, before.scans[0].ranges)
     assert sim.observe().events == []  # pending events are reported once
     assert EventKind.TARGET not in [e.kind for e in sim.step().events]
+
+
+@pytest.mark.parametrize("ranger", ["sonar", "laser"])
+def test_a_reset_then_observe_reads_the_noise_once(ranger: str) -> None:
+    """A server publishes a reset with observe(); in process the harness uses reset()'s own
+    output. Both must be the same reading -- a second one draws the realistic model's noise
+    again, and the same seed then gives another run over zenoh than in process."""
+    from protocol import Cmd, Command
+
+    sim = Simulator(load_world("table3"), ranger=ranger, model="realistic", seed=3)
+    first = sim.reset(0)
+    again = sim.observe()
+    assert np.array_equal(first.scans[0].ranges, again.scans[0].ranges)
+    # the server's way: a SIM_RESET command, then observe() -- the same reading as a reset
+    sim.step([Command(Cmd.VEL, 0.3)])
+    sim.apply(Command(Cmd.SIM_RESET, 0))
+    assert np.array_equal(sim.observe().scans[0].ranges, first.scans[0].ranges)
+    # and the next cycle's noise follows on from that one reading
+    fresh = Simulator(load_world("table3"), ranger=ranger, model="realistic", seed=0)
+    fresh.reset(0)
+    assert np.array_equal(sim.step().scans[0].ranges, fresh.step().scans[0].ranges)
