@@ -183,7 +183,7 @@ class CoordinationModule:
         rate: float = 0.2,
         weight_rate: float = 0.3,
         v0: float = 1.0,
-        bias: float = 0.2,
+        bias: float = 0.05,
         history: int = 10,
         credit_decay: float = 1.0,
         capture_history: int = 10,

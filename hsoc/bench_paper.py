@@ -713,10 +713,16 @@ ABLATE: tuple[tuple[str, ex.ControllerSpec], ...] = (
     ("oa hold", ("cm", {"oa_hold": 5})),
     ("oa hold", ("cm", {"oa_hold": 20})),
     ("monotony", ("cm", {"monotony_extinction": "match"})),
+    ("output neuron", ("cm", {"bias": 0.2})),
+    ("output neuron", ("cm", {"bias": 0.02})),
     ("near miss", ("cm", {"near_miss": 0.0})),
     ("near miss", ("cm", {"near_miss": 0.1})),
     ("near miss", ("cm", {"near_miss": 0.3})),
-    ("version 1", ("cm", {"oa_hold": 0, "monotony_extinction": "match", "near_miss": 0.0})),
+    ("version 2", ("cm", {"near_miss": 0.0, "bias": 0.2})),
+    (
+        "version 1",
+        ("cm", {"oa_hold": 0, "monotony_extinction": "match", "near_miss": 0.0, "bias": 0.2}),
+    ),
 )
 #: The tuning seeds (the report seeds 10..19 stay held out).
 ABLATE_SEEDS = tuple(range(5))

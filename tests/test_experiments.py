@@ -99,7 +99,7 @@ def test_decision_timing_helper_reports_microseconds() -> None:
 
 def test_the_harness_is_the_client_over_zenoh_number_for_number() -> None:
     """The harness drives the simulator as the client daemon's sync loop does: the learning CM
-    (noisy sonar, collisions, captures, contact and monotony learning) gives the same numbers
+    (noisy sonar, near misses, captures, contact and monotony learning) gives the same numbers
     in process as ``hsoc client`` against a lockstep ``hsoc server sim`` in two processes."""
     from zenoh_helpers import free_port, run_client, start_server, stop
 
@@ -114,4 +114,5 @@ def test_the_harness_is_the_client_over_zenoh_number_for_number() -> None:
     a = ex.run_episode(world, ranger, model, "cm", 0, steps_budget=steps)
     keys = ("captures", "collisions", "steps", "targets_total")
     assert {k: a[k] for k in keys} == {k: b[k] for k in keys}
-    assert a["captures"] >= 1 and a["collisions"] >= 1  # it learned something on the way
+    # it learned something on the way: captures, and collisions or near misses
+    assert a["captures"] >= 1 and a["collisions"] + a["near_misses"] >= 1

@@ -60,7 +60,17 @@ def exported(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Exported]:
     data_dir = tmp_path_factory.mktemp("mcap-data")
     svc = RunService(s, NAME, data_dir, robots=["r1"]).start()
     try:
-        req = RunRequest(robot="r1", controller="cm", world="table1", seed=3, steps=STEPS)
+        # the realistic sonar, seed 5: within 1500 steps this run collides once (the CM mostly
+        # learns at near misses now, and with the laser does not touch anything) and captures
+        req = RunRequest(
+            robot="r1",
+            controller="cm",
+            world="table1",
+            model="realistic",
+            ranger="sonar",
+            seed=5,
+            steps=STEPS,
+        )
         run_id = svc.start_run(req).run_id
         assert wait_until(lambda: not svc.status().running, 120), "the run did not end"
         raw, err = _get(s, keys.run_record(NAME, run_id))
@@ -172,7 +182,7 @@ def test_the_messages_carry_the_record(exported: Exported) -> None:
     (summary,) = by["/run/summary"]
     assert summary["metrics"] == rec.metrics and summary["status"] == "finished"
     (config,) = by["/run/config"]
-    assert config["world"] == "table1" and config["controller"] == "cm" and config["seed"] == 3
+    assert config["world"] == "table1" and config["controller"] == "cm" and config["seed"] == 5
     (scene,) = by["/world"]
     world = load_world("table1")
     (ent,) = scene["entities"]

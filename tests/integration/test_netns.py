@@ -200,7 +200,13 @@ def test_learning_run_across_three_hosts_through_a_router(tmp_path: Path) -> Non
             )
             keys = ("captures", "collisions", "steps", "final_pose")
             assert {k: routed[k] for k in keys} == {k: direct[k] for k in keys}
-            assert routed["collisions"] or routed["captures"], "the run did nothing to compare"
+            # ... of a run that learned something: the state saved on the client's host has it
+            from controller.cm import CoordinationModule
+
+            cm = CoordinationModule.load(state)
+            assert cm.collisions + cm.captures + cm.near_misses >= 1 and cm.od.size >= 1, (
+                "the run did nothing to compare"
+            )
         finally:
             for p in reversed(procs):
                 if p.poll() is None:

@@ -42,10 +42,10 @@ pytestmark = [
 
 @pytest.fixture(scope="module")
 def up(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
-    """``hsoc up --no-run`` on free ports, realtime 10 Hz; its dashboard URL."""
+    """``hsoc up --no-run`` on free ports, realtime 10 Hz, table3 (its default); its URL."""
     data = tmp_path_factory.mktemp("e2e-history")
     env = {**os.environ, "PYTHONUNBUFFERED": "1", "HSOC_WEB_TOKENS": f"alice:{TOKEN}"}
-    args = ["up", "--no-run", "--world", "table1", "--data-dir", str(data)]
+    args = ["up", "--no-run", "--world", "table3", "--data-dir", str(data)]
     args += ["--listen", endpoint(free_port()), "--web-port", str(free_port())]
     proc = subprocess.Popen(
         hsoc_cmd(*args),
