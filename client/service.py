@@ -97,7 +97,10 @@ _CM_TELEMETRY = {
     "n_OD": "neurons_od",
     "n_TA": "neurons_ta",
     "n_TD": "neurons_td",
+    "near_misses": "near_misses",
 }
+#: ... of which these are counts (the rest are numbers in [0, 1] or weights).
+_CM_COUNTS = ("neurons_od", "neurons_ta", "neurons_td", "near_misses")
 
 
 class RunFailed(Exception):
@@ -605,7 +608,7 @@ class Runner:
             for src, dst in _CM_TELEMETRY.items():
                 v = intro.get(src)
                 if v is not None and math.isfinite(v):
-                    setattr(t, dst, int(v) if dst.startswith("neurons") else float(v))
+                    setattr(t, dst, int(v) if dst in _CM_COUNTS else float(v))
         return t
 
     def _publish_telemetry(self) -> None:

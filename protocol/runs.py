@@ -213,6 +213,7 @@ class Telemetry:
     neurons_od: int | None = None
     neurons_ta: int | None = None
     neurons_td: int | None = None
+    near_misses: int | None = None  # the CM's virtual-bumper learning events so far
 
 
 @dataclass(slots=True)
@@ -573,7 +574,7 @@ def _dec_record(r: _Reader) -> RunRecord:
 
 
 _CM_FIELDS = ("y_od", "y_ta", "y_td", "w_oa", "w_ts")
-_NEURON_FIELDS = ("neurons_od", "neurons_ta", "neurons_td")
+_NEURON_FIELDS = ("neurons_od", "neurons_ta", "neurons_td", "near_misses")
 
 
 def _enc_telemetry(p: Telemetry) -> dict[str, Any]:
@@ -618,6 +619,7 @@ def _dec_telemetry(r: _Reader) -> Telemetry:
         neurons_od=_opt_int(r, "neurons_od", lo=0),
         neurons_ta=_opt_int(r, "neurons_ta", lo=0),
         neurons_td=_opt_int(r, "neurons_td", lo=0),
+        near_misses=_opt_int(r, "near_misses", lo=0),
     )
 
 

@@ -255,6 +255,7 @@ class RobotState:
             "step": t.step,
             "captures": t.captures,
             "collisions": t.collisions,
+            "near_misses": t.near_misses,
             "targets_total": t.targets_total,
             "server_losses": t.server_losses,
         }

@@ -174,6 +174,7 @@ def test_a_cm_run_from_start_to_stop_with_telemetry_history_and_state(
         live = tel.samples(run_id)[-1]
         assert live.status == "running" and live.controller == "cm" and live.step > 0
         assert live.neurons_od is not None and live.neurons_od > 0 and live.w_oa is not None
+        assert live.near_misses is not None and live.near_misses >= 0
         status = _ok(s, keys.client_status(NAME), ClientStatus)
         assert [a.run_id for a in status.running] == [run_id]
 

@@ -144,6 +144,8 @@ def test_dashboard_end_to_end(up: dict[str, Any], browser: Any) -> None:
         120,
         "a collision or a capture",
     )
+    # the CM's near misses (its virtual bumper) are counted live beside the collisions
+    wait_for(lambda: (page.text_content("#counter-near-misses") or "").isdigit(), 20, "near misses")
     fps = float(page.text_content("#counter-fps") or 0)
     assert 3 <= fps <= 15, f"live view at {fps} frames/s"
     shot = os.environ.get("HSOC_WEB_SCREENSHOT")

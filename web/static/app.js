@@ -180,6 +180,7 @@ function updateCounters() {
   $("#counter-w").textContent = s ? fmt(s.w) : "–";
   $("#counter-holder").textContent = s ? (s.controller || "free") : "–";
   const run = v && v.live && v.live.run;
+  $("#counter-near-misses").textContent = run && run.near_misses != null ? run.near_misses : "–";
   $("#counter-run").textContent = run ? `${run.controller} ${run.status} (${run.run_id})` : "none";
   const n = app.frames.length;
   $("#counter-fps").textContent = n > 1 ? fmt((n - 1) / ((app.frames[n - 1] - app.frames[0]) / 1000), 1) : "–";
