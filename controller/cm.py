@@ -60,7 +60,8 @@ from .networks import FuzzyNetwork
 OUTPUTS = ("additive", "gated_oa", "gated_ts")
 #: How monotony teaches OD (CoordinationModule, ``monotony_extinction``).
 MONOTONY_EXTINCTIONS = ("firing", "match")
-#: Events ``learn`` accepts; "monotony" is also fired by the module itself (``monotony_steps``).
+#: Events ``learn`` accepts; "monotony" and "near_miss" the module also fires itself
+#: (``monotony_steps``, ``near_miss``).
 EVENTS = ("collision", "capture", "monotony", "near_miss")
 #: A near miss re-arms once the path ahead is this many times the ``near_miss`` distance clear.
 NEAR_MISS_REARM = 2.0
