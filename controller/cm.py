@@ -49,9 +49,11 @@ from .innate import (
     DEFAULT_SPEED,
     FRONT_LIMIT,
     MAX_SECTOR_HALF,
+    TIE_BREAKS,
     ObstacleAvoidance,
     Proposal,
     TargetSeeking,
+    oa_on_tie,
     resolve,
 )
 from .networks import FuzzyNetwork
@@ -163,6 +165,19 @@ class CoordinationModule:
       collision -- OD only, TA/TD keep their values and the monotony clock runs on -- once per
       approach (it re-arms when the gap opens past NEAR_MISS_REARM times the distance); 0: off,
       OD learns at real collisions only (the paper);
+    - ``od_mirror``: OD learns every dangerous landscape (collision, near miss, contact) also
+      mirrored left-right: the robot and its rangers are symmetric, so a corner that was
+      dangerous on the left is as dangerous on the right (:meth:`_danger`; the pooled sectors
+      are symmetric, raw beams only if their angles are); False: as met only (versions 1-3);
+    - ``tie_break``: when the output neuron's two weights are equal -- nothing OD, TA or TD
+      has learned applies, as in an untrained module -- and OA and TS turn opposite ways, their
+      mean is straight on, into what OA turns from: ``"oa"`` takes OA's turn then
+      (:func:`controller.innate.oa_on_tie`), ``"mean"`` the weighted mean as always (the
+      paper's output neuron, versions 1-3);
+    - ``contact_reflex``: while the SIP reports a stall (in contact) OA alone steers -- it
+      turns away from what the robot is pressed against -- whatever the weights say; False:
+      the weighted mean also in contact (versions 1-3), where OA and TS pulling opposite ways
+      with near-equal weights can hold a frozen module against a wall for good;
     - ``output``/``contrast``: the output neuron's form (OUTPUTS) and an exponent on both
       weights (1: the plain weighted mean);
     - ``capacity``: neurons per network at most;
@@ -205,13 +220,16 @@ class CoordinationModule:
         extinction: float = 0.3,
         decay: float = 0.0,
         prune_below: float = 0.05,
-        monotony_steps: int = 100,
+        monotony_steps: int = 40,
         contact_learning: bool = True,
         oa_hold: int = 10,
         monotony_extinction: str = "firing",
         near_miss: float = 0.15,
+        od_mirror: bool = True,
+        tie_break: str = "oa",
+        contact_reflex: bool = True,
         output: str = "gated_ts",
-        contrast: float = 3.0,
+        contrast: float = 4.0,
         capacity: int = 200,
         speed: float = DEFAULT_SPEED,
         reach: float = DEFAULT_REACH,
@@ -242,6 +260,8 @@ class CoordinationModule:
             raise ValueError(f"oa_hold must be >= 0, got {oa_hold!r}")
         if near_miss < 0.0 or not math.isfinite(near_miss):
             raise ValueError(f"near_miss must be >= 0 (m), got {near_miss!r}")
+        if tie_break not in TIE_BREAKS:
+            raise ValueError(f"tie_break must be one of {TIE_BREAKS}, got {tie_break!r}")
         if monotony_extinction not in MONOTONY_EXTINCTIONS:
             raise ValueError(
                 f"monotony_extinction must be one of {MONOTONY_EXTINCTIONS}, "
@@ -277,6 +297,9 @@ class CoordinationModule:
         self.oa_hold = int(oa_hold)
         self.monotony_extinction = monotony_extinction
         self.near_miss = float(near_miss)
+        self.od_mirror = bool(od_mirror)
+        self.tie_break = tie_break
+        self.contact_reflex = bool(contact_reflex)
         self.output = output
         self.contrast = float(contrast)
         self.capacity = int(capacity)
@@ -298,6 +321,9 @@ class CoordinationModule:
             "background": background,
         }
         self._pool = SectorPool(self.od_sensors) if self.od_sensors else None
+        #: whether OD's field has a left-right mirror (the pool's sectors are symmetric)
+        self._mirrorable = self._pool is not None
+        self._raw_angles: np.ndarray | None = None
         self.od = FuzzyNetwork(
             "OD",
             self.od_sensors or None,
@@ -379,13 +405,17 @@ class CoordinationModule:
         y_od, y_ta, y_td = self.od.output(o), self.ta.output(a), self.td.output(b)
         w_oa, w_ts = self.weigh(y_od, y_ta, y_td)
         dhead = resolve((p_oa, p_ts), (w_oa, w_ts))
+        if self.tie_break == "oa":
+            dhead = oa_on_tie(p_oa, p_ts, w_oa, w_ts, dhead)
+        if self.contact_reflex and obs.stall and p_oa.strength > 0.0:
+            dhead = p_oa.dhead  # pressed against something: OA alone turns away
         self.decisions += 1
         self._quiet += 1
         if self.learning:
             if obs.stall and self.contact_learning:
                 # still pressed against what it hit: the collision sensor is still on
                 self.contacts += 1
-                self.od.reinforce([o], [1.0], 1.0)
+                self._danger([o], [1.0])
             if self.monotony_steps and self._quiet >= self.monotony_steps:
                 self.learn("monotony")
         info = self._info(y_od, y_ta, y_td, w_oa, w_ts, p_oa, p_ts, dhead)
@@ -413,7 +443,7 @@ class CoordinationModule:
         if event in ("collision", "near_miss"):
             o, a, b = self._recent(self.history, obs)
             c = self._credits[: len(o)]
-            self.od.reinforce(o, c, 1.0)
+            self._danger(o, c)
             if event == "near_miss":
                 # OD only: the approach was risky; whether seeking there pays is for a real
                 # collision or a capture to say (TA/TD extinction here loses targets by walls)
@@ -453,6 +483,10 @@ class CoordinationModule:
         ranges = obs.ranges
         if self._pool is not None:
             ranges = self._pool(ranges, np.asarray(obs.angles))
+        elif obs.angles is not self._raw_angles:  # raw beams: mirrorable iff symmetric
+            ang = np.asarray(obs.angles, dtype=np.float64)
+            self._mirrorable = bool(np.allclose(ang, -ang[::-1], atol=1e-9))
+            self._raw_angles = obs.angles
         o = obstacle_field(ranges, obs.max_range, self.reach)
         a = target_direction_field(obs.target_bearing, self.n_direction)
         b = target_distance_field(obs.target_distance, self.n_distance, self.d_max)
@@ -502,6 +536,19 @@ class CoordinationModule:
             self._held = None
             return p
         return self._held
+
+    def _danger(self, xs: list[np.ndarray], credits: list[float]) -> None:
+        """OD learns landscapes ``xs`` as dangerous (value 1), and their mirror images too.
+
+        With ``od_mirror`` (and a field that has one: the pooled sectors, or raw beams whose
+        angles are symmetric about straight ahead) each input's left-right mirror, the field
+        reversed, is learned after the inputs with the same credit: one collision on a left
+        corner teaches the right one as well, instead of waiting for a second one there.
+        """
+        if self.od_mirror and self._mirrorable:
+            xs = xs + [x[::-1].copy() for x in xs]
+            credits = list(credits) + list(credits)
+        self.od.reinforce(xs, credits, 1.0)
 
     def _near_miss_check(self, obs: Observation) -> None:
         """Fire a "near_miss" when the path ahead closes to within ``near_miss`` of the body.
@@ -664,6 +711,9 @@ PARAM_NAMES = (
     "oa_hold",
     "monotony_extinction",
     "near_miss",
+    "od_mirror",
+    "tie_break",
+    "contact_reflex",
     "output",
     "contrast",
     "capacity",

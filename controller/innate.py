@@ -109,6 +109,29 @@ def resolve(proposals: Sequence[Proposal], weights: Sequence[float]) -> float:
     return min(max(num / den, -MAX_TURN), MAX_TURN)
 
 
+#: How an output neuron with equal weights settles OA and TS turning opposite ways
+#: (:func:`oa_on_tie`): "mean" (straight on) or "oa" (OA's turn).
+TIE_BREAKS = ("mean", "oa")
+
+
+def oa_on_tie(p_oa: Proposal, p_ts: Proposal, w_oa: float, w_ts: float, dhead: float) -> float:
+    """OA's turn where equal weights would average opposite turns to nothing; else ``dhead``.
+
+    With ``w_oa == w_ts`` and OA and TS (both with an opinion) turning opposite ways, the
+    weighted mean is near straight on: toward the obstacle OA turns from, and away from the
+    target too. The tie goes to the innate reflex, as a priority resolver would give it; any
+    difference in the weights, or turns the same way, leave ``dhead`` (the mean) as it is.
+    """
+    if (
+        w_oa == w_ts
+        and p_oa.strength > 0.0
+        and p_ts.strength > 0.0
+        and p_oa.dhead * p_ts.dhead < 0.0
+    ):
+        return min(max(p_oa.dhead, -MAX_TURN), MAX_TURN)
+    return dhead
+
+
 class _BeamGeometry:
     """Per-geometry constants of OA, computed once per set of beam angles.
 
@@ -361,6 +384,8 @@ class FixedBlend:
 
     ``w_OA`` counts only when an obstacle is within reach (OA's strength), as in CONTROLLER.md's
     output neuron; with equal weights this is the robot that "cannot balance" the two behaviours.
+    ``tie_break="oa"`` gives it the CM's tie-break (:func:`oa_on_tie`; measured in
+    docs/CONTROLLER.md, not the baseline's default).
     """
 
     name = "blend"
@@ -371,10 +396,14 @@ class FixedBlend:
         speed: float = DEFAULT_SPEED,
         oa: ObstacleAvoidance | None = None,
         ts: TargetSeeking | None = None,
+        tie_break: str = "mean",
     ) -> None:
         if not 0.0 <= w_oa <= 1.0:
             raise ValueError(f"w_oa must be in [0, 1], got {w_oa!r}")
+        if tie_break not in TIE_BREAKS:
+            raise ValueError(f"tie_break must be one of {TIE_BREAKS}, got {tie_break!r}")
         self.w_oa = w_oa
+        self.tie_break = tie_break
         self.speed = speed
         self.oa = oa if oa is not None else ObstacleAvoidance(speed=speed)
         self.ts = ts if ts is not None else TargetSeeking(speed=speed)
@@ -390,6 +419,8 @@ class FixedBlend:
         p_oa, p_ts = self.oa.propose(obs), self.ts.propose(obs)
         w_oa, w_ts = self.w_oa, 1.0 - self.w_oa
         dhead = resolve((p_oa, p_ts), (w_oa, w_ts))
+        if self.tie_break == "oa":
+            dhead = oa_on_tie(p_oa, p_ts, w_oa, w_ts, dhead)
         info = {
             "dhead": dhead,
             "dhead_oa": p_oa.dhead,

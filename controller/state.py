@@ -7,7 +7,7 @@ damaged or foreign file must be refused, never half-read and never overwritten b
 load. The format is a numpy ``.npz`` archive (a zip of raw ``.npy`` arrays, no pickles) with one
 extra member, ``__header__``, a UTF-8 JSON document::
 
-    {"format": "hsoc-controller-state", "version": 2, "controller": "CM",
+    {"format": "hsoc-controller-state", "version": 4, "controller": "CM",
      "params": {...}, "counters": {...},
      "arrays": {"od_prototypes": {"dtype": "<f8", "shape": [12, 50]}, ...},
      "sha256": "..."}
@@ -48,17 +48,26 @@ if TYPE_CHECKING:
 
 #: The format tag and the version this build writes. Version 2 added the CM parameters
 #: ``oa_hold`` and ``monotony_extinction``, version 3 ``near_miss`` and the counter
-#: ``near_misses``; older files are still read, with the values that make them act as they did
-#: when they were saved (``oa_hold = 0``, ``monotony_extinction = "match"``, ``near_miss =
-#: 0``), see :data:`MIGRATIONS`.
+#: ``near_misses``, version 4 ``od_mirror``, ``tie_break`` and ``contact_reflex``; older files
+#: are still read, with the values that make them act as they did when they were saved
+#: (``oa_hold = 0``, ``monotony_extinction = "match"``, ``near_miss = 0``, ``od_mirror =
+#: False``, ``tie_break = "mean"``, ``contact_reflex = False``), see :data:`MIGRATIONS`.
 FORMAT = "hsoc-controller-state"
-VERSION = 3
+VERSION = 4
 #: Versions this build reads, and what an older file's parameters lack: the value that makes
 #: the loaded module act exactly as it did when it was saved.
 MIGRATIONS: dict[int, dict[str, Any]] = {
-    1: {"oa_hold": 0, "monotony_extinction": "match", "near_miss": 0.0},
-    2: {"near_miss": 0.0},
-    3: {},
+    1: {
+        "oa_hold": 0,
+        "monotony_extinction": "match",
+        "near_miss": 0.0,
+        "od_mirror": False,
+        "tie_break": "mean",
+        "contact_reflex": False,
+    },
+    2: {"near_miss": 0.0, "od_mirror": False, "tie_break": "mean", "contact_reflex": False},
+    3: {"od_mirror": False, "tie_break": "mean", "contact_reflex": False},
+    4: {},
 }
 #: Counters every version has; and those a version added (an older file starts them at 0).
 COUNTERS = ("collisions", "captures", "monotonies", "contacts", "decisions")

@@ -686,10 +686,19 @@ def write_plots(doc: Mapping[str, Any], out_dir: str) -> list[str] | str:
 # ---------------------------------------------------------------- ablation
 
 
+#: What version 4 changed from version 3's defaults (docs/CONTROLLER.md §6.7).
+V3: dict[str, object] = {
+    "od_mirror": False,
+    "tie_break": "mean",
+    "contact_reflex": False,
+    "contrast": 3.0,
+    "monotony_steps": 100,
+}
 #: ``hsoc bench ablate``: one line per setting, each changing one default (docs/CONTROLLER.md
 #: has the wider sweep of ``python -m hsoc.experiments ablation``). Groups: vigilance, learning
-#: rate, credit history, output-neuron form, OA's hold, monotony's extinction rule, and the
-#: version-1 module (both of the last two off).
+#: rate, credit history, output-neuron form (with the tie-break), OA's hold, monotony, the bias,
+#: the near miss, OD's mirrored learning, the modules of versions 1-3, and the fixed blend
+#: given the CM's tie-break (how much of the CM's lead is that rule alone).
 ABLATE: tuple[tuple[str, ex.ControllerSpec], ...] = (
     ("defaults", "cm"),
     ("vigilance", ("cm", {"vigilance": 0.7})),
@@ -708,7 +717,9 @@ ABLATE: tuple[tuple[str, ex.ControllerSpec], ...] = (
     ("output neuron", ("cm", {"output": "gated_oa"})),
     ("output neuron", ("cm", {"contrast": 1.0})),
     ("output neuron", ("cm", {"contrast": 2.0})),
-    ("output neuron", ("cm", {"contrast": 4.0})),
+    ("output neuron", ("cm", {"contrast": 3.0})),
+    ("output neuron", ("cm", {"tie_break": "mean"})),
+    ("output neuron", ("cm", {"contact_reflex": False})),
     ("oa hold", ("cm", {"oa_hold": 0})),
     ("oa hold", ("cm", {"oa_hold": 5})),
     ("oa hold", ("cm", {"oa_hold": 20})),
@@ -718,10 +729,18 @@ ABLATE: tuple[tuple[str, ex.ControllerSpec], ...] = (
     ("near miss", ("cm", {"near_miss": 0.0})),
     ("near miss", ("cm", {"near_miss": 0.1})),
     ("near miss", ("cm", {"near_miss": 0.3})),
-    ("version 2", ("cm", {"near_miss": 0.0, "bias": 0.2})),
+    ("mirror", ("cm", {"od_mirror": False})),
+    ("monotony", ("cm", {"monotony_steps": 20})),
+    ("monotony", ("cm", {"monotony_steps": 100})),
+    ("version 3", ("cm", V3)),
+    ("baseline", ("blend", {"tie_break": "oa"})),
+    ("version 2", ("cm", {**V3, "near_miss": 0.0, "bias": 0.2})),
     (
         "version 1",
-        ("cm", {"oa_hold": 0, "monotony_extinction": "match", "near_miss": 0.0, "bias": 0.2}),
+        (
+            "cm",
+            {**V3, "oa_hold": 0, "monotony_extinction": "match", "near_miss": 0.0, "bias": 0.2},
+        ),
     ),
 )
 #: The tuning seeds (the report seeds 10..19 stay held out).

@@ -54,21 +54,22 @@ def _get(s: zenoh.Session, key: str) -> tuple[bytes | None, RunError | None]:
 def exported(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Exported]:
     s = open_session(ZenohOptions(listen=[], connect=[]))
     stop = threading.Event()
-    server = RobotServer(s, "r1", SimBackend(Simulator(load_world("table1"))), clock="lockstep")
+    server = RobotServer(s, "r1", SimBackend(Simulator(load_world("table2"))), clock="lockstep")
     t = threading.Thread(target=server.run, args=(stop,), daemon=True)
     t.start()
     data_dir = tmp_path_factory.mktemp("mcap-data")
     svc = RunService(s, NAME, data_dir, robots=["r1"]).start()
     try:
-        # the realistic sonar, seed 5: within 1500 steps this run collides once (the CM mostly
-        # learns at near misses now, and with the laser does not touch anything) and captures
+        # table2 (a wall between the start and the target), the realistic sonar: the learning
+        # CM touches the wall once on its way round (docs/RESULTS.md, Table II), then captures
+        # the target, and the run ends there
         req = RunRequest(
             robot="r1",
             controller="cm",
-            world="table1",
+            world="table2",
             model="realistic",
             ranger="sonar",
-            seed=5,
+            seed=1,
             steps=STEPS,
         )
         run_id = svc.start_run(req).run_id
@@ -94,10 +95,11 @@ def _messages(data: bytes) -> list[tuple[Any, Any, Any]]:
 
 def test_the_run_is_a_real_learning_run(exported: Exported) -> None:
     rec = exported.record
-    assert rec.summary.status == "finished" and rec.summary.steps == STEPS
+    assert rec.summary.status == "finished" and 100 < rec.summary.steps <= STEPS
+    assert rec.summary.captures == rec.summary.targets_total == 1
     kinds = {e.kind for e in rec.events}
     assert {"collision", "capture"} <= kinds, kinds  # markers and log levels get exercised
-    assert len(rec.trajectory) > 100 and len(rec.curve) >= 2
+    assert len(rec.trajectory) > 50 and len(rec.curve) >= 2  # a pose every 5 steps
 
 
 def test_the_summary_lists_foxglove_schemas_and_counts_every_message(exported: Exported) -> None:
@@ -182,9 +184,9 @@ def test_the_messages_carry_the_record(exported: Exported) -> None:
     (summary,) = by["/run/summary"]
     assert summary["metrics"] == rec.metrics and summary["status"] == "finished"
     (config,) = by["/run/config"]
-    assert config["world"] == "table1" and config["controller"] == "cm" and config["seed"] == 5
+    assert config["world"] == "table2" and config["controller"] == "cm" and config["seed"] == 1
     (scene,) = by["/world"]
-    world = load_world("table1")
+    world = load_world("table2")
     (ent,) = scene["entities"]
     assert len(ent["lines"]) == 1 + len(world.obstacles)  # the bounds and each obstacle
     assert len(ent["spheres"]) == len(world.targets) == len(ent["texts"])
@@ -247,7 +249,7 @@ def test_a_streaming_reader_reads_it_front_to_back(exported: Exported) -> None:
 
 def test_the_record_and_its_dict_give_the_same_file(exported: Exported) -> None:
     rec = exported.record
-    world = shipped_world("table1")
+    world = shipped_world("table2")
     assert record_to_mcap(rec, world) == record_to_mcap(record_dict(rec), world)
     assert record_to_mcap(rec, world) == exported.data  # what the queryable served
     assert shipped_world("no-such-world") is None and shipped_world(None) is None
@@ -282,7 +284,7 @@ def test_the_queryable_answers_errors_for_unknown_runs(exported: Exported) -> No
 def test_write_to_a_file(exported: Exported, tmp_path: Path) -> None:
     path = tmp_path / "run.mcap"
     with open(path, "wb") as f:
-        n = write_mcap(exported.record, f, shipped_world("table1"))
+        n = write_mcap(exported.record, f, shipped_world("table2"))
     summary = make_reader(io.BytesIO(path.read_bytes())).get_summary()
     assert summary is not None and summary.statistics is not None
     assert summary.statistics.message_count == n

@@ -76,6 +76,30 @@ def test_untrained_it_cannot_balance_equal_weights_like_the_fixed_blend() -> Non
     assert act.dhead == pytest.approx(FixedBlend().step(o).dhead)
 
 
+def test_on_a_tie_opposite_turns_go_to_oa_not_straight_on() -> None:
+    """Untrained (equal weights), OA turning from a wall one way and TS to a target the other:
+    the mean of +-15 deg is straight into the wall; ``tie_break="oa"`` takes OA's turn, the
+    paper's mean (``"mean"``) and the fixed blend go straight on. Once the weights differ, or
+    when both turn the same way, the weighted mean stands."""
+    o = obs(wall_ahead(LASER, 0.9), bearing=-1.0)  # target to the right, sharply
+    oa_turn = CoordinationModule().oa.propose(o).dhead
+    assert oa_turn > 0.0  # the tie in front of the wall goes left
+    tied = quiet().step(o)
+    assert tied.info["w_OA"] == tied.info["w_TS"] and tied.dhead == pytest.approx(oa_turn)
+    mean = quiet(tie_break="mean").step(o).dhead
+    assert abs(mean) < 0.1 * MAX_TURN and mean == pytest.approx(FixedBlend().step(o).dhead)
+    assert FixedBlend(tie_break="oa").step(o).dhead == pytest.approx(oa_turn)
+    same_way = obs(wall_ahead(LASER, 0.9), bearing=0.5)
+    assert quiet().step(same_way).dhead == pytest.approx(
+        quiet(tie_break="mean").step(same_way).dhead
+    )
+    learned = quiet()
+    learned.step(o)
+    learned.learn("capture")  # TA/TD now know this target: the weights differ
+    act = learned.step(o)
+    assert act.info["w_TS"] > act.info["w_OA"] and act.dhead < 0.0  # TS leads, as learned
+
+
 @pytest.mark.parametrize("output", OUTPUTS)
 def test_output_neuron_forms(output: str) -> None:
     cm = quiet(output=output, bias=0.2, contrast=1.0)
@@ -132,6 +156,46 @@ def test_a_collision_teaches_od_that_the_approach_is_dangerous() -> None:
     assert after[-1] > after[0]  # closer is riskier
 
 
+def corner(angles: np.ndarray, side: float, d: float = 0.5) -> np.ndarray:
+    """Ranges (N,) with an obstacle at ``d`` m seen only by the beams 20-60 deg to ``side``
+    (+1 left, -1 right), nothing elsewhere."""
+    a = side * angles.astype(np.float64)
+    return np.where((a > math.radians(20)) & (a < math.radians(60)), d, MAX_RANGE)
+
+
+@pytest.mark.parametrize("angles", [LASER, SONAR], ids=["laser", "sonar"])
+def test_a_collision_on_one_side_teaches_od_the_mirrored_side_too(angles: np.ndarray) -> None:
+    """``od_mirror``: the robot is symmetric, so a corner that was dangerous on the left is
+    learned as dangerous on the right as well; without it, the right side is still unknown."""
+    left = obs(corner(angles, +1.0), angles=angles)
+    right = obs(corner(angles, -1.0), angles=angles)
+    for mirror in (True, False):
+        cm = quiet(od_mirror=mirror)
+        assert cm.step(right).info["y_OD"] == 0.0
+        cm.reset()
+        cm.step(left)
+        cm.learn("collision")
+        assert cm.step(left).info["y_OD"] > 0.3
+        y_right = cm.step(right).info["y_OD"]
+        if mirror:
+            assert y_right == pytest.approx(cm.step(left).info["y_OD"])
+        else:
+            assert y_right == 0.0
+    # contact learning mirrors too; a capture's extinction does not (only danger is mirrored)
+    pressed = quiet()
+    pressed.step(obs(corner(angles, +1.0, 0.26), angles=angles, stall=True))
+    assert pressed.step(right).info["y_OD"] > 0.3
+
+
+def test_raw_beams_are_mirrored_only_when_their_angles_are_symmetric() -> None:
+    lopsided = np.radians([-90.0, -40.0, 0.0, 20.0, 35.0, 50.0, 90.0]).astype(np.float32)
+    for angles, mirrored in ((LASER, True), (lopsided, False)):
+        cm = quiet(od_sensors=0)
+        cm.step(obs(corner(angles, +1.0), angles=angles))
+        cm.learn("collision")
+        assert cm.od.size == (2 if mirrored else 1)
+
+
 def test_a_near_miss_teaches_od_once_per_approach_before_any_collision() -> None:
     """The virtual bumper: the path closing to within ``near_miss`` of the body (radius 0.25 m)
     teaches OD the approach as a collision would -- once, until the path opens again -- and
@@ -175,10 +239,34 @@ def test_near_misses_keep_the_monotony_clock_and_never_fire_frozen_or_off() -> N
     assert pressed.near_misses == 0 and pressed.od.size == 0
 
 
+def test_in_contact_oa_alone_steers_whatever_the_weights() -> None:
+    """``contact_reflex``: pressed against something (the SIP's stall flag), OA turns away even
+    where the learned weights let TS lead; without it (versions 1-3) the weighted mean stands,
+    and a frozen module whose weights are nearly equal there stays pressed for good."""
+    free = obs(bearing=-1.0)
+    pressed = obs(wall_ahead(LASER, 0.26), bearing=-1.0, stall=True)
+    for reflex in (True, False):
+        cm = quiet(contact_learning=False, contact_reflex=reflex)
+        cm.step(free)
+        cm.learn("capture")  # seeking toward -1 rad paid off: TS leads where OD knows nothing
+        cm.learning = False
+        act = cm.step(pressed)
+        assert act.info["w_TS"] > act.info["w_OA"] > 0.0
+        oa_turn = cm.oa.last_dhead
+        assert oa_turn > 0.0 > act.info["dhead_ts"]
+        if reflex:
+            assert act.dhead == pytest.approx(oa_turn)
+        else:
+            assert act.dhead < 0.0  # TS wins the mean, into the wall's corner
+
+
 def test_contact_teaches_od_every_cycle_while_stalled() -> None:
-    cm = quiet()
+    cm = quiet(od_mirror=False)
     cm.step(obs(wall_ahead(LASER, 0.26), stall=True))
     assert cm.od.size == 1 and cm.contacts == 1
+    mirrored = quiet()  # the landscape and its mirror image (an OR neuron's self-match is < 0.9)
+    mirrored.step(obs(wall_ahead(LASER, 0.26), stall=True))
+    assert mirrored.od.size == 2 and mirrored.contacts == 1
     off = quiet(contact_learning=False)
     off.step(obs(wall_ahead(LASER, 0.26), stall=True))
     assert off.od.size == 0 and off.contacts == 0
@@ -278,6 +366,7 @@ def test_unknown_events_and_bad_parameters_are_refused() -> None:
         {"near_miss": -0.1},
         {"near_miss": math.inf},
         {"monotony_extinction": "all"},
+        {"tie_break": "ts"},
         {"decay": 1.0},
         {"similarity": "cosine"},
     ):

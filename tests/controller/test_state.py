@@ -300,36 +300,43 @@ def _write_version(src: Path, dst: Path, version: int, drop: tuple[str, ...] = (
     dst.write_bytes(buf.getvalue())
 
 
-V1_NEW = ("oa_hold", "monotony_extinction", "near_miss", "near_misses")
+V4_NEW = ("od_mirror", "tie_break", "contact_reflex")
+V1_NEW = ("oa_hold", "monotony_extinction", "near_miss", "near_misses", *V4_NEW)
 
 
-@pytest.mark.parametrize("version", [1, 2])
+@pytest.mark.parametrize("version", [1, 2, 3])
 def test_an_older_file_loads_and_acts_as_it_was_saved(tmp_path: Path, version: int) -> None:
     """Version 2 added ``oa_hold`` and ``monotony_extinction``, version 3 ``near_miss`` and
-    the counter ``near_misses``; an older state (written before them) still loads, with what
-    its build did (no hold, the old monotony rule, no near misses), so the module acts exactly
+    the counter ``near_misses``, version 4 ``od_mirror`` and ``tie_break``; an older state
+    (written before them) still loads, with what its build did (no hold, the old monotony rule,
+    no near misses, no mirrored learning, the plain mean on a tie), so the module acts exactly
     as the one that saved it; anything else is refused."""
-    assert VERSION == 3
+    assert VERSION == 4
     cm = experienced()
-    cm.near_miss, cm.near_misses = 0.0, 0  # what a version-1 or -2 build did
-    drop: tuple[str, ...] = ("near_miss", "near_misses")
+    cm.od_mirror, cm.tie_break, cm.contact_reflex = False, "mean", False  # as versions 1-3 did
+    drop: tuple[str, ...] = V4_NEW
+    if version <= 2:
+        cm.near_miss, cm.near_misses = 0.0, 0
+        drop = ("near_miss", "near_misses", *V4_NEW)
     if version == 1:
         cm.oa_hold, cm.monotony_extinction = 0, "match"
         drop = V1_NEW
-    new = tmp_path / "v3.state"
+    new = tmp_path / "v4.state"
     cm.save(new)
     old = tmp_path / f"v{version}.state"
     _write_version(new, old, version, drop=drop)
     before = old.read_bytes()
     back = load_controller(old)
     assert old.read_bytes() == before  # a load never writes
-    assert back.near_miss == 0.0 and back.near_misses == 0
+    assert back.od_mirror is False and back.tie_break == "mean" and back.contact_reflex is False
+    if version <= 2:
+        assert back.near_miss == 0.0 and back.near_misses == 0
     if version == 1:
         assert back.oa_hold == 0 and back.monotony_extinction == "match"
     assert_same_state(cm, back)
     cm.reset()  # the transient state (field ring, OA's side) is not saved
     rng = np.random.default_rng(5)
-    for _ in range(30):
+    for i in range(30):
         o = Observation(
             ranges=rng.uniform(0.2, 3.0, 361).astype(np.float32),
             angles=LASER,
@@ -338,14 +345,22 @@ def test_an_older_file_loads_and_acts_as_it_was_saved(tmp_path: Path, version: i
             target_distance=float(rng.uniform(0.2, 9.0)),
         )
         assert cm.step(o) == back.step(o)
+        if i % 10 == 9:  # and they learn alike
+            cm.learn("collision")
+            back.learn("collision")
+    assert_same_state(cm, back)
     # an old file cannot know a newer parameter; a version-0 file is unknown
     bad = tmp_path / "old-with-new.state"
     _write_version(new, bad, version)
     _refused(bad, f"version {version} file with parameter ")
     zero = tmp_path / "v0.state"
     _write_version(new, zero, 0, drop=V1_NEW)
-    _refused(zero, "format version 0; this build reads 1, 2, 3")
-    # a version-3 file must have the version-3 counter
-    nocount = tmp_path / "v3-no-counter.state"
-    _write_version(new, nocount, 3, drop=("near_misses",))
+    _refused(zero, "format version 0; this build reads 1, 2, 3, 4")
+    # a version-3 or -4 file must have the version-3 counter
+    nocount = tmp_path / "v4-no-counter.state"
+    _write_version(new, nocount, 4, drop=("near_misses",))
     _refused(nocount, "counter 'near_misses' missing")
+    # a version-4 file must have the version-4 parameter
+    noparam = tmp_path / "v4-no-tie-break.state"
+    _write_version(new, noparam, 4, drop=("tie_break",))
+    _refused(noparam, r"missing \['tie_break'\]")

@@ -157,7 +157,17 @@ def test_a_cm_run_from_start_to_stop_with_telemetry_history_and_state(
     assert status.name == NAME and status.robots == ["r1"] and status.running == []
     tel = _Telemetry(s)
     try:
-        run_id = _start(s, controller="cm", model="realistic", ranger="sonar", seed=5, operator="t")
+        # table2: a wall between start and target, which the learning CM with the realistic
+        # sonar touches once on its way round (docs/RESULTS.md, Table II); then it captures
+        run_id = _start(
+            s,
+            controller="cm",
+            world="table2",
+            model="realistic",
+            ranger="sonar",
+            seed=5,
+            operator="t",
+        )
         # the simulator took the run's model and ranger: its info says so
         robot = RobotClient(s, "r1")
         try:
@@ -195,7 +205,7 @@ def test_a_cm_run_from_start_to_stop_with_telemetry_history_and_state(
     assert (summary.model, summary.ranger, summary.world, summary.seed) == (
         "realistic",
         "sonar",
-        "table1",
+        "table2",
         5,
     )
     assert summary.operator == "t" and summary.has_state and summary.ended is not None
