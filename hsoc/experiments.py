@@ -724,17 +724,79 @@ def ablation_table(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
+def parse_spec(text: str) -> ControllerSpec:
+    """A controller spec from the command line: ``cm`` or ``cm:{"monotony_steps": 100}``.
+
+    ValueError (with the text) if the name is not registered or the JSON is not an object.
+    """
+    import json
+
+    from controller import registry
+
+    name, sep, params = text.partition(":")
+    if name not in registry.names():
+        raise ValueError(f"{text!r}: unknown controller {name!r}; known: {registry.names()}")
+    if not sep:
+        return name
+    try:
+        kwargs = json.loads(params)
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{text!r}: the parameters are not JSON ({e})") from e
+    if not isinstance(kwargs, dict):
+        raise ValueError(f"{text!r}: the parameters must be a JSON object")
+    return (name, kwargs)
+
+
+def totals(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Per (world, controller) over every configuration and seed: targets captured / offered,
+    collisions, runs that captured every target."""
+    groups: dict[tuple[str, str], list[Mapping[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault((r["world"], r["controller"]), []).append(r)
+    return [
+        {
+            "world": w,
+            "controller": c,
+            "runs": len(rs),
+            "captured": sum(r["captures"] for r in rs),
+            "offered": sum(r["targets_total"] for r in rs),
+            "collisions": sum(r["collisions"] for r in rs),
+            "complete": sum(r["captures"] == r["targets_total"] for r in rs),
+        }
+        for (w, c), rs in groups.items()
+    ]
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m hsoc.experiments tables|transfer|ablation|other|bench [--seeds ...]``."""
+    """``python -m hsoc.experiments tables|transfer|ablation|other|grid|bench [--seeds ...]``.
+
+    ``grid`` runs ``--worlds`` x the four configurations x ``--spec`` controllers (each
+    ``NAME`` or ``NAME:{json parameters}``, repeatable) x the seeds, learning from scratch, and
+    prints the table and the totals per world and controller.
+    """
     import argparse
     import json
 
     p = argparse.ArgumentParser(prog="python -m hsoc.experiments", description=main.__doc__)
-    p.add_argument("what", choices=("tables", "transfer", "ablation", "other", "bench"))
+    p.add_argument("what", choices=("tables", "transfer", "ablation", "other", "grid", "bench"))
     p.add_argument("--seeds", type=int, nargs=2, metavar=("FIRST", "STOP"), default=None)
     p.add_argument("--workers", type=int, default=MAX_WORKERS)
     p.add_argument("--out", default=None, help="write every run as JSON here")
+    p.add_argument("--worlds", nargs="+", default=["table3", "table4"], help="grid: worlds")
+    p.add_argument(
+        "--spec", action="append", default=None, help='grid: NAME or NAME:{"param": value}'
+    )
     a = p.parse_args(argv)
+    specs: list[ControllerSpec] = []
+    try:
+        specs = [parse_spec(t) for t in (a.spec or ["cm"])]
+        if a.what == "grid":
+            from server.sim import load_world
+
+            for w in a.worlds:
+                load_world(w)  # a bad name fails here, with the shipped worlds listed
+    except ValueError as e:
+        p.error(str(e))
     seeds = range(*a.seeds) if a.seeds else None
     rows: list[dict[str, Any]]
     if a.what == "bench":
@@ -752,6 +814,20 @@ def main(argv: Sequence[str] | None = None) -> int:
             stuck_steps=STUCK_STEPS,
         )
         print(format_table(summarise(rows)))
+    elif a.what == "grid":
+        rows = run_grid(
+            a.worlds,
+            specs,
+            list(seeds or REPORT_SEEDS),
+            workers=a.workers,
+            stuck_steps=STUCK_STEPS,
+        )
+        print(format_table(summarise(rows)))
+        for t in totals(rows):
+            print(
+                f"{t['world']} {t['controller']}: {t['captured']}/{t['offered']} captured, "
+                f"{t['collisions']} collisions, {t['complete']}/{t['runs']} runs complete"
+            )
     elif a.what == "transfer":
         rows = transfer(seeds or REPORT_SEEDS, workers=a.workers)
         print(format_table(summarise(rows)))

@@ -116,3 +116,26 @@ def test_the_harness_is_the_client_over_zenoh_number_for_number() -> None:
     assert {k: a[k] for k in keys} == {k: b[k] for k in keys}
     # it learned something on the way: captures, and collisions or near misses
     assert a["captures"] >= 1 and a["collisions"] + a["near_misses"] >= 1
+
+
+def test_the_grid_command_runs_specs_from_the_command_line(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """``python -m hsoc.experiments grid``: worlds x configurations x specs given as text; the
+    totals line sums every configuration and seed; bad specs and worlds are refused clearly."""
+    argv = ["grid", "--worlds", "table2", "--spec", "ts", "--spec", 'oa:{"reach": 1.2}']
+    assert ex.main([*argv, "--seeds", "10", "11", "--workers", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "table2 ts: 0/4 captured, 4 collisions, 0/4 runs complete" in out  # Table II
+    assert "table2 oa[reach=1.2]: " in out
+    assert ex.parse_spec('cm:{"monotony_steps": 100}') == ("cm", {"monotony_steps": 100})
+    for bad, why in (
+        ("nosuch", "unknown controller"),
+        ("cm:{oops", "not JSON"),
+        ("cm:[1]", "JSON object"),
+    ):
+        with pytest.raises(ValueError, match=why):
+            ex.parse_spec(bad)
+    with pytest.raises(SystemExit):
+        ex.main(["grid", "--worlds", "atlantis"])
+    assert "atlantis: no such world" in capsys.readouterr().err
