@@ -795,6 +795,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
             for w in a.worlds:
                 load_world(w)  # a bad name fails here, with the shipped worlds listed
+            for spec in specs:
+                try:  # a misspelt or invalid parameter fails here, not in a worker
+                    make_controller(spec)
+                except TypeError as e:
+                    raise ValueError(f"{spec_label(spec)}: {e}") from e
     except ValueError as e:
         p.error(str(e))
     seeds = range(*a.seeds) if a.seeds else None

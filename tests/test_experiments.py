@@ -139,3 +139,10 @@ def test_the_grid_command_runs_specs_from_the_command_line(
     with pytest.raises(SystemExit):
         ex.main(["grid", "--worlds", "atlantis"])
     assert "atlantis: no such world" in capsys.readouterr().err
+    for spec, why in (
+        ('cm:{"monotony_step": 1}', "monotony_step"),
+        ('cm:{"contrast": 0}', "contrast"),
+    ):
+        with pytest.raises(SystemExit):
+            ex.main(["grid", "--worlds", "table2", "--spec", spec])
+        assert why in capsys.readouterr().err
