@@ -49,12 +49,14 @@ from .innate import (
     DEFAULT_SPEED,
     FRONT_LIMIT,
     MAX_SECTOR_HALF,
+    NO_BEHIND_YIELD,
     TIE_BREAKS,
     ObstacleAvoidance,
     Proposal,
     TargetSeeking,
     oa_on_tie,
     resolve,
+    ts_yield_behind,
 )
 from .networks import FuzzyNetwork
 
@@ -178,6 +180,11 @@ class CoordinationModule:
       turns away from what the robot is pressed against -- whatever the weights say; False:
       the weighted mean also in contact (versions 1-3), where OA and TS pulling opposite ways
       with near-equal weights can hold a frozen module against a wall for good;
+    - ``behind_yield`` (degrees, 90-180): with the target more than this far behind, TS's turn
+      goes OA's way when the two turn opposite ways (:func:`controller.innate.ts_yield_behind`):
+      either turn brings such a target ahead, and the mean of opposite turns is straight on,
+      into what OA turns from -- after a capture in a corner, say, with the next target behind;
+      180: never (versions 1-4);
     - ``output``/``contrast``: the output neuron's form (OUTPUTS) and an exponent on both
       weights (1: the plain weighted mean);
     - ``capacity``: neurons per network at most;
@@ -228,6 +235,7 @@ class CoordinationModule:
         od_mirror: bool = True,
         tie_break: str = "oa",
         contact_reflex: bool = True,
+        behind_yield: float = 150.0,
         output: str = "gated_ts",
         contrast: float = 4.0,
         capacity: int = 200,
@@ -260,6 +268,10 @@ class CoordinationModule:
             raise ValueError(f"oa_hold must be >= 0, got {oa_hold!r}")
         if near_miss < 0.0 or not math.isfinite(near_miss):
             raise ValueError(f"near_miss must be >= 0 (m), got {near_miss!r}")
+        if not 90.0 <= behind_yield <= NO_BEHIND_YIELD:
+            raise ValueError(
+                f"behind_yield must be in [90, {NO_BEHIND_YIELD:g}] degrees, got {behind_yield!r}"
+            )
         if tie_break not in TIE_BREAKS:
             raise ValueError(f"tie_break must be one of {TIE_BREAKS}, got {tie_break!r}")
         if monotony_extinction not in MONOTONY_EXTINCTIONS:
@@ -300,6 +312,7 @@ class CoordinationModule:
         self.od_mirror = bool(od_mirror)
         self.tie_break = tie_break
         self.contact_reflex = bool(contact_reflex)
+        self.behind_yield = float(behind_yield)
         self.output = output
         self.contrast = float(contrast)
         self.capacity = int(capacity)
@@ -399,6 +412,8 @@ class CoordinationModule:
         """One decision: propose (OA, TS) -> weigh (CM) -> resolve (output neuron)."""
         o, a, b = self.fields(obs)
         p_oa, p_ts = self._hold(self.oa.propose(obs)), self.ts.propose(obs)
+        if self.behind_yield < NO_BEHIND_YIELD:
+            p_ts = ts_yield_behind(p_oa, p_ts, obs.target_bearing, self.behind_yield)
         self._remember(o, a, b)
         if self.near_miss and self.learning:
             self._near_miss_check(obs)
@@ -714,6 +729,7 @@ PARAM_NAMES = (
     "od_mirror",
     "tie_break",
     "contact_reflex",
+    "behind_yield",
     "output",
     "contrast",
     "capacity",

@@ -132,6 +132,33 @@ def oa_on_tie(p_oa: Proposal, p_ts: Proposal, w_oa: float, w_ts: float, dhead: f
     return dhead
 
 
+#: ``behind_yield`` off: no target is more than 180 degrees off the heading.
+NO_BEHIND_YIELD = 180.0
+
+
+def ts_yield_behind(
+    p_oa: Proposal, p_ts: Proposal, bearing: float | None, limit_deg: float
+) -> Proposal:
+    """TS's proposal, turned OA's way when the target is behind and the two turn opposite ways.
+
+    With the target more than ``limit_deg`` off the heading (``|bearing| > limit_deg``), a turn
+    either way brings it ahead: the other way round costs at most ``2 (180 - limit_deg)`` degrees
+    more turning (60 at 150). TS's side is then all but arbitrary, while OA's is not (it turns
+    from what is ahead): averaged, the two opposite turns give "straight on", into the obstacle.
+    So TS yields its side and keeps its magnitude; anything else leaves it as it is.
+    ``limit_deg`` 180 (NO_BEHIND_YIELD) never yields.
+    """
+    if (
+        bearing is not None
+        and abs(bearing) > math.radians(limit_deg)
+        and p_oa.strength > 0.0
+        and p_ts.strength > 0.0
+        and p_oa.dhead * p_ts.dhead < 0.0
+    ):
+        return Proposal(-p_ts.dhead, p_ts.strength)
+    return p_ts
+
+
 class _BeamGeometry:
     """Per-geometry constants of OA, computed once per set of beam angles.
 

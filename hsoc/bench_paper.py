@@ -686,8 +686,11 @@ def write_plots(doc: Mapping[str, Any], out_dir: str) -> list[str] | str:
 # ---------------------------------------------------------------- ablation
 
 
-#: What version 4 changed from version 3's defaults (docs/CONTROLLER.md §6.7).
+#: What version 5 changed from version 4's defaults, and version 4 from version 3's
+#: (docs/CONTROLLER.md §6.7, §6.8).
+V4: dict[str, object] = {"behind_yield": 180.0}
 V3: dict[str, object] = {
+    **V4,
     "od_mirror": False,
     "tie_break": "mean",
     "contact_reflex": False,
@@ -696,9 +699,9 @@ V3: dict[str, object] = {
 }
 #: ``hsoc bench ablate``: one line per setting, each changing one default (docs/CONTROLLER.md
 #: has the wider sweep of ``python -m hsoc.experiments ablation``). Groups: vigilance, learning
-#: rate, credit history, output-neuron form (with the tie-break), OA's hold, monotony, the bias,
-#: the near miss, OD's mirrored learning, the modules of versions 1-3, and the fixed blend
-#: given the CM's tie-break (how much of the CM's lead is that rule alone).
+#: rate, credit history, output-neuron form (with the tie-break and TS's yield), OA's hold,
+#: monotony, the bias, the near miss, OD's mirrored learning, the modules of versions 1-4, and
+#: the fixed blend given the CM's tie-break (how much of the CM's lead is that rule alone).
 ABLATE: tuple[tuple[str, ex.ControllerSpec], ...] = (
     ("defaults", "cm"),
     ("vigilance", ("cm", {"vigilance": 0.7})),
@@ -720,6 +723,8 @@ ABLATE: tuple[tuple[str, ex.ControllerSpec], ...] = (
     ("output neuron", ("cm", {"contrast": 3.0})),
     ("output neuron", ("cm", {"tie_break": "mean"})),
     ("output neuron", ("cm", {"contact_reflex": False})),
+    ("output neuron", ("cm", {"behind_yield": 135.0})),
+    ("output neuron", ("cm", {"behind_yield": 165.0})),
     ("oa hold", ("cm", {"oa_hold": 0})),
     ("oa hold", ("cm", {"oa_hold": 5})),
     ("oa hold", ("cm", {"oa_hold": 20})),
@@ -732,6 +737,7 @@ ABLATE: tuple[tuple[str, ex.ControllerSpec], ...] = (
     ("mirror", ("cm", {"od_mirror": False})),
     ("monotony", ("cm", {"monotony_steps": 20})),
     ("monotony", ("cm", {"monotony_steps": 100})),
+    ("version 4", ("cm", V4)),
     ("version 3", ("cm", V3)),
     ("baseline", ("blend", {"tie_break": "oa"})),
     ("version 2", ("cm", {**V3, "near_miss": 0.0, "bias": 0.2})),

@@ -10,6 +10,7 @@ import pytest
 from controller import MAX_TURN, Controller, FixedBlend, Observation, registry
 from controller.cm import OUTPUTS, CoordinationModule, SectorPool
 from controller.fields import decode_bearing
+from controller.innate import Proposal, ts_yield_behind
 
 MAX_RANGE = 5.0
 LASER = np.linspace(-math.pi / 2, math.pi / 2, 361).astype(np.float32)
@@ -98,6 +99,46 @@ def test_on_a_tie_opposite_turns_go_to_oa_not_straight_on() -> None:
     learned.learn("capture")  # TA/TD now know this target: the weights differ
     act = learned.step(o)
     assert act.info["w_TS"] > act.info["w_OA"] and act.dhead < 0.0  # TS leads, as learned
+
+
+def test_with_the_target_behind_ts_yields_its_side_to_oa() -> None:
+    """The next target straight behind (166 deg, right of the tail), a wall ahead that OA turns
+    left from: TS's right turn is as good as a left one, so with ``behind_yield`` 150 it turns
+    left too and the module turns away at the full 15 deg; with 180 (versions 1-4) the learned
+    weights' mean of the opposite turns is a feeble turn toward the wall's middle. A target
+    only 115 deg off keeps its side."""
+    wall = wall_ahead(LASER, 0.9)
+    behind = obs(wall, bearing=-math.radians(166.0))
+
+    def trained(**kw: object) -> CoordinationModule:
+        cm = quiet(**kw)
+        cm.step(behind)
+        cm.learn("capture")  # TA/TD know this target: w_TS > w_OA, no tie rule applies
+        return cm
+
+    yielded, meaned = trained().step(behind), trained(behind_yield=180.0).step(behind)
+    assert yielded.info["w_TS"] > yielded.info["w_OA"] > 0.0
+    assert yielded.dhead == pytest.approx(MAX_TURN)  # both left, at the full turn
+    assert yielded.info["dhead_ts"] == pytest.approx(MAX_TURN)  # what the output neuron got
+    assert meaned.dhead < 0.5 * MAX_TURN  # the mean of opposite turns
+    aside = obs(wall, bearing=-math.radians(115.0))
+    assert trained().step(aside).dhead == pytest.approx(
+        trained(behind_yield=180.0).step(aside).dhead
+    )
+    for bad in (89.0, 181.0):
+        with pytest.raises(ValueError, match="behind_yield"):
+            CoordinationModule(behind_yield=bad)
+
+
+def test_ts_yield_behind_needs_a_target_behind_and_two_opinions_opposite() -> None:
+    left, right, silent = Proposal(0.2, 1.0), Proposal(-0.2, 1.0), Proposal(0.0, 0.0)
+    back = math.radians(170.0)
+    assert ts_yield_behind(left, right, back, 150.0) == Proposal(0.2, 1.0)
+    assert ts_yield_behind(left, right, math.radians(140.0), 150.0) == right
+    assert ts_yield_behind(left, right, None, 150.0) == right  # no target
+    assert ts_yield_behind(silent, right, back, 150.0) == right  # OA has no opinion
+    assert ts_yield_behind(right, right, back, 150.0) == right  # already the same way
+    assert ts_yield_behind(left, right, back, 180.0) == right  # never
 
 
 @pytest.mark.parametrize("output", OUTPUTS)

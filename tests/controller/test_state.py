@@ -300,35 +300,43 @@ def _write_version(src: Path, dst: Path, version: int, drop: tuple[str, ...] = (
     dst.write_bytes(buf.getvalue())
 
 
-V4_NEW = ("od_mirror", "tie_break", "contact_reflex")
+V5_NEW = ("behind_yield",)
+V4_NEW = ("od_mirror", "tie_break", "contact_reflex", *V5_NEW)
 V1_NEW = ("oa_hold", "monotony_extinction", "near_miss", "near_misses", *V4_NEW)
 
 
-@pytest.mark.parametrize("version", [1, 2, 3])
+@pytest.mark.parametrize("version", [1, 2, 3, 4])
 def test_an_older_file_loads_and_acts_as_it_was_saved(tmp_path: Path, version: int) -> None:
     """Version 2 added ``oa_hold`` and ``monotony_extinction``, version 3 ``near_miss`` and
-    the counter ``near_misses``, version 4 ``od_mirror`` and ``tie_break``; an older state
-    (written before them) still loads, with what its build did (no hold, the old monotony rule,
-    no near misses, no mirrored learning, the plain mean on a tie), so the module acts exactly
-    as the one that saved it; anything else is refused."""
-    assert VERSION == 4
+    the counter ``near_misses``, version 4 ``od_mirror``, ``tie_break`` and ``contact_reflex``,
+    version 5 ``behind_yield``; an older state (written before them) still loads, with what its
+    build did (no hold, the old monotony rule, no near misses, no mirrored learning, the plain
+    mean on a tie, no contact reflex, TS never yielding), so the module acts exactly as the one
+    that saved it; anything else is refused."""
+    assert VERSION == 5
     cm = experienced()
-    cm.od_mirror, cm.tie_break, cm.contact_reflex = False, "mean", False  # as versions 1-3 did
-    drop: tuple[str, ...] = V4_NEW
+    cm.behind_yield = 180.0  # as versions 1-4 did
+    drop: tuple[str, ...] = V5_NEW
+    if version <= 3:
+        cm.od_mirror, cm.tie_break, cm.contact_reflex = False, "mean", False
+        drop = V4_NEW
     if version <= 2:
         cm.near_miss, cm.near_misses = 0.0, 0
         drop = ("near_miss", "near_misses", *V4_NEW)
     if version == 1:
         cm.oa_hold, cm.monotony_extinction = 0, "match"
         drop = V1_NEW
-    new = tmp_path / "v4.state"
+    new = tmp_path / "v5.state"
     cm.save(new)
     old = tmp_path / f"v{version}.state"
     _write_version(new, old, version, drop=drop)
     before = old.read_bytes()
     back = load_controller(old)
     assert old.read_bytes() == before  # a load never writes
-    assert back.od_mirror is False and back.tie_break == "mean" and back.contact_reflex is False
+    assert back.behind_yield == 180.0
+    if version <= 3:
+        assert back.od_mirror is False and back.tie_break == "mean"
+        assert back.contact_reflex is False
     if version <= 2:
         assert back.near_miss == 0.0 and back.near_misses == 0
     if version == 1:
@@ -355,12 +363,15 @@ def test_an_older_file_loads_and_acts_as_it_was_saved(tmp_path: Path, version: i
     _refused(bad, f"version {version} file with parameter ")
     zero = tmp_path / "v0.state"
     _write_version(new, zero, 0, drop=V1_NEW)
-    _refused(zero, "format version 0; this build reads 1, 2, 3, 4")
-    # a version-3 or -4 file must have the version-3 counter
+    _refused(zero, "format version 0; this build reads 1, 2, 3, 4, 5")
+    # a version-3 or later file must have the version-3 counter
     nocount = tmp_path / "v4-no-counter.state"
-    _write_version(new, nocount, 4, drop=("near_misses",))
+    _write_version(new, nocount, 4, drop=("near_misses", *V5_NEW))
     _refused(nocount, "counter 'near_misses' missing")
-    # a version-4 file must have the version-4 parameter
+    # a version-4 file must have the version-4 parameters, a version-5 file the version-5 one
     noparam = tmp_path / "v4-no-tie-break.state"
-    _write_version(new, noparam, 4, drop=("tie_break",))
+    _write_version(new, noparam, 4, drop=("tie_break", *V5_NEW))
     _refused(noparam, r"missing \['tie_break'\]")
+    noyield = tmp_path / "v5-no-behind-yield.state"
+    _write_version(new, noyield, 5, drop=V5_NEW)
+    _refused(noyield, r"missing \['behind_yield'\]")
