@@ -185,6 +185,10 @@ class CoordinationModule:
       either turn brings such a target ahead, and the mean of opposite turns is straight on,
       into what OA turns from -- after a capture in a corner, say, with the next target behind;
       180: never (versions 1-4);
+    - ``behind_yield_cycles``: TS yields on at most this many cycles per target (the budget
+      comes back with each capture and each ``reset``): enough for a turnaround (180 deg at a
+      Pioneer's 1 rad/s is about 31 cycles), not for good -- a TS that always yields lets OA's
+      side circle a frozen robot in a pocket; 0: never yields;
     - ``output``/``contrast``: the output neuron's form (OUTPUTS) and an exponent on both
       weights (1: the plain weighted mean);
     - ``capacity``: neurons per network at most;
@@ -236,6 +240,7 @@ class CoordinationModule:
         tie_break: str = "oa",
         contact_reflex: bool = True,
         behind_yield: float = 150.0,
+        behind_yield_cycles: int = 30,
         output: str = "gated_ts",
         contrast: float = 4.0,
         capacity: int = 200,
@@ -272,6 +277,8 @@ class CoordinationModule:
             raise ValueError(
                 f"behind_yield must be in [90, {NO_BEHIND_YIELD:g}] degrees, got {behind_yield!r}"
             )
+        if behind_yield_cycles < 0:
+            raise ValueError(f"behind_yield_cycles must be >= 0, got {behind_yield_cycles!r}")
         if tie_break not in TIE_BREAKS:
             raise ValueError(f"tie_break must be one of {TIE_BREAKS}, got {tie_break!r}")
         if monotony_extinction not in MONOTONY_EXTINCTIONS:
@@ -313,6 +320,7 @@ class CoordinationModule:
         self.tie_break = tie_break
         self.contact_reflex = bool(contact_reflex)
         self.behind_yield = float(behind_yield)
+        self.behind_yield_cycles = int(behind_yield_cycles)
         self.output = output
         self.contrast = float(contrast)
         self.capacity = int(capacity)
@@ -396,6 +404,7 @@ class CoordinationModule:
         self._quiet = 0  # decisions since the last event (for monotony)
         self._held: Proposal | None = None  # OA's last turn (oa_hold)
         self._held_age = 0  # cycles it has been held
+        self._yields_left = self.behind_yield_cycles  # TS's yields left for this target
         self._near_armed = True  # a near miss may fire (re-armed once the path is clear)
         self._last: dict[str, float] = {
             "y_OD": 0.0,
@@ -412,8 +421,13 @@ class CoordinationModule:
         """One decision: propose (OA, TS) -> weigh (CM) -> resolve (output neuron)."""
         o, a, b = self.fields(obs)
         p_oa, p_ts = self._hold(self.oa.propose(obs)), self.ts.propose(obs)
-        if self.behind_yield < NO_BEHIND_YIELD:
-            p_ts = ts_yield_behind(p_oa, p_ts, obs.target_bearing, self.behind_yield)
+        if obs.capture:
+            self._yields_left = self.behind_yield_cycles
+        if self.behind_yield < NO_BEHIND_YIELD and self._yields_left > 0:
+            yielded = ts_yield_behind(p_oa, p_ts, obs.target_bearing, self.behind_yield)
+            if yielded is not p_ts:
+                self._yields_left -= 1
+                p_ts = yielded
         self._remember(o, a, b)
         if self.near_miss and self.learning:
             self._near_miss_check(obs)
@@ -730,6 +744,7 @@ PARAM_NAMES = (
     "tie_break",
     "contact_reflex",
     "behind_yield",
+    "behind_yield_cycles",
     "output",
     "contrast",
     "capacity",

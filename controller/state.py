@@ -49,12 +49,15 @@ if TYPE_CHECKING:
 #: The format tag and the version this build writes. Version 2 added the CM parameters
 #: ``oa_hold`` and ``monotony_extinction``, version 3 ``near_miss`` and the counter
 #: ``near_misses``, version 4 ``od_mirror``, ``tie_break`` and ``contact_reflex``, version 5
-#: ``behind_yield``; older files are still read, with the values that make them act as they did
-#: when they were saved (``oa_hold = 0``, ``monotony_extinction = "match"``, ``near_miss = 0``,
-#: ``od_mirror = False``, ``tie_break = "mean"``, ``contact_reflex = False``, ``behind_yield =
-#: 180``), see :data:`MIGRATIONS`.
+#: ``behind_yield`` and ``behind_yield_cycles``; older files are still read, with the values
+#: that make them act as they did when they were saved (``oa_hold = 0``,
+#: ``monotony_extinction = "match"``, ``near_miss = 0``, ``od_mirror = False``, ``tie_break =
+#: "mean"``, ``contact_reflex = False``, ``behind_yield = 180``, ``behind_yield_cycles = 0``),
+#: see :data:`MIGRATIONS`.
 FORMAT = "hsoc-controller-state"
 VERSION = 5
+#: What a version-1 to -4 file lacks of version 5: TS never yields (``behind_yield``).
+_V4_DEFAULTS: dict[str, Any] = {"behind_yield": 180.0, "behind_yield_cycles": 0}
 #: Versions this build reads, and what an older file's parameters lack: the value that makes
 #: the loaded module act exactly as it did when it was saved.
 MIGRATIONS: dict[int, dict[str, Any]] = {
@@ -66,6 +69,7 @@ MIGRATIONS: dict[int, dict[str, Any]] = {
         "tie_break": "mean",
         "contact_reflex": False,
         "behind_yield": 180.0,
+        "behind_yield_cycles": 0,
     },
     2: {
         "near_miss": 0.0,
@@ -73,9 +77,10 @@ MIGRATIONS: dict[int, dict[str, Any]] = {
         "tie_break": "mean",
         "contact_reflex": False,
         "behind_yield": 180.0,
+        "behind_yield_cycles": 0,
     },
-    3: {"od_mirror": False, "tie_break": "mean", "contact_reflex": False, "behind_yield": 180.0},
-    4: {"behind_yield": 180.0},
+    3: {**_V4_DEFAULTS, "od_mirror": False, "tie_break": "mean", "contact_reflex": False},
+    4: _V4_DEFAULTS,
     5: {},
 }
 #: Counters every version has; and those a version added (an older file starts them at 0).

@@ -130,6 +130,27 @@ def test_with_the_target_behind_ts_yields_its_side_to_oa() -> None:
             CoordinationModule(behind_yield=bad)
 
 
+def test_ts_yields_for_a_few_cycles_per_target_only() -> None:
+    """``behind_yield_cycles``: TS yields on at most that many cycles per target (a turnaround,
+    not a way of life: yielding for good lets OA's side circle a frozen robot in a pocket); a
+    capture (a new target) gives the yields back."""
+    wall = wall_ahead(LASER, 0.9)
+    behind = obs(wall, bearing=-math.radians(166.0))
+    cm = quiet(behind_yield_cycles=3)
+    assert cm.step(behind).dhead == pytest.approx(MAX_TURN)  # yield 1 of 3
+    cm.learn("capture")  # TA/TD learn: the weights differ from here on
+    turns = [cm.step(behind).dhead for _ in range(4)]
+    assert turns[:2] == pytest.approx([MAX_TURN, MAX_TURN])  # yields 2 and 3
+    assert turns[2] < 0.5 * MAX_TURN and turns[3] == pytest.approx(turns[2])  # spent
+    captured = obs(wall, bearing=-math.radians(166.0))
+    captured.capture = True
+    assert cm.step(captured).dhead == pytest.approx(MAX_TURN)  # a new target: yields again
+    cm.reset()
+    assert cm.step(behind).dhead == pytest.approx(MAX_TURN)  # and a new run
+    with pytest.raises(ValueError, match="behind_yield_cycles"):
+        CoordinationModule(behind_yield_cycles=-1)
+
+
 def test_ts_yield_behind_needs_a_target_behind_and_two_opinions_opposite() -> None:
     left, right, silent = Proposal(0.2, 1.0), Proposal(-0.2, 1.0), Proposal(0.0, 0.0)
     back = math.radians(170.0)

@@ -300,7 +300,7 @@ def _write_version(src: Path, dst: Path, version: int, drop: tuple[str, ...] = (
     dst.write_bytes(buf.getvalue())
 
 
-V5_NEW = ("behind_yield",)
+V5_NEW = ("behind_yield", "behind_yield_cycles")
 V4_NEW = ("od_mirror", "tie_break", "contact_reflex", *V5_NEW)
 V1_NEW = ("oa_hold", "monotony_extinction", "near_miss", "near_misses", *V4_NEW)
 
@@ -315,7 +315,7 @@ def test_an_older_file_loads_and_acts_as_it_was_saved(tmp_path: Path, version: i
     that saved it; anything else is refused."""
     assert VERSION == 5
     cm = experienced()
-    cm.behind_yield = 180.0  # as versions 1-4 did
+    cm.behind_yield, cm.behind_yield_cycles = 180.0, 0  # as versions 1-4 did
     drop: tuple[str, ...] = V5_NEW
     if version <= 3:
         cm.od_mirror, cm.tie_break, cm.contact_reflex = False, "mean", False
@@ -333,7 +333,7 @@ def test_an_older_file_loads_and_acts_as_it_was_saved(tmp_path: Path, version: i
     before = old.read_bytes()
     back = load_controller(old)
     assert old.read_bytes() == before  # a load never writes
-    assert back.behind_yield == 180.0
+    assert back.behind_yield == 180.0 and back.behind_yield_cycles == 0
     if version <= 3:
         assert back.od_mirror is False and back.tie_break == "mean"
         assert back.contact_reflex is False
@@ -374,4 +374,4 @@ def test_an_older_file_loads_and_acts_as_it_was_saved(tmp_path: Path, version: i
     _refused(noparam, r"missing \['tie_break'\]")
     noyield = tmp_path / "v5-no-behind-yield.state"
     _write_version(new, noyield, 5, drop=V5_NEW)
-    _refused(noyield, r"missing \['behind_yield'\]")
+    _refused(noyield, r"missing \['behind_yield', 'behind_yield_cycles'\]")
