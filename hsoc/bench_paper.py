@@ -283,6 +283,8 @@ def summarise(runs: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, dict[str
         s["second_half_fewer"] = sum(
             r["collisions_second_half"] < r["collisions_first_half"] for r in rs
         )
+        s["captures_sum"] = sum(r["captures"] for r in rs)
+        s["collisions_sum"] = sum(r["collisions"] for r in rs)
         s["collisions_first_half_sum"] = sum(r["collisions_first_half"] for r in rs)
         s["collisions_second_half_sum"] = sum(r["collisions_second_half"] for r in rs)
         if all("near_misses" in r for r in rs):  # the learning CM's virtual-bumper events
@@ -371,12 +373,13 @@ def checks(summary: Mapping[str, Any], decision: Mapping[str, Any]) -> list[dict
             all(b < a for a, b in events.values()),
         )
         for base in ("blend", "priority"):
-            verdicts = {c: compare(cm[c], summary[table][base][c]) for c in cm}
+            value, met = beats(cm, summary[table][base])
             add(
                 f"table{table}_cm_beats_{base}",
-                f"CM beats {base}: fewer collisions at equal or better captures (median)",
-                verdicts,
-                all(v == "cm better" for v in verdicts.values()),
+                f"CM beats {base}: no configuration worse (medians), and over the four fewer "
+                "collisions at equal or more captures (sums over seeds)",
+                value,
+                met,
             )
     fr = summary["transfer"][CM_FROZEN]
     tr = {c: [_med(fr[c], "captures"), _med(fr[c], "collisions")] for c in fr}
@@ -394,6 +397,28 @@ def checks(summary: Mapping[str, Any], decision: Mapping[str, Any]) -> list[dict
         us <= 100.0,
     )
     return out
+
+
+def beats(
+    cm: Mapping[str, Mapping[str, Any]], base: Mapping[str, Mapping[str, Any]]
+) -> tuple[dict[str, Any], bool]:
+    """Whether the CM beats a baseline over one table's configurations, and the evidence.
+
+    Per configuration the medians (:func:`compare`) must not favour the baseline ("baseline
+    better" or "mixed"); where both are at the floor (15 captures, 0 collisions: "equal") no
+    controller can do better, so the table is decided on the sums over every seed and
+    configuration: fewer collisions at equal or more captures. Returns ``({"cells": verdicts,
+    "sums": {"cm": [captures, collisions], base: [...]}}, met)``.
+    """
+    verdicts = {c: compare(cm[c], base[c]) for c in cm}
+    cm_sums = [sum(cm[c]["captures_sum"] for c in cm), sum(cm[c]["collisions_sum"] for c in cm)]
+    b_sums = [
+        sum(base[c]["captures_sum"] for c in cm),
+        sum(base[c]["collisions_sum"] for c in cm),
+    ]
+    never_worse = all(v in ("cm better", "equal") for v in verdicts.values())
+    pooled = cm_sums[0] >= b_sums[0] and cm_sums[1] < b_sums[1]
+    return {"cells": verdicts, "sums": {"cm": cm_sums, "baseline": b_sums}}, never_worse and pooled
 
 
 def compare(cm: Mapping[str, Any], base: Mapping[str, Any]) -> str:

@@ -175,3 +175,37 @@ def test_ablate_quick_runs_and_names_its_groups() -> None:
     assert all(line["runs"] == doc["meta"]["runs"] // len(doc["table"]) for line in doc["table"])
     text = bp.format_ablate(doc)
     assert "defaults" in text and "collisions" in text
+
+
+def _cell(cap_med: float, col_med: float, cap_sum: int, col_sum: int) -> dict[str, Any]:
+    return {
+        "captures": {"median": cap_med},
+        "collisions": {"median": col_med},
+        "captures_sum": cap_sum,
+        "collisions_sum": col_sum,
+    }
+
+
+def test_beating_a_baseline_needs_no_worse_cell_and_fewer_collisions_in_sum() -> None:
+    """Both at the floor (15/0 medians) is "equal" in a cell; the sums over the seeds and the
+    four configurations then decide. A cell whose medians favour the baseline loses the table
+    whatever the sums say."""
+    floor = _cell(15, 0, 150, 1)
+    cm = {"a": floor, "b": _cell(15, 0, 150, 2)}
+    value, met = bp.beats(cm, {"a": floor, "b": _cell(15, 2, 150, 25)})
+    assert met and value["cells"] == {"a": "equal", "b": "cm better"}
+    assert value["sums"] == {"cm": [300, 3], "baseline": [300, 26]}
+    # equal everywhere, but the baseline collided less in sum: not beaten
+    value, met = bp.beats(cm, {"a": _cell(15, 0, 150, 0), "b": _cell(15, 0, 150, 0)})
+    assert not met and set(value["cells"].values()) == {"equal"}
+    # fewer collisions in sum, but one configuration's medians favour the baseline
+    _, met = bp.beats(cm, {"a": _cell(15, 0, 150, 9), "b": _cell(15, 0, 150, 0)})
+    assert met
+    _, met = bp.beats(
+        {"a": floor, "b": _cell(15, 1, 150, 8)},
+        {"a": _cell(15, 0, 150, 30), "b": _cell(15, 0, 150, 0)},
+    )
+    assert not met
+    # fewer collisions, but fewer captures too
+    _, met = bp.beats(cm, {"a": _cell(15, 0, 151, 9), "b": _cell(15, 0, 150, 9)})
+    assert not met
