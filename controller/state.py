@@ -56,33 +56,19 @@ if TYPE_CHECKING:
 #: see :data:`MIGRATIONS`.
 FORMAT = "hsoc-controller-state"
 VERSION = 5
-#: What a version-1 to -4 file lacks of version 5: TS never yields (``behind_yield``).
-_V4_DEFAULTS: dict[str, Any] = {"behind_yield": 180.0, "behind_yield_cycles": 0}
+#: What a version-N file lacks of each later version: the values that make it act as saved.
+_SINCE_5: dict[str, Any] = {"behind_yield": 180.0, "behind_yield_cycles": 0}  # TS never yields
+_SINCE_4: dict[str, Any] = {
+    **_SINCE_5,
+    "od_mirror": False,
+    "tie_break": "mean",
+    "contact_reflex": False,
+}
+_SINCE_3: dict[str, Any] = {**_SINCE_4, "near_miss": 0.0}
+_SINCE_2: dict[str, Any] = {**_SINCE_3, "oa_hold": 0, "monotony_extinction": "match"}
 #: Versions this build reads, and what an older file's parameters lack: the value that makes
 #: the loaded module act exactly as it did when it was saved.
-MIGRATIONS: dict[int, dict[str, Any]] = {
-    1: {
-        "oa_hold": 0,
-        "monotony_extinction": "match",
-        "near_miss": 0.0,
-        "od_mirror": False,
-        "tie_break": "mean",
-        "contact_reflex": False,
-        "behind_yield": 180.0,
-        "behind_yield_cycles": 0,
-    },
-    2: {
-        "near_miss": 0.0,
-        "od_mirror": False,
-        "tie_break": "mean",
-        "contact_reflex": False,
-        "behind_yield": 180.0,
-        "behind_yield_cycles": 0,
-    },
-    3: {**_V4_DEFAULTS, "od_mirror": False, "tie_break": "mean", "contact_reflex": False},
-    4: _V4_DEFAULTS,
-    5: {},
-}
+MIGRATIONS: dict[int, dict[str, Any]] = {1: _SINCE_2, 2: _SINCE_3, 3: _SINCE_4, 4: _SINCE_5, 5: {}}
 #: Counters every version has; and those a version added (an older file starts them at 0).
 COUNTERS = ("collisions", "captures", "monotonies", "contacts", "decisions")
 NEW_COUNTERS: dict[str, int] = {"near_misses": 3}
