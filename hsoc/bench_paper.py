@@ -408,7 +408,7 @@ def beats(
     better" or "mixed"); where both are at the floor (15 captures, 0 collisions: "equal") no
     controller can do better, so the table is decided on the sums over every seed and
     configuration: fewer collisions at equal or more captures. Returns ``({"cells": verdicts,
-    "sums": {"cm": [captures, collisions], base: [...]}}, met)``.
+    "sums": {"cm": [captures, collisions], "baseline": [...]}}, met)``.
     """
     verdicts = {c: compare(cm[c], base[c]) for c in cm}
     cm_sums = [sum(cm[c]["captures_sum"] for c in cm), sum(cm[c]["collisions_sum"] for c in cm)]

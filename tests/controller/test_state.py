@@ -309,10 +309,10 @@ V1_NEW = ("oa_hold", "monotony_extinction", "near_miss", "near_misses", *V4_NEW)
 def test_an_older_file_loads_and_acts_as_it_was_saved(tmp_path: Path, version: int) -> None:
     """Version 2 added ``oa_hold`` and ``monotony_extinction``, version 3 ``near_miss`` and
     the counter ``near_misses``, version 4 ``od_mirror``, ``tie_break`` and ``contact_reflex``,
-    version 5 ``behind_yield``; an older state (written before them) still loads, with what its
-    build did (no hold, the old monotony rule, no near misses, no mirrored learning, the plain
-    mean on a tie, no contact reflex, TS never yielding), so the module acts exactly as the one
-    that saved it; anything else is refused."""
+    version 5 ``behind_yield`` and ``behind_yield_cycles``; an older state (written before
+    them) still loads, with what its build did (no hold, the old monotony rule, no near misses,
+    no mirrored learning, the plain mean on a tie, no contact reflex, TS never yielding), so the
+    module acts exactly as the one that saved it; anything else is refused."""
     assert VERSION == 5
     cm = experienced()
     cm.behind_yield, cm.behind_yield_cycles = 180.0, 0  # as versions 1-4 did
