@@ -283,6 +283,7 @@ def summarise(runs: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, dict[str
         s["second_half_fewer"] = sum(
             r["collisions_second_half"] < r["collisions_first_half"] for r in rs
         )
+        s["per_run"] = [[r["seed"], r["captures"], r["collisions"]] for r in rs]
         s["captures_sum"] = sum(r["captures"] for r in rs)
         s["collisions_sum"] = sum(r["collisions"] for r in rs)
         s["collisions_first_half_sum"] = sum(r["collisions_first_half"] for r in rs)
@@ -418,7 +419,31 @@ def beats(
     ]
     never_worse = all(v in ("cm better", "equal") for v in verdicts.values())
     pooled = cm_sums[0] >= b_sums[0] and cm_sums[1] < b_sums[1]
-    return {"cells": verdicts, "sums": {"cm": cm_sums, "baseline": b_sums}}, never_worse and pooled
+    value: dict[str, Any] = {"cells": verdicts, "sums": {"cm": cm_sums, "baseline": b_sums}}
+    runs = paired(cm, base)
+    if runs is not None:
+        value["runs"] = runs
+    return value, never_worse and pooled
+
+
+def paired(
+    cm: Mapping[str, Mapping[str, Any]], base: Mapping[str, Mapping[str, Any]]
+) -> dict[str, Any] | None:
+    """The CM run against the baseline's run on the same configuration and seed (the same
+    world, start and targets), over a table's configurations: :func:`hsoc.experiments.sign_test`
+    as ``{"cm_better", "baseline_better", "neither", "p_sign"}``. Evidence only --
+    :func:`beats` decides on the medians and the sums. None when the summaries carry no runs
+    (an older result file)."""
+    pairs = []
+    for c in cm:
+        if "per_run" not in cm[c] or "per_run" not in base.get(c, {}):
+            return None
+        theirs = {seed: (cap, col) for seed, cap, col in base[c]["per_run"]}
+        pairs += [
+            ((cap, col), theirs[seed]) for seed, cap, col in cm[c]["per_run"] if seed in theirs
+        ]
+    better, worse, neither, p = ex.sign_test(pairs)
+    return {"cm_better": better, "baseline_better": worse, "neither": neither, "p_sign": p}
 
 
 def compare(cm: Mapping[str, Any], base: Mapping[str, Any]) -> str:
@@ -576,6 +601,22 @@ def format_tables(doc: Mapping[str, Any]) -> str:
         for base in BASELINES:
             v = [compare(summary[table]["cm"][c], summary[table][base][c]) for c in cfgs]
             lines.append(f"  {table:4} vs {base:9}" + "".join(f"{x:{w - 2}}" for x in v))
+    pairs = [
+        (table, base, paired(summary[table]["cm"], summary[table][base]))
+        for table in ("III", "IV")
+        for base in BASELINES
+    ]
+    if all(r is not None for _, _, r in pairs):
+        lines.append(
+            "Run against run (same seed), over the four configurations: CM better / baseline "
+            "better / neither, and the one-sided sign test of the CM's lead:"
+        )
+        for table, base, r in pairs:
+            assert r is not None
+            lines.append(
+                f"  {table:4} vs {base:9}  {r['cm_better']:3d} / {r['baseline_better']:3d} / "
+                f"{r['neither']:3d}   p = {r['p_sign']:g}"
+            )
     lines.append("")
     d = doc["decision_bench"]
     lines.append(

@@ -767,6 +767,45 @@ def totals(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     ]
 
 
+def sign_test(
+    pairs: Iterable[tuple[tuple[int, int], tuple[int, int]]],
+) -> tuple[int, int, int, float]:
+    """Run against run: ``pairs`` of ((captures, collisions) of A, the same of B), each pair on
+    the same world, configuration and seed. A pair goes to A where its run is better by Pareto
+    (as many captures and fewer collisions, or more captures and no more), to B the reverse,
+    else to neither. Returns (A's, B's, neither, p): p is the one-sided sign test of "A is
+    better", the chance of at least A's wins among the decided pairs if each were a fair coin
+    (binomial, 1/2), to 2 significant digits: small -- A's lead is unlikely to be luck; near 1
+    -- B leads."""
+    better = worse = neither = 0
+    for (cap, col), (b_cap, b_col) in pairs:
+        if (cap >= b_cap and col < b_col) or (cap > b_cap and col <= b_col):
+            better += 1
+        elif (b_cap >= cap and b_col < col) or (b_cap > cap and b_col <= col):
+            worse += 1
+        else:
+            neither += 1
+    n = better + worse
+    p = sum(math.comb(n, k) for k in range(better, n + 1)) / 2**n
+    return better, worse, neither, float(f"{p:.2g}")
+
+
+def paired_runs(
+    rows: Sequence[Mapping[str, Any]], a: str, b: str
+) -> dict[str, tuple[int, int, int, float]]:
+    """:func:`sign_test` of controller ``a`` against ``b`` per world, over every configuration
+    and seed both ran."""
+    runs: dict[tuple[str, str, str, int], dict[str, tuple[int, int]]] = {}
+    for r in rows:
+        key = (r["world"], r["ranger"], r["model"], r["seed"])
+        runs.setdefault(key, {})[r["controller"]] = (r["captures"], r["collisions"])
+    worlds = sorted({k[0] for k in runs})
+    return {
+        w: sign_test((v[a], v[b]) for k, v in runs.items() if k[0] == w and a in v and b in v)
+        for w in worlds
+    }
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m hsoc.experiments tables|transfer|ablation|other|grid|bench [--seeds ...]``.
 
@@ -833,6 +872,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                 f"{t['world']} {t['controller']}: {t['captured']}/{t['offered']} captured, "
                 f"{t['collisions']} collisions, {t['complete']}/{t['runs']} runs complete"
             )
+        labels = list(dict.fromkeys(spec_label(spec) for spec in specs))
+        for other in labels[1:]:
+            for w, (wins, losses, neither, p_sign) in paired_runs(rows, labels[0], other).items():
+                print(
+                    f"{w} {labels[0]} vs {other}, run against run: {labels[0]} better {wins}, "
+                    f"{other} better {losses}, neither {neither}; sign test p = {p_sign:g}"
+                )
     elif a.what == "transfer":
         rows = transfer(seeds or REPORT_SEEDS, workers=a.workers)
         print(format_table(summarise(rows)))

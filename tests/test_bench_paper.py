@@ -70,6 +70,17 @@ def test_the_json_document_has_every_table_and_the_checks(
     assert all(isinstance(c["met"], bool) for c in doc["checks"])
     assert doc["decision_bench"]["neurons"] == 200.0
     assert doc["decision_bench"]["decision_us_median"] > 0.0
+    # every summary keeps its runs by seed, and the "beats" checks pair them run against run
+    for s in doc["summary"]["III"]["cm"].values():
+        assert [r[0] for r in s["per_run"]] == s["seeds"]
+        assert sum(r[2] for r in s["per_run"]) == s["collisions_sum"]
+    for c in doc["checks"]:
+        if "_cm_beats_" in c["name"]:
+            r = c["value"]["runs"]
+            n = len(bp.QUICK.seeds) * len(configs)
+            assert r["cm_better"] + r["baseline_better"] + r["neither"] == n
+            assert 0.0 < r["p_sign"] <= 1.0
+    assert "Run against run (same seed)" in bp.format_tables(doc)
 
 
 def test_same_targets_for_every_controller_and_the_innate_modules_behave(
@@ -184,6 +195,24 @@ def _cell(cap_med: float, col_med: float, cap_sum: int, col_sum: int) -> dict[st
         "captures_sum": cap_sum,
         "collisions_sum": col_sum,
     }
+
+
+def test_runs_are_paired_by_seed_with_a_sign_test() -> None:
+    """Run against run on the same seed: Pareto wins either way, the rest "neither", and the
+    one-sided sign test of the CM's wins among the decided pairs."""
+    cm = {"a": {**_cell(15, 0, 60, 1), "per_run": [[1, 15, 0], [2, 15, 0], [3, 15, 1], [4, 14, 0]]}}
+    base = {
+        "a": {**_cell(15, 1, 60, 5), "per_run": [[4, 15, 2], [3, 15, 0], [2, 15, 3], [1, 15, 0]]}
+    }
+    value, _ = bp.beats(cm, base)
+    # seed 1 tie, seed 2 CM (0 vs 3), seed 3 baseline (1 vs 0), seed 4 neither (fewer captures,
+    # fewer collisions)
+    assert value["runs"] == {"cm_better": 1, "baseline_better": 1, "neither": 2, "p_sign": 0.75}
+    five = {"a": {**_cell(15, 0, 75, 0), "per_run": [[s, 15, 0] for s in range(5)]}}
+    worse = {"a": {**_cell(15, 1, 75, 5), "per_run": [[s, 15, 1] for s in range(5)]}}
+    assert bp.beats(five, worse)[0]["runs"]["p_sign"] == 0.031  # 5 of 5: 2**-5 (2 digits)
+    assert bp.beats(worse, five)[0]["runs"]["p_sign"] == 1.0  # 0 of 5
+    assert "runs" not in bp.beats({"a": _cell(15, 0, 15, 0)}, {"a": _cell(15, 0, 15, 0)})[0]
 
 
 def test_beating_a_baseline_needs_no_worse_cell_and_fewer_collisions_in_sum() -> None:

@@ -118,6 +118,16 @@ def test_the_harness_is_the_client_over_zenoh_number_for_number() -> None:
     assert a["captures"] >= 1 and a["collisions"] + a["near_misses"] >= 1
 
 
+def test_the_sign_test_pairs_runs_by_pareto() -> None:
+    """A pair is A's if A has as many captures and fewer collisions (or more and no more), B's
+    the reverse, else neither; p is P(at least A's wins) of a fair coin over the decided pairs."""
+    pairs = [((15, 0), (15, 2)), ((15, 1), (15, 1)), ((14, 0), (15, 3)), ((15, 0), (14, 0))]
+    assert ex.sign_test(pairs) == (2, 0, 2, 0.25)  # 2 of 2: 1/4
+    assert ex.sign_test([((15, 3), (15, 0))] * 3) == (0, 3, 0, 1.0)
+    assert ex.sign_test([((15, 0), (15, 1))] * 10) == (10, 0, 0, 0.00098)  # 2**-10
+    assert ex.sign_test([]) == (0, 0, 0, 1.0)  # nothing decided: no evidence
+
+
 def test_the_grid_command_runs_specs_from_the_command_line(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
@@ -128,6 +138,11 @@ def test_the_grid_command_runs_specs_from_the_command_line(
     out = capsys.readouterr().out
     assert "table2 ts: 0/4 captured, 4 collisions, 0/4 runs complete" in out  # Table II
     assert "table2 oa[reach=1.2]: " in out
+    # TS collides in every run, OA does not: run against run, OA wins all four
+    assert (
+        "table2 ts vs oa[reach=1.2], run against run: ts better 0, oa[reach=1.2] better 4, "
+        "neither 0; sign test p = 1" in out
+    )
     assert ex.parse_spec('cm:{"monotony_steps": 100}') == ("cm", {"monotony_steps": 100})
     for bad, why in (
         ("nosuch", "unknown controller"),
