@@ -46,10 +46,6 @@ from protocol import (
 
 log = logging.getLogger(__name__)
 
-#: zenoh "express" (send each message at once, no batching): measured slower here, both per put
-#: (10-30 us against 1-2 us) and for the lockstep loop, so off. See docs/PERFORMANCE.md.
-EXPRESS = False
-
 #: How long a SIP waits for the scan and events of its own cycle that are still in flight.
 COMPLETE_WAIT_S = 0.2
 #: Poll period while waiting on the channels (control grant, a late scan): rare paths only.
@@ -128,7 +124,7 @@ class RobotClient:
 
         rid = self.robot_id
         self._pub = session.declare_publisher(
-            keys.cmd(rid), congestion_control=zenoh.CongestionControl.BLOCK, express=EXPRESS
+            keys.cmd(rid), congestion_control=zenoh.CongestionControl.BLOCK, express=keys.EXPRESS
         )
         # Scans and events go into channels that zenoh's receive task fills in arrival order, so
         # by the time the SIP's callback has queued it, its cycle's scan and events are there:

@@ -1,4 +1,4 @@
-"""Zenoh key expressions: the one place that spells them.
+"""Zenoh key expressions: the one place that spells them (and how their puts are sent).
 
 Robot ids and client names become one key chunk each, so they may not contain ``/``, ``*``, ``$``,
 ``?``, ``#`` or whitespace, and may not start with ``@``.
@@ -9,6 +9,10 @@ from __future__ import annotations
 import re
 
 PREFIX = "hsoc"
+#: zenoh "express" (send each message at once, no batching) for every put on these keys:
+#: measured slower here, both per put (10-30 us against 1-2 us) and for the lockstep loop, so
+#: off. See docs/PERFORMANCE.md.
+EXPRESS = False
 _ID = re.compile(r"^[A-Za-z0-9_.\-]{1,64}$")
 
 

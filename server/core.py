@@ -48,10 +48,6 @@ from protocol import (
 
 log = logging.getLogger(__name__)
 
-#: zenoh "express" (send each message at once, no batching): measured slower here, both per put
-#: (10-30 us against 1-2 us) and for the lockstep loop, so off. See docs/PERFORMANCE.md.
-EXPRESS = False
-
 #: Longest a lockstep loop waits on its queue before it re-checks the watchdog and stop flag.
 IDLE_POLL_S = 0.05
 #: A realtime loop this far behind schedule re-bases its clock instead of running to catch up.
@@ -162,12 +158,12 @@ class RobotServer:
             else zenoh.CongestionControl.DROP
         )
         self._pub_sip = s.declare_publisher(
-            keys.sip(rid), congestion_control=telemetry_cc, express=EXPRESS
+            keys.sip(rid), congestion_control=telemetry_cc, express=keys.EXPRESS
         )
         self._pub_ranges: dict[str, Any] = {}
         self._telemetry_cc = telemetry_cc
         self._pub_event = s.declare_publisher(
-            keys.event(rid), congestion_control=zenoh.CongestionControl.BLOCK, express=EXPRESS
+            keys.event(rid), congestion_control=zenoh.CongestionControl.BLOCK, express=keys.EXPRESS
         )
         inbox = self._inbox
         wake = self._wake
@@ -276,7 +272,7 @@ class RobotServer:
                 pub = self.session.declare_publisher(
                     keys.ranges(self.robot_id, scan.device),
                     congestion_control=self._telemetry_cc,
-                    express=EXPRESS,
+                    express=keys.EXPRESS,
                 )
                 self._pub_ranges[scan.device] = pub
             pub.put(encode(scan))
