@@ -28,6 +28,7 @@ import subprocess
 import sys
 import threading
 import time
+import urllib.request
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -232,14 +233,13 @@ def run_web_bench(
         procs.append(web)
         session = open_session(ZenohOptions(listen=[], connect=[ep]))
         clock = _SipClock(session, "r1")
-        import httpx
-
         deadline = time.monotonic() + 30
         while time.monotonic() < deadline:
             try:
-                if httpx.get(f"http://127.0.0.1:{hport}/api/robots", timeout=2).json():
-                    break
-            except (httpx.HTTPError, ValueError):
+                with urllib.request.urlopen(f"http://127.0.0.1:{hport}/api/robots", timeout=2) as r:
+                    if json.loads(r.read()):
+                        break
+            except (OSError, ValueError):  # not listening yet (URLError is an OSError)
                 pass
             time.sleep(0.2)
         else:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import re
 import time
 
-import httpx
+import httpx2
 import pytest
 from fastapi.testclient import TestClient
 from web_helpers import wait_for
@@ -75,11 +75,11 @@ def test_hsoc_web_prints_a_login_url_serves_and_exits_cleanly() -> None:
         base = m.group(1)
         assert int(m.group(2)) == hport
         wait_for(
-            lambda: any(r["id"] == "r1" for r in httpx.get(f"{base}/api/robots").json()),
+            lambda: any(r["id"] == "r1" for r in httpx2.get(f"{base}/api/robots").json()),
             20,
             "r1 listed by hsoc web",
         )
-        with httpx.Client(base_url=base) as h:
+        with httpx2.Client(base_url=base) as h:
             assert h.get("/api/me").json()["operator"] is None
             r = h.get(f"/login?token={m.group(3)}", follow_redirects=False)
             assert r.status_code == 303
@@ -119,13 +119,13 @@ def test_hsoc_up_serves_the_dashboard_and_starts_a_default_run(tmp_path: object)
         assert url, "no dashboard URL printed"
 
         def running() -> dict[str, object] | None:
-            robots = httpx.get(f"{url}/api/robots").json()
+            robots = httpx2.get(f"{url}/api/robots").json()
             run = robots[0]["run"] if robots else None
             return run if run and run["status"] == "running" and run["step"] > 20 else None
 
         run = wait_for(running, 30, "the default run to be running")
         assert run["controller"] == "oa" and run["client"] == "up"
-        listed = httpx.get(f"{url}/api/runs").json()["runs"]
+        listed = httpx2.get(f"{url}/api/runs").json()["runs"]
         assert listed[0]["run_id"] == run["run_id"] and listed[0]["operator"] == "hsoc up"
     finally:
         _, err = stop(up)

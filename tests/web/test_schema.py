@@ -28,13 +28,13 @@ schema = schemathesis.openapi.from_dict(create_app(Settings()).openapi())
 @pytest.fixture(scope="module")
 def base_url(stack: Stack) -> Iterator[str]:
     """The app under uvicorn, with r1 and the runs daemon seen."""
-    import httpx
+    import httpx2
 
     with serve(create_app(stack.settings())) as url:
 
         def ready() -> bool:
-            robots: list[dict[str, Any]] = httpx.get(f"{url}/api/robots").json()
-            daemons = httpx.get(f"{url}/api/health").json()["daemons"]
+            robots: list[dict[str, Any]] = httpx2.get(f"{url}/api/robots").json()
+            daemons = httpx2.get(f"{url}/api/health").json()["daemons"]
             return any(r["id"] == "r1" and r["info"] for r in robots) and bool(daemons)
 
         wait_for(ready, 60, "r1 and the runs daemon seen by the app")

@@ -59,9 +59,9 @@ def test_stalled_viewer_slows_neither_other_viewers_nor_the_robot(stack: Stack) 
     try:
         with serve(create_app(stack.settings(stream_hz=8.0))) as base:
             ws = base.replace("http", "ws") + "/ws/robots/r1"
-            import httpx
+            import httpx2
 
-            wait_for(lambda: httpx.get(f"{base}/api/robots").json(), 60, "r1 listed")
+            wait_for(lambda: httpx2.get(f"{base}/api/robots").json(), 60, "r1 listed")
 
             async def scene() -> list[list[dict[str, Any]]]:
                 stalled = [asyncio.create_task(_stalled(ws, SECONDS + 1)) for _ in range(3)]
@@ -97,9 +97,9 @@ def test_a_slow_page_in_ack_mode_gets_fewer_fresher_frames(stack: Stack) -> None
 
     with serve(create_app(stack.settings(stream_hz=10.0))) as base:
         url = base.replace("http", "ws") + "/ws/robots/r1?ack=1"
-        import httpx
+        import httpx2
 
-        wait_for(lambda: httpx.get(f"{base}/api/robots").json(), 60, "r1 listed")
+        wait_for(lambda: httpx2.get(f"{base}/api/robots").json(), 60, "r1 listed")
         s = open_session(ZenohOptions(listen=[], connect=[f"tcp/127.0.0.1:{stack.port}"]))
         latest = {"seq": -1}
         sub = s.declare_subscriber(

@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-import httpx
+import httpx2
 import pytest
 from web_helpers import wait_for
 from zenoh_helpers import endpoint, free_port, kill9, start, stop
@@ -30,7 +30,7 @@ def _web(zport: int) -> tuple[Any, str]:
     return web, m.group(1)
 
 
-def _run_step(h: httpx.Client, run_id: str) -> int:
+def _run_step(h: httpx2.Client, run_id: str) -> int:
     """The step of ``run_id`` as the dashboard sees it live (the daemon's telemetry), or -1."""
     run = h.get("/api/robots/r1").json().get("run") or {}
     return int(run.get("step", -1)) if run.get("run_id") == run_id else -1
@@ -49,7 +49,7 @@ def test_killing_the_dashboard_mid_run_loses_nothing(tmp_path: Path) -> None:
     web, base = _web(zport)
     web2 = None
     try:
-        with httpx.Client(base_url=base, timeout=10) as h:
+        with httpx2.Client(base_url=base, timeout=10) as h:
             wait_for(lambda: h.get("/api/daemons").status_code == 200 and h.get(
                 "/api/daemons").json(), 30, "the daemon to be listed")  # fmt: skip
             body = {"robot": "r1", "controller": "oa", "seed": 2, "steps": 100000,
@@ -62,7 +62,7 @@ def test_killing_the_dashboard_mid_run_loses_nothing(tmp_path: Path) -> None:
         web = None
         time.sleep(2.0)  # the run goes on with no dashboard at all
         web2, base2 = _web(zport)
-        with httpx.Client(base_url=base2, timeout=10) as h:
+        with httpx2.Client(base_url=base2, timeout=10) as h:
             wait_for(lambda: _run_step(h, run_id) > before + 20, 30, "the run, still going")
             listed = wait_for(lambda: h.get("/api/runs").json().get("runs"), 20, "history")
             mine = [s for s in listed if s["run_id"] == run_id]
