@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from enum import Enum
 
+from ..framing import FrameStream
 from .commands import Command
 from .config import CONFIG_PACKET, ConfigPacket
 from .errors import PioneerError
@@ -68,7 +69,7 @@ def decode_server_packet(pkt: RawPacket) -> ServerPacket:
     return pkt
 
 
-class PioneerStream:
+class PioneerStream(FrameStream[StreamItem]):
     """Finds Pioneer packets in a byte stream of one direction.
 
     ``max_count`` bounds COUNT (an emulator of P2OS may pass 200: it ignores larger commands);
@@ -85,47 +86,14 @@ class PioneerStream:
     ) -> None:
         if not MIN_COUNT <= max_count <= MAX_COUNT:
             raise PioneerError(f"max_count must be {MIN_COUNT}..{MAX_COUNT}, got {max_count}")
+        super().__init__(decode=decode)
         self.direction = direction
         self.max_count = max_count
-        self.decode = decode
-        self._buf = bytearray()
-        self.bytes_in = 0
         self.packet_bytes = 0
         self.packets = 0
-        self.checksum_errors = 0
-        self.length_errors = 0
-        self.truncated = 0
-        self.decode_errors = 0
-        self.garbage_bytes = 0
-        self.last_error: str | None = None
 
-    @property
-    def pending(self) -> int:
-        """Bytes held back: a possible packet start not yet complete."""
-        return len(self._buf)
-
-    def feed(self, data: bytes | bytearray | memoryview) -> list[StreamItem]:
-        """Add bytes; return the packets completed by them, in order."""
-        self._buf += data
-        self.bytes_in += len(data)
-        return self._parse(final=False)
-
-    def flush(self) -> list[StreamItem]:
-        """End of data (or an idle line): drop an incomplete packet start and return what the
-        bytes after it still hold. The buffer is empty afterwards."""
-        return self._parse(final=True)
-
-    def stats(self) -> dict[str, int]:
-        return {
-            "bytes_in": self.bytes_in,
-            "packets": self.packets,
-            "checksum_errors": self.checksum_errors,
-            "length_errors": self.length_errors,
-            "truncated": self.truncated,
-            "decode_errors": self.decode_errors,
-            "garbage_bytes": self.garbage_bytes,
-            "pending": self.pending,
-        }
+    def _counts(self) -> dict[str, int]:
+        return {"packets": self.packets}
 
     def _parse(self, final: bool) -> list[StreamItem]:
         buf = self._buf
@@ -179,11 +147,6 @@ class PioneerStream:
         del buf[:pos]
         return out
 
-    def _reject(self, counter: str, message: str) -> None:
-        setattr(self, counter, getattr(self, counter) + 1)
-        self.garbage_bytes += 1
-        self.last_error = message
-
     def _typed(self, pkt: RawPacket) -> StreamItem:
         if not self.decode:
             return pkt
@@ -192,6 +155,4 @@ class PioneerStream:
         try:
             return decode_server_packet(pkt)
         except PioneerError as e:
-            self.decode_errors += 1
-            self.last_error = str(e)
-            return pkt
+            return self._undecodable(pkt, e)

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from enum import Enum
 
+from ..framing import FrameStream
 from .commands import (
     ACK,
     NAK,
@@ -83,7 +84,7 @@ def decode_any(tg: Telegram) -> Request | Reply | Scan:
     return decode_reply(tg) if tg.is_reply else decode_request(tg)
 
 
-class SickStream:
+class SickStream(FrameStream[SickItem]):
     """Finds SICK telegrams (and ACK/NAK bytes) in a byte stream.
 
     ``direction`` restricts the address byte (FROM_SENSOR: 0x80 bit set, and ACK/NAK are
@@ -100,53 +101,19 @@ class SickStream:
     ) -> None:
         if not 2 <= max_len <= 0xFFFF:
             raise SickError(f"max_len must be 2..65535, got {max_len}")
+        super().__init__(decode=decode)
         self.direction = direction
         self.max_len = max_len
-        self.decode = decode
         self._acks = direction is not Direction.TO_SENSOR
-        self._buf = bytearray()
         #: Buffer offset before which 0x06/0x15 bytes are data of a failed telegram.
         self._quiet_until = 0
-        self.bytes_in = 0
         self.telegram_bytes = 0
         self.telegrams = 0
         self.acks = 0
         self.naks = 0
-        self.checksum_errors = 0
-        self.length_errors = 0
-        self.truncated = 0
-        self.decode_errors = 0
-        self.garbage_bytes = 0
-        self.last_error: str | None = None
 
-    @property
-    def pending(self) -> int:
-        return len(self._buf)
-
-    def feed(self, data: bytes | bytearray | memoryview) -> list[SickItem]:
-        """Add bytes; return the items completed by them, in order."""
-        self._buf += data
-        self.bytes_in += len(data)
-        return self._parse(final=False)
-
-    def flush(self) -> list[SickItem]:
-        """End of data (or an idle line): drop an incomplete telegram start and return what the
-        bytes after it still hold. The buffer is empty afterwards."""
-        return self._parse(final=True)
-
-    def stats(self) -> dict[str, int]:
-        return {
-            "bytes_in": self.bytes_in,
-            "telegrams": self.telegrams,
-            "acks": self.acks,
-            "naks": self.naks,
-            "checksum_errors": self.checksum_errors,
-            "length_errors": self.length_errors,
-            "truncated": self.truncated,
-            "decode_errors": self.decode_errors,
-            "garbage_bytes": self.garbage_bytes,
-            "pending": self.pending,
-        }
+    def _counts(self) -> dict[str, int]:
+        return {"telegrams": self.telegrams, "acks": self.acks, "naks": self.naks}
 
     def _parse(self, final: bool) -> list[SickItem]:
         buf = self._buf
@@ -234,17 +201,10 @@ class SickStream:
             else:
                 self.garbage_bytes += 1
 
-    def _reject(self, counter: str, message: str) -> None:
-        setattr(self, counter, getattr(self, counter) + 1)
-        self.garbage_bytes += 1
-        self.last_error = message
-
     def _typed(self, tg: Telegram) -> SickItem:
         if not self.decode:
             return tg
         try:
             return decode_any(tg)
         except SickError as e:
-            self.decode_errors += 1
-            self.last_error = str(e)
-            return tg
+            return self._undecodable(tg, e)
