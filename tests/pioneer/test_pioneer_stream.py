@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from stream_helpers import feed_in_chunks
 
 from protocol.pioneer import (
     Command,
@@ -55,17 +56,6 @@ def garbage(draw: st.DrawFn) -> bytes:
                 frame[i] ^= 1 << draw(st.integers(0, 7))
             parts.append(bytes(frame))
     return b"".join(parts)
-
-
-def feed_in_chunks(stream: PioneerStream, data: bytes, cuts: list[int]) -> list[object]:
-    out: list[object] = []
-    prev = 0
-    for c in sorted(c % (len(data) + 1) for c in cuts):
-        out += stream.feed(data[prev:c])
-        prev = c
-    out += stream.feed(data[prev:])
-    out += stream.flush()
-    return out
 
 
 @settings(max_examples=400, derandomize=True)

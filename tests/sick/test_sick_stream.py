@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from stream_helpers import feed_in_chunks
 
 from protocol.sick import (
     ACK_BYTE,
@@ -70,17 +71,6 @@ def garbage(draw: st.DrawFn, *, acks: bool) -> bytes:
                 frame[i] ^= 1 << draw(st.integers(0, 7))
             parts.append(bytes(frame))
     return b"".join(parts)
-
-
-def feed_in_chunks(stream: SickStream, data: bytes, cuts: list[int]) -> list[object]:
-    out: list[object] = []
-    prev = 0
-    for c in sorted(c % (len(data) + 1) for c in cuts):
-        out += stream.feed(data[prev:c])
-        prev = c
-    out += stream.feed(data[prev:])
-    out += stream.flush()
-    return out
 
 
 @settings(max_examples=300, derandomize=True)
