@@ -1,9 +1,12 @@
 """Shared pytest setup: make the helper modules in tests/ importable; keep run histories of
-``hsoc client`` runs out of the user's ``~/.local/share/hsoc``."""
+``hsoc client`` runs out of the user's ``~/.local/share/hsoc``; small file systems for the fault
+tests of the run history and the learned state (a tmpfs of a given size, or read-only)."""
 
+import contextlib
 import os
+import subprocess
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
@@ -21,3 +24,27 @@ def _isolated_history(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None
         os.environ.pop("HSOC_DATA", None)
     else:
         os.environ["HSOC_DATA"] = old
+
+
+Tmpfs = Callable[[Path, str], contextlib.AbstractContextManager[Path]]
+
+
+@contextlib.contextmanager
+def _tmpfs(where: Path, options: str) -> Iterator[Path]:
+    where.mkdir(exist_ok=True)
+    r = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(where)], capture_output=True
+    )
+    if r.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {r.stderr.decode().strip()}")
+    try:
+        yield where
+    finally:
+        subprocess.run(["umount", "-l", str(where)], check=False)
+
+
+@pytest.fixture
+def tmpfs() -> Tmpfs:
+    """``with tmpfs(dir, "size=600k") as d:`` a tmpfs mounted at ``dir`` (root only; the test
+    is skipped where mounting is refused), unmounted afterwards."""
+    return _tmpfs

@@ -16,7 +16,7 @@ import pytest
 from client.history import APP_ID, DB_NAME, SCHEMA_VERSION, History, HistoryError
 from protocol.runs import RunEvent, RunQuery, RunSummary
 
-#: the ``tmpfs`` fixture of tests/client/conftest.py
+#: the ``tmpfs`` fixture of tests/conftest.py
 Tmpfs = Callable[[Path, str], contextlib.AbstractContextManager[Path]]
 
 

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
 import os
 import zipfile
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +29,10 @@ from controller.state import (
 )
 
 LASER = np.linspace(-np.pi / 2, np.pi / 2, 361).astype(np.float32)
+
+
+#: the ``tmpfs`` fixture of tests/conftest.py
+Tmpfs = Callable[[Path, str], contextlib.AbstractContextManager[Path]]
 
 
 def experienced(seed: int = 0, steps: int = 60) -> CoordinationModule:
@@ -255,17 +261,49 @@ def test_a_failed_write_leaves_no_partial_file_and_the_old_one_intact(
     assert_same_state(first, CoordinationModule.load(path))
 
 
-@pytest.mark.skipif(hasattr(os, "geteuid") and os.geteuid() == 0, reason="root ignores modes")
-def test_writing_into_a_read_only_directory_fails_cleanly(tmp_path: Path) -> None:
-    ro = tmp_path / "ro"
-    ro.mkdir()
-    ro.chmod(0o500)
-    try:
+def _read_only_dir(tmp_path: Path, tmpfs: Tmpfs) -> contextlib.AbstractContextManager[Path]:
+    """A directory nobody may write into: by its mode, or (root ignores modes) a read-only
+    tmpfs."""
+    if os.geteuid() == 0:
+        return tmpfs(tmp_path / "ro", "ro,size=1m")
+
+    @contextlib.contextmanager
+    def by_mode() -> Iterator[Path]:
+        ro = tmp_path / "ro"
+        ro.mkdir()
+        ro.chmod(0o500)
+        try:
+            yield ro
+        finally:
+            ro.chmod(0o700)
+
+    return by_mode()
+
+
+def test_writing_into_a_read_only_directory_fails_cleanly(tmp_path: Path, tmpfs: Tmpfs) -> None:
+    with _read_only_dir(tmp_path, tmpfs) as ro:
         with pytest.raises(StateError, match="cannot write"):
             experienced().save(ro / "x.state")
         assert list(ro.iterdir()) == []
-    finally:
-        ro.chmod(0o700)
+
+
+def test_a_full_disk_fails_the_save_and_keeps_the_old_file(tmp_path: Path, tmpfs: Tmpfs) -> None:
+    if os.geteuid() != 0:
+        pytest.skip("needs root to mount a small tmpfs")
+    first = experienced(seed=1)
+    probe = tmp_path / "probe.state"
+    first.save(probe)
+    pages = -(-probe.stat().st_size // 4096)
+    # room for the saved file and one page more: the next save's temporary copy cannot fit
+    with tmpfs(tmp_path / "small", f"size={(pages + 1) * 4096}") as d:
+        path = d / "keep.state"
+        first.save(path)
+        original = path.read_bytes()
+        with pytest.raises(StateError, match=r"keep\.state: cannot write"):
+            experienced(seed=2).save(path)
+        assert sorted(p.name for p in d.iterdir()) == ["keep.state"]  # no temp file left
+        assert path.read_bytes() == original
+        assert_same_state(first, CoordinationModule.load(path))
 
 
 def test_writing_where_the_directory_is_missing_fails_cleanly(tmp_path: Path) -> None:
