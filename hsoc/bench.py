@@ -7,11 +7,14 @@ Figures printed (and returned for ``--json``):
 - lockstep loop steps/s with server and client in one process (one shared session) and in two
   processes over zenoh;
 - SIP->command latency p50/p99 between two processes (the server timestamps the SIP it publishes
-  and the first command that answers it).
+  and the first command that answers it);
+- the same two-process loop with each process pinned to a core of its own (``--cpus``), where
+  this process may use two or more, and its ratio to the unpinned loop of the same run.
 """
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import threading
@@ -20,6 +23,7 @@ from typing import IO, Any
 
 import numpy as np
 
+from hsoc import affinity
 from hsoc.zconf import ZenohOptions, open_session
 
 
@@ -106,8 +110,13 @@ def bench_loop_in_process(steps: int, world: str = "clutter30") -> dict[str, flo
     }
 
 
-def bench_loop_two_processes(steps: int, world: str = "clutter30") -> dict[str, float]:
+def bench_loop_two_processes(
+    steps: int, world: str = "clutter30", cpus: tuple[int, int] | None = None
+) -> dict[str, float]:
+    """The lockstep loop with the server in another process. ``cpus``: (the server's CPU,
+    this process's CPU) -- both pinned (``--cpus``) for the loop, this one unpinned after."""
     port = _free_port()
+    pinning = ["--cpus", str(cpus[0])] if cpus else []
     server = subprocess.Popen(
         [
             sys.executable,
@@ -123,22 +132,40 @@ def bench_loop_two_processes(steps: int, world: str = "clutter30") -> dict[str, 
             "lockstep",
             "--listen",
             f"tcp/127.0.0.1:{port}",
+            *pinning,
         ],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
     )
-    session = open_session(ZenohOptions(listen=[], connect=[f"tcp/127.0.0.1:{port}"]))
+    before = affinity.available()
+    if cpus:
+        affinity.pin({cpus[1]})  # before the session opens: its threads inherit the pin
     try:
-        rate, stats = _loop(session, "bench", steps)
+        session = open_session(ZenohOptions(listen=[], connect=[f"tcp/127.0.0.1:{port}"]))
+        try:
+            rate, stats = _loop(session, "bench", steps)
+        finally:
+            session.close()
+            server.terminate()
+            server.wait(10)
     finally:
-        session.close()
-        server.terminate()
-        server.wait(10)
+        if cpus:
+            affinity.pin(before)
+    tag = "_pinned" if cpus else ""
     return {
-        "loop_two_processes_steps_per_s": round(rate),
-        "latency_p50_us": stats.get("latency_p50_us", float("nan")),
-        "latency_p99_us": stats.get("latency_p99_us", float("nan")),
+        f"loop_two_processes{tag}_steps_per_s": round(rate),
+        f"latency{tag}_p50_us": stats.get("latency_p50_us", float("nan")),
+        f"latency{tag}_p99_us": stats.get("latency_p99_us", float("nan")),
     }
+
+
+def bench_loop_pinned(steps: int) -> dict[str, float]:
+    """The two-process loop, server and client on a core each (the two lowest this process
+    may use); nothing where it may use only one."""
+    cores = sorted(affinity.START)
+    if len(cores) < 2 or not hasattr(os, "sched_setaffinity"):
+        return {}
+    return bench_loop_two_processes(steps, cpus=(cores[0], cores[1]))
 
 
 def bench_zenoh_floor(rounds: int) -> dict[str, float]:
@@ -209,6 +236,7 @@ def run_perf(quick: bool = False, out: IO[str] | None = sys.stdout) -> dict[str,
         ("controllers (361-beam laser field)", lambda: bench_controllers(n_ctl)),
         ("lockstep loop, one process", lambda: bench_loop_in_process(n_loop)),
         ("lockstep loop, two processes over zenoh", lambda: bench_loop_two_processes(n_loop)),
+        ("the same, each process pinned to a core (--cpus)", lambda: bench_loop_pinned(n_loop)),
         ("zenoh floor: echo peer, same payloads, no work", lambda: bench_zenoh_floor(n_loop)),
     ]
     for title, fn in sections:
@@ -223,6 +251,9 @@ def run_perf(quick: bool = False, out: IO[str] | None = sys.stdout) -> dict[str,
     b = figures.get("loop_two_processes_steps_per_s")
     if a and b:
         figures["two_processes_vs_in_process"] = round(b / a, 2)
+    pinned = figures.get("loop_two_processes_pinned_steps_per_s")
+    if b and pinned:
+        figures["pinned_vs_unpinned"] = round(pinned / b, 2)
     floor = figures.get("zenoh_floor_round_trips_per_s")
     if b and floor:
         figures["two_processes_vs_zenoh_floor"] = round(b / floor, 2)
@@ -232,6 +263,7 @@ def run_perf(quick: bool = False, out: IO[str] | None = sys.stdout) -> dict[str,
     if out is not None:
         for k in (
             "two_processes_vs_in_process",
+            "pinned_vs_unpinned",
             "two_processes_vs_zenoh_floor",
             "culled_vs_brute_force",
         ):

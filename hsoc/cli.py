@@ -24,6 +24,7 @@ from collections.abc import Sequence
 from types import FrameType
 from typing import Any
 
+from hsoc.affinity import add_cpus_arg, pin
 from hsoc.zconf import DEFAULT_ENDPOINT, ZenohOptions, add_zenoh_args, open_session
 
 log = logging.getLogger("hsoc")
@@ -859,10 +860,12 @@ def build_parser() -> argparse.ArgumentParser:
     # the main job shows the learning controller at work in the paper's Table III room
     up.set_defaults(func=cmd_up, speedup=1.0, controller="cm", world="table3")
     add_zenoh_args(up)
+    add_cpus_arg(up)
 
     web = sub.add_parser("web", help="the dashboard (FastAPI): robots, live view, runs, teleop")
     _add_web_args(web)
     add_zenoh_args(web)
+    add_cpus_arg(web)
     web.set_defaults(func=cmd_web)
 
     srv = sub.add_parser("server", help="a robot server")
@@ -871,6 +874,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_sim_args(sim)
     _add_multi_args(sim)
     add_zenoh_args(sim)
+    add_cpus_arg(sim)
     sim.set_defaults(func=cmd_server_sim)
 
     pio = srv_sub.add_parser("pioneer", help="a real Pioneer (+ SICK PLS/LMS) over serial")
@@ -884,6 +888,7 @@ def build_parser() -> argparse.ArgumentParser:
     pio.add_argument("--laser-baud", type=int, default=9600)
     pio.add_argument("--watchdog", type=float, default=2.0, help="seconds; 0 disables")
     add_zenoh_args(pio)
+    add_cpus_arg(pio)
     pio.set_defaults(func=cmd_server_pioneer)
 
     cl = sub.add_parser("client", help="the controller client daemon for one robot")
@@ -907,12 +912,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="write a recorded run (of --data-dir) as an MCAP file for Foxglove, and exit",
     )
     add_zenoh_args(cl)
+    add_cpus_arg(cl)
     cl.set_defaults(func=cmd_client)
 
     rt = sub.add_parser("router", help="a zenoh router (with optional auth, TLS and ACL)")
     from hsoc.router import add_router_args
 
     add_router_args(rt)
+    add_cpus_arg(rt)
     rt.set_defaults(func=cmd_router)
 
     bench = sub.add_parser("bench", help="benchmarks")
@@ -969,6 +976,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     _setup_logging(args.log_level)
+    if getattr(args, "cpus", None):
+        pin(args.cpus)  # before any session opens: zenoh's threads inherit it
     return int(args.func(args))
 
 
