@@ -138,17 +138,17 @@ def bench_loop_two_processes(
         stderr=subprocess.PIPE,
     )
     before = affinity.available()
-    if cpus:
-        affinity.pin({cpus[1]})  # before the session opens: its threads inherit the pin
     try:
+        if cpus:
+            affinity.pin({cpus[1]})  # before the session opens: its threads inherit the pin
         session = open_session(ZenohOptions(listen=[], connect=[f"tcp/127.0.0.1:{port}"]))
         try:
             rate, stats = _loop(session, "bench", steps)
         finally:
             session.close()
-            server.terminate()
-            server.wait(10)
     finally:
+        server.terminate()
+        server.wait(10)
         if cpus:
             affinity.pin(before)
     tag = "_pinned" if cpus else ""
