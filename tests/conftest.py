@@ -48,3 +48,20 @@ def tmpfs() -> Tmpfs:
     """``with tmpfs(dir, "size=600k") as d:`` a tmpfs mounted at ``dir`` (root only; the test
     is skipped where mounting is refused), unmounted afterwards."""
     return _tmpfs
+
+
+@pytest.fixture
+def read_only_dir(tmp_path: Path, tmpfs: Tmpfs) -> Iterator[Path]:
+    """A directory nobody may write into: by its mode, or as root (which ignores modes) a
+    read-only tmpfs."""
+    ro = tmp_path / "ro"
+    if os.geteuid() == 0:
+        with tmpfs(ro, "ro,size=1m") as d:
+            yield d
+        return
+    ro.mkdir()
+    ro.chmod(0o500)
+    try:
+        yield ro
+    finally:
+        ro.chmod(0o700)

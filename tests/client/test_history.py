@@ -205,16 +205,9 @@ def test_a_data_dir_that_is_a_file_is_refused_clearly(tmp_path: Path) -> None:
         History(f)
 
 
-def test_a_read_only_data_dir_is_refused_clearly_at_start(tmp_path: Path, tmpfs: Tmpfs) -> None:
-    if os.geteuid() != 0:
-        ro_dir = tmp_path / "ro"
-        ro_dir.mkdir()
-        ro_dir.chmod(0o555)
-        ro: contextlib.AbstractContextManager[Path] = contextlib.nullcontext(ro_dir)
-    else:
-        ro = tmpfs(tmp_path / "ro", "ro,size=1m")
-    with ro as d, pytest.raises(HistoryError, match="not writable"):
-        History(d)
+def test_a_read_only_data_dir_is_refused_clearly_at_start(read_only_dir: Path) -> None:
+    with pytest.raises(HistoryError, match="not writable"):
+        History(read_only_dir)
 
 
 def test_a_full_disk_is_counted_the_run_goes_on_and_nothing_earlier_is_lost(

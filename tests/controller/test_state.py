@@ -7,7 +7,7 @@ import io
 import json
 import os
 import zipfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -261,30 +261,10 @@ def test_a_failed_write_leaves_no_partial_file_and_the_old_one_intact(
     assert_same_state(first, CoordinationModule.load(path))
 
 
-def _read_only_dir(tmp_path: Path, tmpfs: Tmpfs) -> contextlib.AbstractContextManager[Path]:
-    """A directory nobody may write into: by its mode, or (root ignores modes) a read-only
-    tmpfs."""
-    if os.geteuid() == 0:
-        return tmpfs(tmp_path / "ro", "ro,size=1m")
-
-    @contextlib.contextmanager
-    def by_mode() -> Iterator[Path]:
-        ro = tmp_path / "ro"
-        ro.mkdir()
-        ro.chmod(0o500)
-        try:
-            yield ro
-        finally:
-            ro.chmod(0o700)
-
-    return by_mode()
-
-
-def test_writing_into_a_read_only_directory_fails_cleanly(tmp_path: Path, tmpfs: Tmpfs) -> None:
-    with _read_only_dir(tmp_path, tmpfs) as ro:
-        with pytest.raises(StateError, match="cannot write"):
-            experienced().save(ro / "x.state")
-        assert list(ro.iterdir()) == []
+def test_writing_into_a_read_only_directory_fails_cleanly(read_only_dir: Path) -> None:
+    with pytest.raises(StateError, match="cannot write"):
+        experienced().save(read_only_dir / "x.state")
+    assert list(read_only_dir.iterdir()) == []
 
 
 def test_a_full_disk_fails_the_save_and_keeps_the_old_file(tmp_path: Path, tmpfs: Tmpfs) -> None:
