@@ -189,6 +189,15 @@ class CoordinationModule:
       comes back with each capture and each ``reset``): enough for a turnaround (180 deg at a
       Pioneer's 1 rad/s is about 31 cycles), not for good -- a TS that always yields lets OA's
       side circle a frozen robot in a pocket; 0: never yields;
+    - ``turn_guard_cycles``: the turn guard (:meth:`_turn_guard`): with a sparse ranger the
+      output turns no further toward a side than OA does while that side's turning disk holds
+      a reading -- a side sonar sees a bar whose end lies between the front sonars, where TS's
+      turn would sweep the body -- on at most this many cycles per target (the budget comes
+      back with each capture and each ``reset``), so a target beside a wall is not refused
+      for good; 0: off (versions 1-5);
+    - ``turn_guard_gap`` (degrees): the guard acts only for rangers whose widest gap between
+      neighbouring beams ahead exceeds this (the 7 sonars: 60; the laser: 0.5, where OA sees
+      everything the turn would sweep); 0: every ranger;
     - ``output``/``contrast``: the output neuron's form (OUTPUTS) and an exponent on both
       weights (1: the plain weighted mean);
     - ``capacity``: neurons per network at most;
@@ -241,6 +250,8 @@ class CoordinationModule:
         contact_reflex: bool = True,
         behind_yield: float = 150.0,
         behind_yield_cycles: int = 30,
+        turn_guard_cycles: int = 1000,
+        turn_guard_gap: float = 5.0,
         output: str = "gated_ts",
         contrast: float = 4.0,
         capacity: int = 200,
@@ -279,6 +290,10 @@ class CoordinationModule:
             )
         if behind_yield_cycles < 0:
             raise ValueError(f"behind_yield_cycles must be >= 0, got {behind_yield_cycles!r}")
+        if turn_guard_cycles < 0:
+            raise ValueError(f"turn_guard_cycles must be >= 0, got {turn_guard_cycles!r}")
+        if not 0.0 <= turn_guard_gap <= 180.0:
+            raise ValueError(f"turn_guard_gap must be in [0, 180] degrees, got {turn_guard_gap!r}")
         if tie_break not in TIE_BREAKS:
             raise ValueError(f"tie_break must be one of {TIE_BREAKS}, got {tie_break!r}")
         if monotony_extinction not in MONOTONY_EXTINCTIONS:
@@ -321,6 +336,9 @@ class CoordinationModule:
         self.contact_reflex = bool(contact_reflex)
         self.behind_yield = float(behind_yield)
         self.behind_yield_cycles = int(behind_yield_cycles)
+        self.turn_guard_cycles = int(turn_guard_cycles)
+        self.turn_guard_gap = float(turn_guard_gap)
+        self._guard_gap = math.radians(self.turn_guard_gap)
         self.output = output
         self.contrast = float(contrast)
         self.capacity = int(capacity)
@@ -405,6 +423,8 @@ class CoordinationModule:
         self._held: Proposal | None = None  # OA's last turn (oa_hold)
         self._held_age = 0  # cycles it has been held
         self._yields_left = self.behind_yield_cycles  # TS's yields left for this target
+        self._guards_left = self.turn_guard_cycles  # turn-guard cycles left for this target
+        self.turn_guards = 0  # cycles the turn guard changed the output since reset()
         self._near_armed = True  # a near miss may fire (re-armed once the path is clear)
         self._last: dict[str, float] = {
             "y_OD": 0.0,
@@ -423,6 +443,7 @@ class CoordinationModule:
         p_oa, p_ts = self._hold(self.oa.propose(obs)), self.ts.propose(obs)
         if obs.capture:
             self._yields_left = self.behind_yield_cycles
+            self._guards_left = self.turn_guard_cycles
         if self.behind_yield < NO_BEHIND_YIELD and self._yields_left > 0:
             yielded = ts_yield_behind(p_oa, p_ts, obs.target_bearing, self.behind_yield)
             if yielded is not p_ts:
@@ -436,6 +457,8 @@ class CoordinationModule:
         dhead = resolve((p_oa, p_ts), (w_oa, w_ts))
         if self.tie_break == "oa":
             dhead = oa_on_tie(p_oa, p_ts, w_oa, w_ts, dhead)
+        if self._guards_left > 0:
+            dhead = self._turn_guard(p_oa, dhead)
         if self.contact_reflex and obs.stall and p_oa.strength > 0.0:
             dhead = p_oa.dhead  # pressed against something: OA alone turns away
         self.decisions += 1
@@ -543,6 +566,25 @@ class CoordinationModule:
         if self.contrast != 1.0:
             w_oa, w_ts = w_oa**self.contrast, w_ts**self.contrast
         return w_oa, w_ts
+
+    def _turn_guard(self, p_oa: Proposal, dhead: float) -> float:
+        """``dhead``, or OA's turn where a sparse ranger makes ``dhead`` a turn into a reading.
+
+        With beams more than ``turn_guard_gap`` apart (the sonars, not the laser) the output may
+        not turn further toward a side than OA does when that side's turning disk (OA's own
+        test, without its margin) holds a reading: what a side sonar sees may reach into the
+        gap the front sonars do not cover. Spends one of the target's ``turn_guard_cycles``.
+        """
+        if dhead == 0.0 or p_oa.strength <= 0.0 or self.oa.beam_gap <= self._guard_gap:
+            return dhead
+        left, right = self.oa.turnable()
+        if left if dhead > 0.0 else right:
+            return dhead
+        if p_oa.dhead * dhead < 0.0 or abs(dhead) > abs(p_oa.dhead):
+            self._guards_left -= 1
+            self.turn_guards += 1
+            return p_oa.dhead
+        return dhead
 
     def _hold(self, p: Proposal) -> Proposal:
         """OA's proposal, or its last turn while it proposes none (``oa_hold`` cycles at most).
@@ -745,6 +787,8 @@ PARAM_NAMES = (
     "contact_reflex",
     "behind_yield",
     "behind_yield_cycles",
+    "turn_guard_cycles",
+    "turn_guard_gap",
     "output",
     "contrast",
     "capacity",

@@ -188,6 +188,9 @@ class _BeamGeometry:
         self.sin_sides = np.stack(
             (np.sin(np.clip(math.pi / 2, lo, hi)), -np.sin(np.clip(-math.pi / 2, lo, hi)))
         )
+        #: the widest angle (rad) between two neighbouring beams ahead: what a sparse ranger
+        #: cannot see between its beams (pi with fewer than two beams)
+        self.widest_gap = float(np.diff(np.sort(f)).max()) if f.size >= 2 else math.pi
 
     @staticmethod
     def _sectors(f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -269,6 +272,29 @@ class ObstacleAvoidance:
         self.last_free = math.inf
         self.last_dhead = 0.0
         self.last_in_reach = False
+        self._last: tuple[np.ndarray, _BeamGeometry] | None = None  # readings of the last turn
+
+    @property
+    def beam_gap(self) -> float:
+        """The widest angle (rad) between neighbouring beams ahead of the last scan (0 before
+        any): 0.5 deg for the PLS laser, 60 deg between a Pioneer 1's side and front sonars."""
+        return self._geom.widest_gap if self._geom is not None else 0.0
+
+    def turnable(self) -> tuple[bool, bool]:
+        """Whether the body could turn on the spot (left, right) without touching a reading of
+        the last scan: the turning disk of step 3 without its margin. Both True when nothing
+        was within reach."""
+        if self._last is None:
+            return True, True
+        room_left, room_right = self._rooms(*self._last)
+        return room_left > self._body_disk2, room_right > self._body_disk2
+
+    def _rooms(self, d: np.ndarray, g: _BeamGeometry) -> tuple[float, float]:
+        """The squared distance of the nearest reading's nearest sector point to the left and
+        the right turning centre (0, +-turn_radius)."""
+        rho = self.turn_radius
+        rooms = (d * d + rho * rho - (2.0 * rho) * d * g.sin_sides).min(axis=1)
+        return float(rooms[0]), float(rooms[1])
 
     def _geometry(self, angles: np.ndarray) -> _BeamGeometry:
         """The cached constants for ``angles``; recomputed only when the beam angles change."""
@@ -297,7 +323,9 @@ class ObstacleAvoidance:
         if not in_reach:
             self._side = 0
             self.last_free, self.last_dhead = math.inf, 0.0
+            self._last = None
             return Proposal(0.0, 0.0)
+        self._last = (d, g)
         # 1. the free distance along the body's corridor; what is only beside it pushes
         lateral, forward = d * g.lat, d * g.fwd
         blocking = lateral < self._body_width
@@ -331,10 +359,7 @@ class ObstacleAvoidance:
 
     def _choose_side(self, d: np.ndarray, g: _BeamGeometry, free: float) -> int:
         """+1 (left) or -1 (right): steps 3 and 4 of the class docstring."""
-        rho = self.turn_radius
-        # squared distance of each reading's nearest sector point to the turning centres (0, +-rho)
-        rooms = (d * d + rho * rho - (2.0 * rho) * d * g.sin_sides).min(axis=1)
-        room_left, room_right = float(rooms[0]), float(rooms[1])
+        room_left, room_right = self._rooms(d, g)
         ok_left, ok_right = room_left > self._disk2, room_right > self._disk2
         clears = g.w_sides @ np.minimum(d, self.reach)
         left, right = float(clears[0]), float(clears[1])

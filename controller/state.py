@@ -7,7 +7,7 @@ damaged or foreign file must be refused, never half-read and never overwritten b
 load. The format is a numpy ``.npz`` archive (a zip of raw ``.npy`` arrays, no pickles) with one
 extra member, ``__header__``, a UTF-8 JSON document::
 
-    {"format": "hsoc-controller-state", "version": 4, "controller": "CM",
+    {"format": "hsoc-controller-state", "version": 6, "controller": "CM",
      "params": {...}, "counters": {...},
      "arrays": {"od_prototypes": {"dtype": "<f8", "shape": [12, 50]}, ...},
      "sha256": "..."}
@@ -49,15 +49,17 @@ if TYPE_CHECKING:
 #: The format tag and the version this build writes. Version 2 added the CM parameters
 #: ``oa_hold`` and ``monotony_extinction``, version 3 ``near_miss`` and the counter
 #: ``near_misses``, version 4 ``od_mirror``, ``tie_break`` and ``contact_reflex``, version 5
-#: ``behind_yield`` and ``behind_yield_cycles``; older files are still read, with the values
-#: that make them act as they did when they were saved (``oa_hold = 0``,
-#: ``monotony_extinction = "match"``, ``near_miss = 0``, ``od_mirror = False``, ``tie_break =
-#: "mean"``, ``contact_reflex = False``, ``behind_yield = 180``, ``behind_yield_cycles = 0``),
-#: see :data:`MIGRATIONS`.
+#: ``behind_yield`` and ``behind_yield_cycles``, version 6 ``turn_guard_cycles`` and
+#: ``turn_guard_gap``; older files are still read, with the values that make them act as they
+#: did when they were saved (``oa_hold = 0``, ``monotony_extinction = "match"``, ``near_miss =
+#: 0``, ``od_mirror = False``, ``tie_break = "mean"``, ``contact_reflex = False``,
+#: ``behind_yield = 180``, ``behind_yield_cycles = 0``, ``turn_guard_cycles = 0``), see
+#: :data:`MIGRATIONS`.
 FORMAT = "hsoc-controller-state"
-VERSION = 5
+VERSION = 6
 #: What a version-N file lacks of each later version: the values that make it act as saved.
-_SINCE_5: dict[str, Any] = {"behind_yield": 180.0, "behind_yield_cycles": 0}  # TS never yields
+_SINCE_6: dict[str, Any] = {"turn_guard_cycles": 0, "turn_guard_gap": 5.0}  # no turn guard
+_SINCE_5: dict[str, Any] = {**_SINCE_6, "behind_yield": 180.0, "behind_yield_cycles": 0}
 _SINCE_4: dict[str, Any] = {
     **_SINCE_5,
     "od_mirror": False,
@@ -68,7 +70,14 @@ _SINCE_3: dict[str, Any] = {**_SINCE_4, "near_miss": 0.0}
 _SINCE_2: dict[str, Any] = {**_SINCE_3, "oa_hold": 0, "monotony_extinction": "match"}
 #: Versions this build reads, and what an older file's parameters lack: the value that makes
 #: the loaded module act exactly as it did when it was saved.
-MIGRATIONS: dict[int, dict[str, Any]] = {1: _SINCE_2, 2: _SINCE_3, 3: _SINCE_4, 4: _SINCE_5, 5: {}}
+MIGRATIONS: dict[int, dict[str, Any]] = {
+    1: _SINCE_2,
+    2: _SINCE_3,
+    3: _SINCE_4,
+    4: _SINCE_5,
+    5: _SINCE_6,
+    6: {},
+}
 #: Counters every version has; and those a version added (an older file starts them at 0).
 COUNTERS = ("collisions", "captures", "monotonies", "contacts", "decisions")
 NEW_COUNTERS: dict[str, int] = {"near_misses": 3}

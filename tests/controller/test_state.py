@@ -29,6 +29,7 @@ from controller.state import (
 )
 
 LASER = np.linspace(-np.pi / 2, np.pi / 2, 361).astype(np.float32)
+SONAR = np.radians([-90.0, -30.0, -15.0, 0.0, 15.0, 30.0, 90.0]).astype(np.float32)
 
 
 #: the ``tmpfs`` fixture of tests/conftest.py
@@ -318,23 +319,29 @@ def _write_version(src: Path, dst: Path, version: int, drop: tuple[str, ...] = (
     dst.write_bytes(buf.getvalue())
 
 
-V5_NEW = ("behind_yield", "behind_yield_cycles")
+V6_NEW = ("turn_guard_cycles", "turn_guard_gap")
+V5_NEW = ("behind_yield", "behind_yield_cycles", *V6_NEW)
 V4_NEW = ("od_mirror", "tie_break", "contact_reflex", *V5_NEW)
 V1_NEW = ("oa_hold", "monotony_extinction", "near_miss", "near_misses", *V4_NEW)
 
 
-@pytest.mark.parametrize("version", [1, 2, 3, 4])
+@pytest.mark.parametrize("version", [1, 2, 3, 4, 5])
 def test_an_older_file_loads_and_acts_as_it_was_saved(tmp_path: Path, version: int) -> None:
     """Version 2 added ``oa_hold`` and ``monotony_extinction``, version 3 ``near_miss`` and
     the counter ``near_misses``, version 4 ``od_mirror``, ``tie_break`` and ``contact_reflex``,
-    version 5 ``behind_yield`` and ``behind_yield_cycles``; an older state (written before
-    them) still loads, with what its build did (no hold, the old monotony rule, no near misses,
-    no mirrored learning, the plain mean on a tie, no contact reflex, TS never yielding), so the
-    module acts exactly as the one that saved it; anything else is refused."""
-    assert VERSION == 5
+    version 5 ``behind_yield`` and ``behind_yield_cycles``, version 6 ``turn_guard_cycles`` and
+    ``turn_guard_gap``; an older state (written before them) still loads, with what its build
+    did (no hold, the old monotony rule, no near misses, no mirrored learning, the plain mean on
+    a tie, no contact reflex, TS never yielding, no turn guard), so the module acts exactly as
+    the one that saved it -- with the laser and with the sonars -- and anything else is
+    refused."""
+    assert VERSION == 6
     cm = experienced()
-    cm.behind_yield, cm.behind_yield_cycles = 180.0, 0  # as versions 1-4 did
-    drop: tuple[str, ...] = V5_NEW
+    cm.turn_guard_cycles = 0  # as versions 1-5 did
+    drop: tuple[str, ...] = V6_NEW
+    if version <= 4:
+        cm.behind_yield, cm.behind_yield_cycles = 180.0, 0  # as versions 1-4 did
+        drop = V5_NEW
     if version <= 3:
         cm.od_mirror, cm.tie_break, cm.contact_reflex = False, "mean", False
         drop = V4_NEW
@@ -344,14 +351,16 @@ def test_an_older_file_loads_and_acts_as_it_was_saved(tmp_path: Path, version: i
     if version == 1:
         cm.oa_hold, cm.monotony_extinction = 0, "match"
         drop = V1_NEW
-    new = tmp_path / "v5.state"
+    new = tmp_path / "v6.state"
     cm.save(new)
     old = tmp_path / f"v{version}.state"
     _write_version(new, old, version, drop=drop)
     before = old.read_bytes()
     back = load_controller(old)
     assert old.read_bytes() == before  # a load never writes
-    assert back.behind_yield == 180.0 and back.behind_yield_cycles == 0
+    assert back.turn_guard_cycles == 0 and back.turn_guard_gap == 5.0
+    if version <= 4:
+        assert back.behind_yield == 180.0 and back.behind_yield_cycles == 0
     if version <= 3:
         assert back.od_mirror is False and back.tie_break == "mean"
         assert back.contact_reflex is False
@@ -362,10 +371,11 @@ def test_an_older_file_loads_and_acts_as_it_was_saved(tmp_path: Path, version: i
     assert_same_state(cm, back)
     cm.reset()  # the transient state (field ring, OA's side) is not saved
     rng = np.random.default_rng(5)
-    for i in range(30):
+    for i in range(60):
+        angles = LASER if i < 30 else SONAR
         o = Observation(
-            ranges=rng.uniform(0.2, 3.0, 361).astype(np.float32),
-            angles=LASER,
+            ranges=rng.uniform(0.2, 3.0, angles.size).astype(np.float32),
+            angles=angles,
             max_range=5.0,
             target_bearing=float(rng.uniform(-3.0, 3.0)),
             target_distance=float(rng.uniform(0.2, 9.0)),
@@ -381,7 +391,7 @@ def test_an_older_file_loads_and_acts_as_it_was_saved(tmp_path: Path, version: i
     _refused(bad, f"version {version} file with parameter ")
     zero = tmp_path / "v0.state"
     _write_version(new, zero, 0, drop=V1_NEW)
-    _refused(zero, "format version 0; this build reads 1, 2, 3, 4, 5")
+    _refused(zero, "format version 0; this build reads 1, 2, 3, 4, 5, 6")
     # a version-3 or later file must have the version-3 counter
     nocount = tmp_path / "v4-no-counter.state"
     _write_version(new, nocount, 4, drop=("near_misses", *V5_NEW))
@@ -393,3 +403,6 @@ def test_an_older_file_loads_and_acts_as_it_was_saved(tmp_path: Path, version: i
     noyield = tmp_path / "v5-no-behind-yield.state"
     _write_version(new, noyield, 5, drop=V5_NEW)
     _refused(noyield, r"missing \['behind_yield', 'behind_yield_cycles'\]")
+    noguard = tmp_path / "v6-no-turn-guard.state"
+    _write_version(new, noguard, 6, drop=V6_NEW)
+    _refused(noguard, r"missing \['turn_guard_cycles', 'turn_guard_gap'\]")
