@@ -752,9 +752,10 @@ def write_plots(doc: Mapping[str, Any], out_dir: str) -> list[str] | str:
 # ---------------------------------------------------------------- ablation
 
 
-#: What version 5 changed from version 4's defaults, and version 4 from version 3's
-#: (docs/CONTROLLER.md §6.7, §6.8).
-V4: dict[str, object] = {"behind_yield": 180.0}
+#: What version 6 changed from version 5's defaults, version 5 from version 4's, and version 4
+#: from version 3's (docs/CONTROLLER.md §6.7, §6.8, §6.13).
+V5: dict[str, object] = {"turn_guard_cycles": 0}
+V4: dict[str, object] = {**V5, "behind_yield": 180.0}
 V3: dict[str, object] = {
     **V4,
     "od_mirror": False,
@@ -765,8 +766,9 @@ V3: dict[str, object] = {
 }
 #: ``hsoc bench ablate``: one line per setting, each changing one default (docs/CONTROLLER.md
 #: has the wider sweep of ``python -m hsoc.experiments ablation``). Groups: vigilance, learning
-#: rate, credit history, output-neuron form (with the tie-break and TS's yield), OA's hold,
-#: monotony, the bias, the near miss, OD's mirrored learning, the modules of versions 1-4, and
+#: rate, credit history, output-neuron form (with the tie-break and TS's yield), the turn
+#: guard, OA's hold, monotony, the bias, the near miss, OD's mirrored learning, the modules of
+#: versions 1-5, and
 #: the fixed blend given the CM's tie-break (how much of the CM's lead is that rule alone).
 ABLATE: tuple[tuple[str, ex.ControllerSpec], ...] = (
     ("defaults", "cm"),
@@ -791,6 +793,8 @@ ABLATE: tuple[tuple[str, ex.ControllerSpec], ...] = (
     ("output neuron", ("cm", {"contact_reflex": False})),
     ("output neuron", ("cm", {"behind_yield": 135.0})),
     ("output neuron", ("cm", {"behind_yield": 165.0})),
+    ("turn guard", ("cm", {"turn_guard_cycles": 300})),
+    ("turn guard", ("cm", {"turn_guard_gap": 0.0})),
     ("oa hold", ("cm", {"oa_hold": 0})),
     ("oa hold", ("cm", {"oa_hold": 5})),
     ("oa hold", ("cm", {"oa_hold": 20})),
@@ -803,6 +807,7 @@ ABLATE: tuple[tuple[str, ex.ControllerSpec], ...] = (
     ("mirror", ("cm", {"od_mirror": False})),
     ("monotony", ("cm", {"monotony_steps": 20})),
     ("monotony", ("cm", {"monotony_steps": 100})),
+    ("version 5", ("cm", V5)),
     ("version 4", ("cm", V4)),
     ("version 3", ("cm", V3)),
     ("baseline", ("blend", {"tie_break": "oa"})),
