@@ -151,6 +151,68 @@ def test_ts_yields_for_a_few_cycles_per_target_only() -> None:
         CoordinationModule(behind_yield_cycles=-1)
 
 
+def wall_right(angles: np.ndarray, lateral: float) -> np.ndarray:
+    """Ranges (N,) to an infinite wall parallel to the heading, ``lateral`` m to the right."""
+    s = -np.sin(angles.astype(np.float64))
+    return np.where(s > 1e-9, lateral / np.maximum(s, 1e-9), MAX_RANGE).clip(0.0, MAX_RANGE)
+
+
+def seeking(**kw: object) -> tuple[CoordinationModule, Observation]:
+    """A module that has learned to seek a target 60 deg to the right, and the observation of
+    it with a wall running along the robot's right side, 0.6 m off (inside the right turning
+    disk: OA proposes no turn toward it, TS a full turn)."""
+    angles = kw.pop("angles", SONAR)
+    assert isinstance(angles, np.ndarray)
+    o = obs(wall_right(angles, 0.6), bearing=-math.radians(60.0), angles=angles)
+    cm = quiet(**kw)
+    cm.step(o)
+    cm.learn("capture")  # TA/TD know this target: TS's weight leads
+    cm.reset()
+    return cm, o
+
+
+def test_with_the_sonars_the_turn_guard_keeps_ts_from_turning_into_a_side_reading() -> None:
+    """The situation of table3's sonar collisions (docs/CONTROLLER.md §6.13): a side sonar sees a
+    bar the front sonars miss, TS turns toward it, and the weighted mean leaks part of TS's turn
+    every cycle. With the guard the output turns no further that way than OA (here: not at
+    all); without it (version 5) it turns right. With the laser, which sees the whole turning
+    disk, the guard stays out of the way."""
+    cm, o = seeking()
+    act = cm.step(o)
+    assert act.info["w_TS"] > act.info["w_OA"] > 0.0 and act.info["dhead_ts"] == -MAX_TURN
+    assert act.info["dhead_oa"] >= 0.0  # OA: nothing in the corridor, the wall pushes left
+    assert act.dhead == pytest.approx(act.info["dhead_oa"])  # guarded: OA's turn
+    assert cm.turn_guards == 1
+    v5, o5 = seeking(turn_guard_cycles=0)
+    assert v5.step(o5).dhead < -0.3 * MAX_TURN and v5.turn_guards == 0  # TS's turn leaks
+    laser, ol = seeking(angles=LASER)
+    unguarded, ou = seeking(angles=LASER, turn_guard_cycles=0)
+    assert laser.step(ol).dhead == unguarded.step(ou).dhead < 0.0
+    assert laser.turn_guards == 0
+    every, oe = seeking(angles=LASER, turn_guard_gap=0.0)  # guard every ranger
+    assert every.step(oe).dhead >= 0.0 and every.turn_guards == 1
+    free = obs(bearing=-math.radians(60.0), angles=SONAR)  # nothing in reach: no guard
+    assert cm.step(free).dhead == pytest.approx(-MAX_TURN, rel=1e-4) and cm.turn_guards == 1
+
+
+def test_the_turn_guard_acts_on_a_few_cycles_per_target_only() -> None:
+    """``turn_guard_cycles``: the guard changes the output on at most that many cycles per
+    target -- a target beside a wall is not refused for good -- and a capture (a new target) or
+    ``reset`` gives them back."""
+    cm, o = seeking(turn_guard_cycles=2)
+    turns = [cm.step(o).dhead for _ in range(3)]
+    assert turns[0] >= 0.0 and turns[1] >= 0.0 and turns[2] < 0.0
+    assert cm.turn_guards == 2
+    captured = obs(o.ranges, bearing=o.target_bearing, angles=SONAR)
+    captured.capture = True
+    assert cm.step(captured).dhead >= 0.0  # a new target: guarded again
+    cm.reset()
+    assert cm.turn_guards == 0 and cm.step(o).dhead >= 0.0  # and a new run
+    for bad in ({"turn_guard_cycles": -1}, {"turn_guard_gap": -1.0}, {"turn_guard_gap": 181.0}):
+        with pytest.raises(ValueError, match="turn_guard"):
+            CoordinationModule(**bad)  # type: ignore[arg-type]
+
+
 def test_ts_yield_behind_needs_a_target_behind_and_two_opinions_opposite() -> None:
     left, right, silent = Proposal(0.2, 1.0), Proposal(-0.2, 1.0), Proposal(0.0, 0.0)
     back = math.radians(170.0)

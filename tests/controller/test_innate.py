@@ -193,6 +193,27 @@ def test_oa_caches_geometry_but_follows_a_new_one() -> None:
     assert oa.propose(obs_of(SONAR, [wall_left(0.35)])).dhead < 0.0
 
 
+@pytest.mark.parametrize("geom", GEOMETRIES)
+def test_oa_reports_which_sides_it_could_turn_to_and_its_widest_beam_gap(geom: str) -> None:
+    """``turnable()``: the turning disk of each side (without OA's margin) is empty -- a wall
+    0.6 m to the left fills the left disk (turn radius 0.3 + body 0.25 = 0.85 m across), not
+    the right one; nothing in reach, both. ``beam_gap``: the widest angle between neighbouring
+    beams ahead (what the turn guard of the CM reads)."""
+    angles = GEOMETRIES[geom]
+    oa = ObstacleAvoidance()
+    assert oa.beam_gap == 0.0 and oa.turnable() == (True, True)  # before any scan
+    oa.propose(obs_of(angles, [wall_left(0.6)]))
+    assert oa.turnable() == (False, True)
+    oa.propose(obs_of(angles, [wall_right(0.6)]))
+    assert oa.turnable() == (True, False)
+    oa.propose(obs_of(angles, [wall_right(1.2)]))  # in reach, outside the disk
+    assert oa.turnable() == (True, True)
+    oa.propose(obs_of(angles, []))
+    assert oa.turnable() == (True, True)
+    expected = {"laser": 0.5, "ideal": 180.0 / 49, "sonar": 60.0}[geom]
+    assert math.degrees(oa.beam_gap) == pytest.approx(expected, rel=1e-5)
+
+
 # -- TS ---------------------------------------------------------------------------------------
 
 
