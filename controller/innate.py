@@ -272,7 +272,7 @@ class ObstacleAvoidance:
         self.last_free = math.inf
         self.last_dhead = 0.0
         self.last_in_reach = False
-        self._last: tuple[np.ndarray, _BeamGeometry] | None = None  # readings of the last turn
+        self._last: tuple[np.ndarray, _BeamGeometry] | None = None  # last scan, if in reach
 
     @property
     def beam_gap(self) -> float:
