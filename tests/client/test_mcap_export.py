@@ -60,15 +60,15 @@ def exported(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Exported]:
     data_dir = tmp_path_factory.mktemp("mcap-data")
     svc = RunService(s, NAME, data_dir, robots=["r1"]).start()
     try:
-        # table2 (a wall between the start and the target), the realistic sonar: the learning
-        # CM touches the wall once on its way round (docs/RESULTS.md, Table II), then captures
-        # the target, and the run ends there
+        # table2 (a wall between the start and the target), the realistic laser: the learning
+        # CM touches the wall once on its way round in every run (docs/RESULTS.md, Table II),
+        # then captures the target, and the run ends there
         req = RunRequest(
             robot="r1",
             controller="cm",
             world="table2",
             model="realistic",
-            ranger="sonar",
+            ranger="laser",
             seed=1,
             steps=STEPS,
         )

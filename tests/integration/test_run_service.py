@@ -158,13 +158,14 @@ def test_a_cm_run_from_start_to_stop_with_telemetry_history_and_state(
     tel = _Telemetry(s)
     try:
         # table2: a wall between start and target, which the learning CM with the realistic
-        # sonar touches once on its way round (docs/RESULTS.md, Table II); then it captures
+        # laser touches once on its way round in every run (docs/RESULTS.md, Table II); then it
+        # captures (that a run sets the sonar on a laser server: the kill -9 test below)
         run_id = _start(
             s,
             controller="cm",
             world="table2",
             model="realistic",
-            ranger="sonar",
+            ranger="laser",
             seed=5,
             operator="t",
         )
@@ -174,7 +175,7 @@ def test_a_cm_run_from_start_to_stop_with_telemetry_history_and_state(
             info = robot.wait_info()
         finally:
             robot.close()
-        assert info.model == "realistic" and [g.device for g in info.sensors] == ["sonar"]
+        assert info.model == "realistic" and [g.device for g in info.sensors] == ["laser"]
 
         def learning() -> bool:
             got = tel.samples(run_id)
@@ -204,7 +205,7 @@ def test_a_cm_run_from_start_to_stop_with_telemetry_history_and_state(
     assert (summary.status, summary.source, summary.client) == ("stopped", "daemon", NAME)
     assert (summary.model, summary.ranger, summary.world, summary.seed) == (
         "realistic",
-        "sonar",
+        "laser",
         "table2",
         5,
     )
