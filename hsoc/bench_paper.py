@@ -768,8 +768,8 @@ V3: dict[str, object] = {
 #: has the wider sweep of ``python -m hsoc.experiments ablation``). Groups: vigilance, learning
 #: rate, credit history, output-neuron form (with the tie-break and TS's yield), the turn
 #: guard, OA's hold, monotony, the bias, the near miss, OD's mirrored learning, the modules of
-#: versions 1-5, and
-#: the fixed blend given the CM's tie-break (how much of the CM's lead is that rule alone).
+#: versions 1-5, and the fixed blend given the CM's tie-break (how much of the CM's lead is
+#: that rule alone).
 ABLATE: tuple[tuple[str, ex.ControllerSpec], ...] = (
     ("defaults", "cm"),
     ("vigilance", ("cm", {"vigilance": 0.7})),
