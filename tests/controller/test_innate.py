@@ -197,8 +197,8 @@ def test_oa_caches_geometry_but_follows_a_new_one() -> None:
 def test_oa_reports_which_sides_it_could_turn_to_and_its_widest_beam_gap(geom: str) -> None:
     """``turnable()``: the turning disk of each side (without OA's margin) is empty -- a wall
     0.6 m to the left fills the left disk (centre 0.3 m to the left, radius 0.3 + body 0.25:
-    it reaches 0.85 m to that side), not the right one; nothing in reach, both. ``beam_gap``: the widest angle between neighbouring
-    beams ahead (what the turn guard of the CM reads)."""
+    it reaches 0.85 m to that side), not the right one; nothing in reach, both. ``beam_gap``:
+    the widest angle between neighbouring beams ahead (what the turn guard of the CM reads)."""
     angles = GEOMETRIES[geom]
     oa = ObstacleAvoidance()
     assert oa.beam_gap == 0.0 and oa.turnable() == (True, True)  # before any scan
