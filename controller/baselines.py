@@ -74,12 +74,13 @@ class PriorityArbitration:
         speed: float = DEFAULT_SPEED,
         oa: ObstacleAvoidance | None = None,
         ts: TargetSeeking | None = None,
+        oa_arc_sides: bool = False,
     ) -> None:
         if threshold <= 0.0:
             raise ValueError(f"threshold must be > 0, got {threshold!r}")
         self.threshold = threshold
         self.speed = speed
-        self.oa = oa if oa is not None else ObstacleAvoidance(speed=speed)
+        self.oa = oa if oa is not None else ObstacleAvoidance(speed=speed, arc_sides=oa_arc_sides)
         self.ts = ts if ts is not None else TargetSeeking(speed=speed)
         self._last: dict[str, float] = {}
         self.reset()

@@ -198,6 +198,9 @@ class CoordinationModule:
     - ``turn_guard_gap`` (degrees): the guard acts only for rangers whose widest gap between
       neighbouring beams ahead exceeds this (the 7 sonars: 60; the laser: 0.5, where OA sees
       everything the turn would sweep); 0: every ranger;
+    - ``oa_arc_sides``: OA also chooses its side by the arc test
+      (:meth:`ObstacleAvoidance.arc_clearance`: how far the body could turn along its real arc
+      each way before it touches a reading); False: by the turning disk alone (versions 1-6);
     - ``output``/``contrast``: the output neuron's form (OUTPUTS) and an exponent on both
       weights (1: the plain weighted mean);
     - ``capacity``: neurons per network at most;
@@ -252,6 +255,7 @@ class CoordinationModule:
         behind_yield_cycles: int = 30,
         turn_guard_cycles: int = 1000,
         turn_guard_gap: float = 5.0,
+        oa_arc_sides: bool = False,
         output: str = "gated_ts",
         contrast: float = 4.0,
         capacity: int = 200,
@@ -339,6 +343,7 @@ class CoordinationModule:
         self.turn_guard_cycles = int(turn_guard_cycles)
         self.turn_guard_gap = float(turn_guard_gap)
         self._guard_gap = math.radians(self.turn_guard_gap)
+        self.oa_arc_sides = bool(oa_arc_sides)
         self.output = output
         self.contrast = float(contrast)
         self.capacity = int(capacity)
@@ -389,7 +394,7 @@ class CoordinationModule:
             spread=td_spread,
             **common,
         )
-        self.oa = ObstacleAvoidance(speed=speed, reach=reach)
+        self.oa = ObstacleAvoidance(speed=speed, reach=reach, arc_sides=self.oa_arc_sides)
         self.ts = TargetSeeking(speed=speed, n_direction=n_direction)
         self._credits = [self.credit_decay**h for h in range(self.history)]
         self._capture_credits = [self.capture_decay**h for h in range(self.capture_history)]
@@ -789,6 +794,7 @@ PARAM_NAMES = (
     "behind_yield_cycles",
     "turn_guard_cycles",
     "turn_guard_gap",
+    "oa_arc_sides",
     "output",
     "contrast",
     "capacity",

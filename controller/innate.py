@@ -67,6 +67,16 @@ TURN_RATE = 1.0
 #: Room (m) a turning disk must have beyond the body: sonar noise and odometry of a real turn.
 TURN_MARGIN = 0.05
 
+#: The arc test (``arc_sides``): the turn is followed along the arc the body's centre sweeps at
+#: TURN_RATE, in steps of ARC_STEP up to ARC_LIMIT (rad) turned. A side whose arc touches a reading
+#: (within the body and TURN_MARGIN) after fewer than ARC_SHORT is "short"; a committed OA leaves a
+#: short side for one whose arc clears ARC_SWITCH more, an uncommitted one takes a side that
+#: clears ARC_SWITCH more than the other. First values, not tuned (docs/CONTROLLER.md §6.14).
+ARC_STEP = math.radians(10.0)
+ARC_LIMIT = math.pi
+ARC_SHORT = math.radians(90.0)
+ARC_SWITCH = math.radians(40.0)
+
 #: Beams with |angle| up to this (rad) are "ahead": going forward can only hit what is in front.
 FRONT_LIMIT = math.pi / 2 + 1e-6
 
@@ -188,6 +198,9 @@ class _BeamGeometry:
         self.sin_sides = np.stack(
             (np.sin(np.clip(math.pi / 2, lo, hi)), -np.sin(np.clip(-math.pi / 2, lo, hi)))
         )
+        #: each sector's bounds (rad) and their unit vectors, for the arc test
+        self.lo, self.hi = lo, hi
+        self.ends = np.stack((np.cos(lo), np.sin(lo), np.cos(hi), np.sin(hi)))
         #: the widest angle (rad) between two neighbouring beams ahead: what a sparse ranger
         #: cannot see between its beams (pi with fewer than two beams)
         self.widest_gap = float(np.diff(np.sort(f)).max()) if f.size >= 2 else math.pi
@@ -247,6 +260,7 @@ class ObstacleAvoidance:
         clearance: float = DEFAULT_CLEARANCE,
         full_turn_distance: float = DEFAULT_FULL_TURN_DISTANCE,
         turn_radius: float | None = None,
+        arc_sides: bool = False,
     ) -> None:
         if not 0.0 <= full_turn_distance < reach:
             raise ValueError("need 0 <= full_turn_distance < reach")
@@ -263,6 +277,19 @@ class ObstacleAvoidance:
         self._band = max(clearance, 1e-9)
         self._disk2 = (self.turn_radius + robot_radius + TURN_MARGIN) ** 2
         self._body_disk2 = (self.turn_radius + robot_radius) ** 2
+        self.arc_sides = bool(arc_sides)
+        # the arc test's points, left (row 0) and right (row 1), and how far out a reading can
+        # touch them at all
+        turned = np.arange(1, round(ARC_LIMIT / ARC_STEP) + 1) * ARC_STEP
+        self._arc_turned = turned
+        ax = self.turn_radius * np.sin(turned)
+        ay = self.turn_radius * (1.0 - np.cos(turned))
+        self._arc_x = np.stack((ax, ax))
+        self._arc_y = np.stack((ay, -ay))
+        self._arc_rho = np.hypot(self._arc_x, self._arc_y)[:, :, None]
+        self._arc_phi = np.arctan2(self._arc_y, self._arc_x)[:, :, None]
+        self._arc_touch = robot_radius + TURN_MARGIN
+        self._arc_reach = 2.0 * self.turn_radius + self._arc_touch
         self._geom_angles: np.ndarray | None = None
         self._geom: _BeamGeometry | None = None
         self.reset()
@@ -288,6 +315,35 @@ class ObstacleAvoidance:
             return True, True
         room_left, room_right = self._rooms(*self._last)
         return room_left > self._body_disk2, room_right > self._body_disk2
+
+    def arc_clearance(self) -> tuple[float, float]:
+        """How far (rad) the body could turn (left, right) along its arc at TURN_RATE before it
+        touched a reading of the last scan (within TURN_MARGIN), in ARC_STEP steps; ARC_LIMIT
+        when the whole half turn is clear or nothing was within reach."""
+        if self._last is None:
+            return ARC_LIMIT, ARC_LIMIT
+        return self._arcs(*self._last)
+
+    def _arcs(self, d: np.ndarray, g: _BeamGeometry) -> tuple[float, float]:
+        """The arc test of :meth:`arc_clearance` on readings ``d`` (far ones stand at _FAR)."""
+        near = np.flatnonzero(d < self._arc_reach)
+        if not near.size:
+            return ARC_LIMIT, ARC_LIMIT
+        dn = d[near]
+        # distance of each arc point (2, K, 1) to each reading's sector (an arc of radius d):
+        # radial where the point's direction is inside the sector, else to the nearer end
+        inside = (self._arc_phi >= g.lo[near]) & (self._arc_phi <= g.hi[near])
+        radial = np.abs(self._arc_rho - dn)
+        c_lo, s_lo, c_hi, s_hi = g.ends[:, near] * dn
+        x, y = self._arc_x[:, :, None], self._arc_y[:, :, None]
+        end2 = np.minimum((x - c_lo) ** 2 + (y - s_lo) ** 2, (x - c_hi) ** 2 + (y - s_hi) ** 2)
+        dist = np.where(inside, radial, np.sqrt(end2)).min(axis=2)
+        touch = dist < self._arc_touch
+        first = touch.argmax(axis=1)
+        left, right = (
+            float(self._arc_turned[first[k]]) if touch[k, first[k]] else ARC_LIMIT for k in (0, 1)
+        )
+        return left, right
 
     def _rooms(self, d: np.ndarray, g: _BeamGeometry) -> tuple[float, float]:
         """The squared distance of the nearest reading's nearest sector point to the left and
@@ -358,7 +414,16 @@ class ObstacleAvoidance:
         return Proposal(dhead, 1.0)
 
     def _choose_side(self, d: np.ndarray, g: _BeamGeometry, free: float) -> int:
-        """+1 (left) or -1 (right): steps 3 and 4 of the class docstring."""
+        """+1 (left) or -1 (right): steps 3 and 4 of the class docstring (and 5, the arc)."""
+        if self.arc_sides:
+            arc_left, arc_right = self._arcs(d, g)
+            if self._side == 0:
+                if abs(arc_left - arc_right) >= ARC_SWITCH:
+                    return 1 if arc_left > arc_right else -1
+            else:
+                here, there = (arc_left, arc_right) if self._side > 0 else (arc_right, arc_left)
+                if here < ARC_SHORT and there >= here + ARC_SWITCH:
+                    return -self._side
         room_left, room_right = self._rooms(d, g)
         ok_left, ok_right = room_left > self._disk2, room_right > self._disk2
         clears = g.w_sides @ np.minimum(d, self.reach)
@@ -449,6 +514,7 @@ class FixedBlend:
         oa: ObstacleAvoidance | None = None,
         ts: TargetSeeking | None = None,
         tie_break: str = "mean",
+        oa_arc_sides: bool = False,
     ) -> None:
         if not 0.0 <= w_oa <= 1.0:
             raise ValueError(f"w_oa must be in [0, 1], got {w_oa!r}")
@@ -457,7 +523,7 @@ class FixedBlend:
         self.w_oa = w_oa
         self.tie_break = tie_break
         self.speed = speed
-        self.oa = oa if oa is not None else ObstacleAvoidance(speed=speed)
+        self.oa = oa if oa is not None else ObstacleAvoidance(speed=speed, arc_sides=oa_arc_sides)
         self.ts = ts if ts is not None else TargetSeeking(speed=speed)
         self._last: dict[str, float] = {}
         self.reset()

@@ -21,6 +21,9 @@ from controller import (
     TargetSeeking,
     resolve,
 )
+from controller.baselines import PriorityArbitration
+from controller.cm import CoordinationModule
+from controller.innate import ARC_LIMIT
 
 MAX_RANGE = 5.0
 LASER = np.linspace(-math.pi / 2, math.pi / 2, 361).astype(np.float32)
@@ -297,3 +300,66 @@ def test_oa_does_not_turn_into_something_beside_it(geom: str) -> None:
     assert ObstacleAvoidance().propose(obs_of(angles, without_post)).dhead == pytest.approx(
         MAX_TURN
     )
+
+
+def diagonal_wall(distance: float, normal_deg: float) -> Segment:
+    """A long wall ``distance`` from the robot, its normal ``normal_deg`` off the heading."""
+    n = np.array([math.cos(math.radians(normal_deg)), math.sin(math.radians(normal_deg))])
+    a, b = (
+        distance * n + 3.0 * np.array([n[1], -n[0]]),
+        distance * n - 3.0 * np.array([n[1], -n[0]]),
+    )
+    return ((float(a[0]), float(a[1])), (float(b[0]), float(b[1])))
+
+
+@pytest.mark.parametrize("geom", GEOMETRIES)
+def test_oa_arc_clearance_follows_the_body_along_its_turning_arc(geom: str) -> None:
+    """``arc_clearance()``: how far the body (plus TURN_MARGIN) turns along its arc (radius
+    0.3 m at 1 rad/s) before it touches a reading. A wall 0.6 m to the left: the left arc's
+    centre reaches 0.3 m to the left after a quarter turn, so it touches just past 90 deg, and
+    the right arc never does; a wall 0.5 m ahead meets both arcs once the centre is 0.2 m
+    forward (sin 42 deg = 0.2 / 0.3), at the 50 deg step."""
+    angles = GEOMETRIES[geom]
+    oa = ObstacleAvoidance()
+    assert oa.arc_clearance() == (ARC_LIMIT, ARC_LIMIT)  # before any scan
+    oa.propose(obs_of(angles, [wall_left(0.6)]))
+    left, right = (math.degrees(a) for a in oa.arc_clearance())
+    assert 90.0 <= left <= 100.0 and right == 180.0
+    oa.propose(obs_of(angles, [wall_right(0.6)]))
+    left, right = (math.degrees(a) for a in oa.arc_clearance())
+    assert left == 180.0 and 90.0 <= right <= 100.0
+    oa.propose(obs_of(angles, [wall_ahead(0.5)]))
+    assert [round(math.degrees(a)) for a in oa.arc_clearance()] == [50, 50]
+    oa.propose(obs_of(angles, []))
+    assert oa.arc_clearance() == (ARC_LIMIT, ARC_LIMIT)
+
+
+@pytest.mark.parametrize("geom", GEOMETRIES)
+def test_oa_with_arc_sides_leaves_a_committed_turn_its_arc_would_not_clear(geom: str) -> None:
+    """Committed to the right, a wall closing in ahead-right and a post 0.8 m to the left: both
+    turning disks hold a reading, so the disk rule keeps turning right, into the wall (its arc
+    touches it after 70 deg). With ``arc_sides`` OA sees that the left arc clears at least 130
+    deg, and turns left; off (the default), it turns right as before."""
+    angles = GEOMETRIES[geom]
+    scene = [diagonal_wall(0.6, -37.0), ((-0.05, 0.8), (0.05, 0.8))]
+    commit = [wall_ahead(0.9), wall_left(0.8)]  # a first scan that commits OA to the right
+    plain, arc = ObstacleAvoidance(), ObstacleAvoidance(arc_sides=True)
+    for oa in (plain, arc):
+        assert oa.propose(obs_of(angles, commit)).dhead == pytest.approx(-MAX_TURN)
+    assert plain.propose(obs_of(angles, scene)).dhead == pytest.approx(-MAX_TURN)
+    assert plain.turnable() == (False, False)
+    assert arc.propose(obs_of(angles, scene)).dhead == pytest.approx(MAX_TURN)
+    left, right = (math.degrees(a) for a in arc.arc_clearance())
+    assert right == pytest.approx(70.0) and left >= 130.0
+    # uncommitted, a side whose arc clears ARC_SWITCH more than the other's is taken at once
+    fresh = ObstacleAvoidance(arc_sides=True)
+    assert fresh.propose(obs_of(angles, [diagonal_wall(0.6, -37.0)])).dhead > 0.0
+
+
+def test_the_arc_rule_reaches_oa_through_every_controller_built_on_it() -> None:
+    assert not ObstacleAvoidance().arc_sides
+    assert FixedBlend(oa_arc_sides=True).oa.arc_sides
+    assert PriorityArbitration(oa_arc_sides=True).oa.arc_sides
+    assert not PriorityArbitration().oa.arc_sides
+    assert CoordinationModule(oa_arc_sides=True).oa.arc_sides
+    assert not CoordinationModule().oa.arc_sides

@@ -319,26 +319,31 @@ def _write_version(src: Path, dst: Path, version: int, drop: tuple[str, ...] = (
     dst.write_bytes(buf.getvalue())
 
 
-V6_NEW = ("turn_guard_cycles", "turn_guard_gap")
+V7_NEW = ("oa_arc_sides",)
+V6_NEW = ("turn_guard_cycles", "turn_guard_gap", *V7_NEW)
 V5_NEW = ("behind_yield", "behind_yield_cycles", *V6_NEW)
 V4_NEW = ("od_mirror", "tie_break", "contact_reflex", *V5_NEW)
 V1_NEW = ("oa_hold", "monotony_extinction", "near_miss", "near_misses", *V4_NEW)
 
 
-@pytest.mark.parametrize("version", [1, 2, 3, 4, 5])
+@pytest.mark.parametrize("version", [1, 2, 3, 4, 5, 6])
 def test_an_older_file_loads_and_acts_as_it_was_saved(tmp_path: Path, version: int) -> None:
     """Version 2 added ``oa_hold`` and ``monotony_extinction``, version 3 ``near_miss`` and
     the counter ``near_misses``, version 4 ``od_mirror``, ``tie_break`` and ``contact_reflex``,
     version 5 ``behind_yield`` and ``behind_yield_cycles``, version 6 ``turn_guard_cycles`` and
-    ``turn_guard_gap``; an older state (written before them) still loads, with what its build
-    did (no hold, the old monotony rule, no near misses, no mirrored learning, the plain mean on
-    a tie, no contact reflex, TS never yielding, no turn guard), so the module acts exactly as
+    ``turn_guard_gap``, version 7 ``oa_arc_sides``; an older state (written before them) still
+    loads, with what its build did (no hold, the old monotony rule, no near misses, no mirrored
+    learning, the plain mean on a tie, no contact reflex, TS never yielding, no turn guard, OA's
+    sides by the disk alone), so the module acts exactly as
     the one that saved it -- with the laser and with the sonars -- and anything else is
     refused."""
-    assert VERSION == 6
+    assert VERSION == 7
     cm = experienced()
-    cm.turn_guard_cycles = 0  # as versions 1-5 did
-    drop: tuple[str, ...] = V6_NEW
+    assert cm.oa_arc_sides is False  # as versions 1-6 did
+    drop: tuple[str, ...] = V7_NEW
+    if version <= 5:
+        cm.turn_guard_cycles = 0  # as versions 1-5 did
+        drop = V6_NEW
     if version <= 4:
         cm.behind_yield, cm.behind_yield_cycles = 180.0, 0  # as versions 1-4 did
         drop = V5_NEW
@@ -351,14 +356,16 @@ def test_an_older_file_loads_and_acts_as_it_was_saved(tmp_path: Path, version: i
     if version == 1:
         cm.oa_hold, cm.monotony_extinction = 0, "match"
         drop = V1_NEW
-    new = tmp_path / "v6.state"
+    new = tmp_path / "v7.state"
     cm.save(new)
     old = tmp_path / f"v{version}.state"
     _write_version(new, old, version, drop=drop)
     before = old.read_bytes()
     back = load_controller(old)
     assert old.read_bytes() == before  # a load never writes
-    assert back.turn_guard_cycles == 0 and back.turn_guard_gap == 5.0
+    assert back.oa_arc_sides is False and back.oa.arc_sides is False
+    if version <= 5:
+        assert back.turn_guard_cycles == 0 and back.turn_guard_gap == 5.0
     if version <= 4:
         assert back.behind_yield == 180.0 and back.behind_yield_cycles == 0
     if version <= 3:
@@ -391,7 +398,7 @@ def test_an_older_file_loads_and_acts_as_it_was_saved(tmp_path: Path, version: i
     _refused(bad, f"version {version} file with parameter ")
     zero = tmp_path / "v0.state"
     _write_version(new, zero, 0, drop=V1_NEW)
-    _refused(zero, "format version 0; this build reads 1, 2, 3, 4, 5, 6")
+    _refused(zero, "format version 0; this build reads 1, 2, 3, 4, 5, 6, 7")
     # a version-3 or later file must have the version-3 counter
     nocount = tmp_path / "v4-no-counter.state"
     _write_version(new, nocount, 4, drop=("near_misses", *V5_NEW))
@@ -406,3 +413,6 @@ def test_an_older_file_loads_and_acts_as_it_was_saved(tmp_path: Path, version: i
     noguard = tmp_path / "v6-no-turn-guard.state"
     _write_version(new, noguard, 6, drop=V6_NEW)
     _refused(noguard, r"missing \['turn_guard_cycles', 'turn_guard_gap'\]")
+    noarc = tmp_path / "v7-no-arc.state"
+    _write_version(new, noarc, 7, drop=V7_NEW)
+    _refused(noarc, r"missing \['oa_arc_sides'\]")
