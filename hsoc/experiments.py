@@ -452,6 +452,7 @@ def bench_cm_decision(
     decisions: int = 2000,
     rounds: int = 5,
     seed: int = 0,
+    params: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Time one CM decision (OA + TS + OD/TA/TD + output neuron) on a laser field.
 
@@ -461,7 +462,8 @@ def bench_cm_decision(
     ``neurons`` neurons; ``neurons_timed`` reports them). Returns the median microseconds
     per decision of the quietest round (on a shared machine another process only ever adds
     time), the slowest round's median, the 90th percentile over all decisions, and the median
-    of ``learn`` at a collision (10 inputs of credit). Not a test: a figure for the docs.
+    of ``learn`` at a collision (10 inputs of credit). ``params``: the CM's parameters other
+    than its defaults (``{"oa_arc_sides": True}``, say). Not a test: a figure for the docs.
     """
     from controller.cm import CoordinationModule
 
@@ -477,7 +479,7 @@ def bench_cm_decision(
         )
         for _ in range(64)
     ]
-    cm = CoordinationModule()
+    cm = CoordinationModule(**dict(params or {}))
     cm.step(obs[0])  # fixes the obstacle field's width
     cm.fill_random(neurons, rng, n_obstacle=beams)
     # frozen while deciding: no monotony event (every 100 decisions) changes the networks, so

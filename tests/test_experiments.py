@@ -95,6 +95,11 @@ def test_decision_timing_helper_reports_microseconds() -> None:
     assert b["neurons"] == 20.0 and b["beams"] == 361.0
     assert 0.0 < b["decision_us_median"] <= b["decision_us_p90"]
     assert b["learn_us_median"] > 0.0
+    # the CM's parameters reach the module timed: the arc test on, and a bad value refused
+    arc = ex.bench_cm_decision(neurons=5, decisions=20, rounds=1, params={"oa_arc_sides": True})
+    assert arc["decision_us_median"] > 0.0
+    with pytest.raises(ValueError, match="vigilance"):
+        ex.bench_cm_decision(neurons=5, decisions=20, rounds=1, params={"vigilance": 2.0})
 
 
 def test_the_harness_is_the_client_over_zenoh_number_for_number() -> None:
