@@ -240,7 +240,13 @@ class ObstacleAvoidance:
        the margin) fills while the other's is empty, or, while the turn is still gentle
        (``f > full_turn_distance``), if the other side is clearly freer (``SIDE_SWITCH_MARGIN``).
        So a tie in front of a wall or in a corner is broken once, and the robot turns until it
-       faces free space instead of dithering.
+       faces free space instead of dithering;
+    5. with ``arc_sides`` (off by default) the turn is also followed along the arc the body
+       really sweeps (:meth:`arc_clearance`, ARC_STEP to ARC_LIMIT): before 3-4, an uncommitted
+       OA takes a side whose arc clears ARC_SWITCH more than the other's, and a committed one
+       leaves a side whose arc touches a reading before ARC_SHORT for one that clears
+       ARC_SWITCH more -- where both disks hold a reading, step 4 alone keeps a turn that goes
+       the long way round into a wall (docs/CONTROLLER.md §6.14).
 
     With nothing within reach it goes straight (strength 0: no opinion), so alone it explores and
     never seeks targets. In contact (``obs.stall``) the path counts as blocked at distance 0,
