@@ -74,7 +74,7 @@ class PriorityArbitration:
         speed: float = DEFAULT_SPEED,
         oa: ObstacleAvoidance | None = None,
         ts: TargetSeeking | None = None,
-        oa_arc_sides: bool = False,
+        oa_arc_sides: bool = True,
     ) -> None:
         if threshold <= 0.0:
             raise ValueError(f"threshold must be > 0, got {threshold!r}")

@@ -200,7 +200,8 @@ class CoordinationModule:
       everything the turn would sweep); 0: every ranger;
     - ``oa_arc_sides``: OA also chooses its side by the arc test
       (:meth:`ObstacleAvoidance.arc_clearance`: how far the body could turn along its real arc
-      each way before it touches a reading); False: by the turning disk alone (versions 1-6);
+      each way before it touches a reading); False: by the turning disk alone (versions 1-6,
+      and version 7's default until 2026-12-18);
     - ``output``/``contrast``: the output neuron's form (OUTPUTS) and an exponent on both
       weights (1: the plain weighted mean);
     - ``capacity``: neurons per network at most;
@@ -255,7 +256,7 @@ class CoordinationModule:
         behind_yield_cycles: int = 30,
         turn_guard_cycles: int = 1000,
         turn_guard_gap: float = 5.0,
-        oa_arc_sides: bool = False,
+        oa_arc_sides: bool = True,
         output: str = "gated_ts",
         contrast: float = 4.0,
         capacity: int = 200,

@@ -67,11 +67,12 @@ TURN_RATE = 1.0
 #: Room (m) a turning disk must have beyond the body: sonar noise and odometry of a real turn.
 TURN_MARGIN = 0.05
 
-#: The arc test (``arc_sides``): the turn is followed along the arc the body's centre sweeps at
-#: TURN_RATE, in steps of ARC_STEP up to ARC_LIMIT (rad) turned. A side whose arc touches a reading
-#: (within the body and TURN_MARGIN) after fewer than ARC_SHORT is "short"; a committed OA leaves a
-#: short side for one whose arc clears ARC_SWITCH more, an uncommitted one takes a side that
-#: clears ARC_SWITCH more than the other. First values, not tuned (docs/CONTROLLER.md §6.14).
+#: The arc test (``arc_sides``, on by default): the turn is followed along the arc the body's
+#: centre sweeps at TURN_RATE, in steps of ARC_STEP up to ARC_LIMIT (rad) turned. A side whose
+#: arc touches a reading (within the body and TURN_MARGIN) after fewer than ARC_SHORT is
+#: "short"; a committed OA leaves a short side for one whose arc clears ARC_SWITCH more, an
+#: uncommitted one takes a side that clears ARC_SWITCH more than the other. First values, not
+#: tuned (docs/CONTROLLER.md §6.14).
 ARC_STEP = math.radians(10.0)
 ARC_LIMIT = math.pi
 ARC_SHORT = math.radians(90.0)
@@ -198,9 +199,8 @@ class _BeamGeometry:
         self.sin_sides = np.stack(
             (np.sin(np.clip(math.pi / 2, lo, hi)), -np.sin(np.clip(-math.pi / 2, lo, hi)))
         )
-        #: each sector's bounds (rad) and their unit vectors, for the arc test
+        #: each sector's bounds (rad), for the arc test
         self.lo, self.hi = lo, hi
-        self.ends = np.stack((np.cos(lo), np.sin(lo), np.cos(hi), np.sin(hi)))
         #: the widest angle (rad) between two neighbouring beams ahead: what a sparse ranger
         #: cannot see between its beams (pi with fewer than two beams)
         self.widest_gap = float(np.diff(np.sort(f)).max()) if f.size >= 2 else math.pi
@@ -218,6 +218,108 @@ class _BeamGeometry:
         lo[order] = f[order] - below
         hi[order] = f[order] + above
         return lo, hi
+
+
+def arc_points(turn_radius: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The arc test's points: the angles turned (K,), ARC_STEP to ARC_LIMIT, and where the
+    body's centre is then, ``x`` and ``y`` (2, K), turning left (row 0) and right (row 1) on a
+    circle of ``turn_radius`` from the robot's pose (x ahead, y to the left)."""
+    turned = np.arange(1, round(ARC_LIMIT / ARC_STEP) + 1) * ARC_STEP
+    ax = turn_radius * np.sin(turned)
+    ay = turn_radius * (1.0 - np.cos(turned))
+    return turned, np.stack((ax, ax)), np.stack((ay, -ay))
+
+
+def arc_touches(
+    x: np.ndarray, y: np.ndarray, lo: np.ndarray, hi: np.ndarray, d: np.ndarray, touch: float
+) -> np.ndarray:
+    """Whether each arc point comes within ``touch`` of each reading's sector, by broadcasting:
+    the points ``x``, ``y`` and the sectors ``lo``, ``hi`` (rad), ``d`` (m) of any shapes that
+    broadcast together. A sector is an arc of radius ``d`` from ``lo`` to ``hi``: a point whose
+    direction lies inside it is ``|rho - d|`` away, any other is as far as the nearer end."""
+    rho, phi = np.hypot(x, y), np.arctan2(y, x)
+    inside = (phi >= lo) & (phi <= hi)
+    end2 = np.minimum(
+        (x - d * np.cos(lo)) ** 2 + (y - d * np.sin(lo)) ** 2,
+        (x - d * np.cos(hi)) ** 2 + (y - d * np.sin(hi)) ** 2,
+    )
+    return np.where(inside, np.abs(rho - d) < touch, end2 < touch * touch)
+
+
+class _ArcTable:
+    """The arc test of one beam geometry, tabulated once so that a scan costs a lookup.
+
+    For one side and one beam, the angle the body turns before it touches the beam's reading is a
+    step function of the reading's distance ``d``: each arc point touches the sector for ``d`` in
+    one radial interval or in the intervals about the sector's two ends, whose ends are the
+    function's only breakpoints, and nothing farther than ``cap = 2 turn_radius + touch``
+    touches at all. The
+    table holds every breakpoint with the value just after it, offset per side and beam into one
+    sorted array, so :meth:`clearance` is one ``searchsorted`` of the scan's near readings: the
+    stepped test of :func:`arc_touches`, exactly, up to rounding at a breakpoint. Built once per
+    geometry and shared (about 0.1 s for the 361-beam laser).
+    """
+
+    def __init__(self, lo: np.ndarray, hi: np.ndarray, turn_radius: float, touch: float) -> None:
+        turned, x, y = arc_points(turn_radius)
+        cap = 2.0 * turn_radius + touch
+        n, k = lo.size, turned.size
+        xs, ys = x[:, :, None], y[:, :, None]  # (2, K, 1) against beams (N,)
+        rho = np.hypot(xs, ys)
+        with np.errstate(invalid="ignore"):
+            cands = [
+                np.broadcast_to(rho - touch, (2, k, n)),
+                np.broadcast_to(rho + touch, (2, k, n)),
+            ]
+            for end in (lo, hi):
+                c = xs * np.cos(end) + ys * np.sin(end)
+                root = np.sqrt(c * c - rho * rho + touch * touch)  # NaN: the end never touches
+                cands += [c - root, c + root]
+        bps = np.concatenate(cands, axis=1).transpose(0, 2, 1)  # (2, N, 6K)
+        bps = np.clip(np.nan_to_num(bps, nan=cap), 0.0, cap)
+        zeros = np.zeros((2, n, 1))
+        bps = np.sort(np.concatenate((zeros, bps, zeros + cap), axis=2), axis=2)
+        # each segment's value, read at its middle; from cap on nothing touches
+        mid = (bps[:, :, :-1] + bps[:, :, 1:]) / 2.0  # (2, N, M)
+        hit = arc_touches(
+            x[:, :, None, None], y[:, :, None, None], lo[:, None], hi[:, None], mid[:, None], touch
+        )  # (2, K, N, M)
+        first = np.where(hit.any(axis=1), turned[hit.argmax(axis=1)], ARC_LIMIT)
+        values = np.concatenate((first, np.full((2, n, 1), ARC_LIMIT)), axis=2)
+        self.cap = cap
+        self._step = cap + 1.0
+        offsets = np.arange(2 * n, dtype=np.float64).reshape(2, n, 1) * self._step
+        keys, values = (bps + offsets).ravel(), values.ravel()
+        # only the breakpoints where the value changes, and each beam's first: a short table
+        starts = np.zeros(bps.shape, dtype=bool)
+        starts[:, :, 0] = True
+        keep = starts.ravel() | np.concatenate(([True], values[1:] != values[:-1]))
+        # _values[i] is the value from key i - 1 on: searchsorted's index reads it directly
+        self._keys, self._values = keys[keep], np.concatenate(([ARC_LIMIT], values[keep]))
+        self._query = offsets[:, :, 0]  # (2, N): where each side's beam starts in the keys
+
+    def clearance(self, d: np.ndarray) -> tuple[float, float]:
+        """How far (rad) the body turns left and right before touching one of readings ``d``."""
+        near = np.flatnonzero(d < self.cap)
+        if not near.size:
+            return ARC_LIMIT, ARC_LIMIT
+        at = np.searchsorted(self._keys, (self._query[:, near] + d[near]).ravel(), "right")
+        left, right = self._values[at].reshape(2, -1).min(axis=1)
+        return float(left), float(right)
+
+
+_ARC_TABLES: dict[tuple[bytes, bytes, float, float], _ArcTable] = {}
+
+
+def _arc_table(g: _BeamGeometry, turn_radius: float, touch: float) -> _ArcTable:
+    """The arc table of ``g``'s sectors, shared by every OA with the same geometry."""
+    key = (g.lo.tobytes(), g.hi.tobytes(), float(turn_radius), float(touch))
+    table = _ARC_TABLES.get(key)
+    if table is None:
+        if len(_ARC_TABLES) >= 16:
+            _ARC_TABLES.clear()
+        table = _ARC_TABLES[key] = _ArcTable(g.lo, g.hi, turn_radius, touch)
+    return table
 
 
 class ObstacleAvoidance:
@@ -241,12 +343,14 @@ class ObstacleAvoidance:
        (``f > full_turn_distance``), if the other side is clearly freer (``SIDE_SWITCH_MARGIN``).
        So a tie in front of a wall or in a corner is broken once, and the robot turns until it
        faces free space instead of dithering;
-    5. with ``arc_sides`` (off by default) the turn is also followed along the arc the body
-       really sweeps (:meth:`arc_clearance`, ARC_STEP to ARC_LIMIT): before 3-4, an uncommitted
-       OA takes a side whose arc clears ARC_SWITCH more than the other's, and a committed one
-       leaves a side whose arc touches a reading before ARC_SHORT for one that clears
-       ARC_SWITCH more -- where both disks hold a reading, step 4 alone keeps a turn that goes
-       the long way round into a wall (docs/CONTROLLER.md §6.14).
+    5. the turn is also followed along the arc the body really sweeps (:meth:`arc_clearance`,
+       ARC_STEP to ARC_LIMIT): before 3-4, an uncommitted OA takes a side whose arc clears
+       ARC_SWITCH more than the other's, and a committed one leaves a side whose arc touches a
+       reading before ARC_SHORT for one that clears ARC_SWITCH more -- where both disks hold a
+       reading, step 4 alone keeps a turn that goes the long way round into a wall
+       (docs/CONTROLLER.md §6.14). Only where it can change the side: a side whose disk (with
+       the margin) is empty clears its whole arc. ``arc_sides=False``: steps 3-4 alone, as
+       before 2026-12-18.
 
     With nothing within reach it goes straight (strength 0: no opinion), so alone it explores and
     never seeks targets. In contact (``obs.stall``) the path counts as blocked at distance 0,
@@ -266,7 +370,7 @@ class ObstacleAvoidance:
         clearance: float = DEFAULT_CLEARANCE,
         full_turn_distance: float = DEFAULT_FULL_TURN_DISTANCE,
         turn_radius: float | None = None,
-        arc_sides: bool = False,
+        arc_sides: bool = True,
     ) -> None:
         if not 0.0 <= full_turn_distance < reach:
             raise ValueError("need 0 <= full_turn_distance < reach")
@@ -284,18 +388,8 @@ class ObstacleAvoidance:
         self._disk2 = (self.turn_radius + robot_radius + TURN_MARGIN) ** 2
         self._body_disk2 = (self.turn_radius + robot_radius) ** 2
         self.arc_sides = bool(arc_sides)
-        # the arc test's points, left (row 0) and right (row 1), and how far out a reading can
-        # touch them at all
-        turned = np.arange(1, round(ARC_LIMIT / ARC_STEP) + 1) * ARC_STEP
-        self._arc_turned = turned
-        ax = self.turn_radius * np.sin(turned)
-        ay = self.turn_radius * (1.0 - np.cos(turned))
-        self._arc_x = np.stack((ax, ax))
-        self._arc_y = np.stack((ay, -ay))
-        self._arc_rho = np.hypot(self._arc_x, self._arc_y)[:, :, None]
-        self._arc_phi = np.arctan2(self._arc_y, self._arc_x)[:, :, None]
         self._arc_touch = robot_radius + TURN_MARGIN
-        self._arc_reach = 2.0 * self.turn_radius + self._arc_touch
+        self._arc_table: tuple[_BeamGeometry, _ArcTable] | None = None
         self._geom_angles: np.ndarray | None = None
         self._geom: _BeamGeometry | None = None
         self.reset()
@@ -332,24 +426,9 @@ class ObstacleAvoidance:
 
     def _arcs(self, d: np.ndarray, g: _BeamGeometry) -> tuple[float, float]:
         """The arc test of :meth:`arc_clearance` on readings ``d`` (far ones stand at _FAR)."""
-        near = np.flatnonzero(d < self._arc_reach)
-        if not near.size:
-            return ARC_LIMIT, ARC_LIMIT
-        dn = d[near]
-        # distance of each arc point (2, K, 1) to each reading's sector (an arc of radius d):
-        # radial where the point's direction is inside the sector, else to the nearer end
-        inside = (self._arc_phi >= g.lo[near]) & (self._arc_phi <= g.hi[near])
-        radial = np.abs(self._arc_rho - dn)
-        c_lo, s_lo, c_hi, s_hi = g.ends[:, near] * dn
-        x, y = self._arc_x[:, :, None], self._arc_y[:, :, None]
-        end2 = np.minimum((x - c_lo) ** 2 + (y - s_lo) ** 2, (x - c_hi) ** 2 + (y - s_hi) ** 2)
-        dist = np.where(inside, radial, np.sqrt(end2)).min(axis=2)
-        touch = dist < self._arc_touch
-        first = touch.argmax(axis=1)
-        left, right = (
-            float(self._arc_turned[first[k]]) if touch[k, first[k]] else ARC_LIMIT for k in (0, 1)
-        )
-        return left, right
+        if self._arc_table is None or self._arc_table[0] is not g:
+            self._arc_table = (g, _arc_table(g, self.turn_radius, self._arc_touch))
+        return self._arc_table[1].clearance(d)
 
     def _rooms(self, d: np.ndarray, g: _BeamGeometry) -> tuple[float, float]:
         """The squared distance of the nearest reading's nearest sector point to the left and
@@ -421,20 +500,24 @@ class ObstacleAvoidance:
 
     def _choose_side(self, d: np.ndarray, g: _BeamGeometry, free: float) -> int:
         """+1 (left) or -1 (right): steps 3 and 4 of the class docstring (and 5, the arc)."""
-        if self.arc_sides:
+        room_left, room_right = self._rooms(d, g)
+        ok_left, ok_right = room_left > self._disk2, room_right > self._disk2
+        side = self._side
+        # the arc test, only where it can change the side: an arc point lies turn_radius from
+        # its turning centre, so a side whose disk (with the margin) is empty clears its whole
+        # arc, and the disk rule below already takes an empty side over an occupied one
+        clear = (ok_left or ok_right) if side == 0 else (ok_left if side > 0 else ok_right)
+        if self.arc_sides and not clear:
             arc_left, arc_right = self._arcs(d, g)
-            if self._side == 0:
+            if side == 0:
                 if abs(arc_left - arc_right) >= ARC_SWITCH:
                     return 1 if arc_left > arc_right else -1
             else:
-                here, there = (arc_left, arc_right) if self._side > 0 else (arc_right, arc_left)
+                here, there = (arc_left, arc_right) if side > 0 else (arc_right, arc_left)
                 if here < ARC_SHORT and there >= here + ARC_SWITCH:
-                    return -self._side
-        room_left, room_right = self._rooms(d, g)
-        ok_left, ok_right = room_left > self._disk2, room_right > self._disk2
+                    return -side
         clears = g.w_sides @ np.minimum(d, self.reach)
         left, right = float(clears[0]), float(clears[1])
-        side = self._side
         if side == 0:
             if ok_left != ok_right:
                 return 1 if ok_left else -1
@@ -520,7 +603,7 @@ class FixedBlend:
         oa: ObstacleAvoidance | None = None,
         ts: TargetSeeking | None = None,
         tie_break: str = "mean",
-        oa_arc_sides: bool = False,
+        oa_arc_sides: bool = True,
     ) -> None:
         if not 0.0 <= w_oa <= 1.0:
             raise ValueError(f"w_oa must be in [0, 1], got {w_oa!r}")

@@ -752,9 +752,11 @@ def write_plots(doc: Mapping[str, Any], out_dir: str) -> list[str] | str:
 # ---------------------------------------------------------------- ablation
 
 
-#: What version 6 changed from version 5's defaults, version 5 from version 4's, and version 4
-#: from version 3's (docs/CONTROLLER.md §6.7, §6.8, §6.13).
-V5: dict[str, object] = {"turn_guard_cycles": 0}
+#: What version 7 changed from version 6's defaults (OA's arc test, on since 2026-12-18),
+#: version 6 from version 5's, version 5 from version 4's, and version 4 from version 3's
+#: (docs/CONTROLLER.md §6.7, §6.8, §6.13, §6.14).
+V6: dict[str, object] = {"oa_arc_sides": False}
+V5: dict[str, object] = {**V6, "turn_guard_cycles": 0}
 V4: dict[str, object] = {**V5, "behind_yield": 180.0}
 V3: dict[str, object] = {
     **V4,
@@ -768,8 +770,8 @@ V3: dict[str, object] = {
 #: has the wider sweep of ``python -m hsoc.experiments ablation``). Groups: vigilance, learning
 #: rate, credit history, output-neuron form (with the tie-break and TS's yield), the turn
 #: guard, OA's hold, monotony, the bias, the near miss, OD's mirrored learning, the modules of
-#: versions 1-5, and the fixed blend given the CM's tie-break (how much of the CM's lead is
-#: that rule alone).
+#: versions 1-6 (version 6: OA without the arc test), and the fixed blend given the CM's
+#: tie-break (how much of the CM's lead is that rule alone).
 ABLATE: tuple[tuple[str, ex.ControllerSpec], ...] = (
     ("defaults", "cm"),
     ("vigilance", ("cm", {"vigilance": 0.7})),
@@ -807,6 +809,7 @@ ABLATE: tuple[tuple[str, ex.ControllerSpec], ...] = (
     ("mirror", ("cm", {"od_mirror": False})),
     ("monotony", ("cm", {"monotony_steps": 20})),
     ("monotony", ("cm", {"monotony_steps": 100})),
+    ("version 6", ("cm", V6)),
     ("version 5", ("cm", V5)),
     ("version 4", ("cm", V4)),
     ("version 3", ("cm", V3)),

@@ -420,9 +420,13 @@ def summarise(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
-def _fmt(s: Mapping[str, float], digits: int = 0) -> str:
-    f = f"{{:.{digits}f}}"
-    return f"{f.format(s['median'])} [{f.format(s['min'])}-{f.format(s['max'])}]"
+def _fmt(s: Mapping[str, float]) -> str:
+    """``median [min-max]``; a median between two counts keeps its half (0.5, not 0)."""
+
+    def num(v: float) -> str:
+        return f"{v:.0f}" if float(v).is_integer() else f"{v:.1f}"
+
+    return f"{num(s['median'])} [{num(s['min'])}-{num(s['max'])}]"
 
 
 def format_table(summary: Sequence[Mapping[str, Any]]) -> str:

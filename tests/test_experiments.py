@@ -84,6 +84,21 @@ def test_a_grid_in_two_spawned_workers_matches_the_serial_one() -> None:
     assert {line["setting"] for line in lines} == {"ts", "oa"}
 
 
+def test_the_grid_table_keeps_a_median_between_two_counts() -> None:
+    """Over an even number of seeds the median of 0 and 1 collisions is 0.5: printed so, not
+    rounded to 0 (round half to even) as it was."""
+    runs = [
+        {**r, "collisions": c, "collisions_first_half": c}
+        for r, c in zip(
+            ex.run_grid(["open"], ["ts"], [0, 1], configs=[("laser", "ideal")], steps_budget=5),
+            (0, 1),
+            strict=True,
+        )
+    ]
+    (row,) = ex.format_table(ex.summarise(runs)).splitlines()[2:]
+    assert "0.5 [0-1]" in row and "0 [0-0]" in row
+
+
 def test_the_step_budget_and_configurations_are_named_constants() -> None:
     assert 6000 <= ex.STEP_BUDGET <= 10000
     assert set(ex.CONFIGS) == {(g, m) for g in ("laser", "sonar") for m in ("ideal", "realistic")}

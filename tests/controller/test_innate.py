@@ -23,7 +23,7 @@ from controller import (
 )
 from controller.baselines import PriorityArbitration
 from controller.cm import CoordinationModule
-from controller.innate import ARC_LIMIT
+from controller.innate import ARC_LIMIT, arc_points, arc_touches
 
 MAX_RANGE = 5.0
 LASER = np.linspace(-math.pi / 2, math.pi / 2, 361).astype(np.float32)
@@ -338,12 +338,12 @@ def test_oa_arc_clearance_follows_the_body_along_its_turning_arc(geom: str) -> N
 def test_oa_with_arc_sides_leaves_a_committed_turn_its_arc_would_not_clear(geom: str) -> None:
     """Committed to the right, a wall closing in ahead-right and a post 0.8 m to the left: both
     turning disks hold a reading, so the disk rule keeps turning right, into the wall (its arc
-    touches it after 70 deg). With ``arc_sides`` OA sees that the left arc clears at least 130
-    deg, and turns left; off (the default), it turns right as before."""
+    touches it after 70 deg). With ``arc_sides`` (the default) OA sees that the left arc clears
+    at least 130 deg, and turns left; off, it turns right as the disk rule alone did."""
     angles = GEOMETRIES[geom]
     scene = [diagonal_wall(0.6, -37.0), ((-0.05, 0.8), (0.05, 0.8))]
     commit = [wall_ahead(0.9), wall_left(0.8)]  # a first scan that commits OA to the right
-    plain, arc = ObstacleAvoidance(), ObstacleAvoidance(arc_sides=True)
+    plain, arc = ObstacleAvoidance(arc_sides=False), ObstacleAvoidance()
     for oa in (plain, arc):
         assert oa.propose(obs_of(angles, commit)).dhead == pytest.approx(-MAX_TURN)
     assert plain.propose(obs_of(angles, scene)).dhead == pytest.approx(-MAX_TURN)
@@ -352,14 +352,73 @@ def test_oa_with_arc_sides_leaves_a_committed_turn_its_arc_would_not_clear(geom:
     left, right = (math.degrees(a) for a in arc.arc_clearance())
     assert right == pytest.approx(70.0) and left >= 130.0
     # uncommitted, a side whose arc clears ARC_SWITCH more than the other's is taken at once
-    fresh = ObstacleAvoidance(arc_sides=True)
+    fresh = ObstacleAvoidance()
     assert fresh.propose(obs_of(angles, [diagonal_wall(0.6, -37.0)])).dhead > 0.0
 
 
+def random_scans(angles: np.ndarray, n: int, seed: int) -> list[np.ndarray]:
+    """``n`` scans of ``angles``: nothing within ``MAX_RANGE`` but up to three objects at random,
+    each a run of neighbouring beams at one distance (0.1 to 1.5 m, up to a little beyond the
+    turning arcs' reach) with a little noise: every kind of arc the test sees."""
+    rng = np.random.default_rng(seed)
+    scans = []
+    for _ in range(n):
+        r = np.full(angles.size, 2.0 * MAX_RANGE)
+        for _ in range(rng.integers(0, 4)):
+            start = rng.integers(0, angles.size)
+            stop = start + rng.integers(1, max(2, angles.size // 3))
+            r[start:stop] = rng.uniform(0.1, 1.5) + rng.normal(0.0, 0.02, r[start:stop].size)
+        scans.append(r.astype(np.float32))
+    return scans
+
+
+@pytest.mark.parametrize("geom", GEOMETRIES)
+def test_the_tabulated_arc_test_gives_the_stepped_test_exactly(geom: str) -> None:
+    """``arc_clearance()`` reads a table built once per beam geometry; on random scans it says
+    what following every arc point against every reading's sector (``arc_touches``) says."""
+    angles = GEOMETRIES[geom]
+    oa = ObstacleAvoidance()
+    turned, x, y = arc_points(oa.turn_radius)
+    touch = oa.robot_radius + 0.05  # TURN_MARGIN
+    seen = set()
+    for r in random_scans(angles, 400, seed=7):
+        oa.propose(Observation(ranges=r, angles=angles, max_range=MAX_RANGE))
+        got = oa.arc_clearance()
+        seen.add(got)
+        if oa._last is None:
+            assert got == (ARC_LIMIT, ARC_LIMIT)
+            continue
+        d, g = oa._last
+        hit = arc_touches(x[:, :, None], y[:, :, None], g.lo, g.hi, d, touch).any(axis=2)
+        want = tuple(float(turned[h.argmax()]) if h.any() else ARC_LIMIT for h in hit)
+        assert got == want
+    assert len(seen) >= 10  # the scans reach many different arcs, not only "touch at once"
+
+
+@pytest.mark.parametrize("geom", GEOMETRIES)
+def test_a_side_whose_turning_disk_is_empty_clears_its_whole_arc(geom: str) -> None:
+    """What lets OA skip the arc test: the arc's points lie ``turn_radius`` from the turning
+    centre, so a reading that touches one lies inside the turning disk with the margin."""
+    angles = GEOMETRIES[geom]
+    oa = ObstacleAvoidance()
+    empty = 0
+    for r in random_scans(angles, 400, seed=8):
+        oa.propose(Observation(ranges=r, angles=angles, max_range=MAX_RANGE))
+        if oa._last is None:
+            continue
+        rooms = oa._rooms(*oa._last)
+        for room, arc in zip(rooms, oa.arc_clearance(), strict=True):
+            if room > oa._disk2:
+                empty += 1
+                assert arc == ARC_LIMIT
+    assert empty >= 50
+
+
 def test_the_arc_rule_reaches_oa_through_every_controller_built_on_it() -> None:
-    assert not ObstacleAvoidance().arc_sides
-    assert FixedBlend(oa_arc_sides=True).oa.arc_sides
-    assert PriorityArbitration(oa_arc_sides=True).oa.arc_sides
-    assert not PriorityArbitration().oa.arc_sides
-    assert CoordinationModule(oa_arc_sides=True).oa.arc_sides
-    assert not CoordinationModule().oa.arc_sides
+    """On by default in OA and in every controller built on it, so the baselines and the CM
+    share one innate OA; each can turn it off."""
+    assert ObstacleAvoidance().arc_sides
+    assert not ObstacleAvoidance(arc_sides=False).arc_sides
+    for make in (FixedBlend, PriorityArbitration, CoordinationModule):
+        assert make().oa.arc_sides
+        assert not make(oa_arc_sides=False).oa.arc_sides

@@ -9,6 +9,7 @@ import os
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -36,11 +37,11 @@ SONAR = np.radians([-90.0, -30.0, -15.0, 0.0, 15.0, 30.0, 90.0]).astype(np.float
 Tmpfs = Callable[[Path, str], contextlib.AbstractContextManager[Path]]
 
 
-def experienced(seed: int = 0, steps: int = 60) -> CoordinationModule:
+def experienced(seed: int = 0, steps: int = 60, **params: Any) -> CoordinationModule:
     """A module that has been through collisions, captures, contacts, near misses and
     monotony (every 9th cycle the way is clear, which re-arms the near miss)."""
     rng = np.random.default_rng(seed)
-    cm = CoordinationModule(monotony_steps=20)
+    cm = CoordinationModule(monotony_steps=20, **params)
     for i in range(steps):
         ranges = rng.uniform(0.2, 3.0, 361)
         if i % 9 == 4:
@@ -338,8 +339,7 @@ def test_an_older_file_loads_and_acts_as_it_was_saved(tmp_path: Path, version: i
     the one that saved it -- with the laser and with the sonars -- and anything else is
     refused."""
     assert VERSION == 7
-    cm = experienced()
-    assert cm.oa_arc_sides is False  # as versions 1-6 did
+    cm = experienced(oa_arc_sides=False)  # as versions 1-6 did
     drop: tuple[str, ...] = V7_NEW
     if version <= 5:
         cm.turn_guard_cycles = 0  # as versions 1-5 did
