@@ -253,11 +253,11 @@ class _ArcTable:
     step function of the reading's distance ``d``: each arc point touches the sector for ``d`` in
     one radial interval or in the intervals about the sector's two ends, whose ends are the
     function's only breakpoints, and nothing farther than ``cap = 2 turn_radius + touch``
-    touches at all. The
-    table holds every breakpoint with the value just after it, offset per side and beam into one
-    sorted array, so :meth:`clearance` is one ``searchsorted`` of the scan's near readings: the
-    stepped test of :func:`arc_touches`, exactly, up to rounding at a breakpoint. Built once per
-    geometry and shared (about 0.1 s for the 361-beam laser).
+    touches at all. The table holds the breakpoints where the value changes, each with the
+    value just after it, offset per side and beam into one sorted array, so :meth:`clearance`
+    is one ``searchsorted`` of the scan's near readings: the stepped test of
+    :func:`arc_touches`, exactly, up to rounding at a breakpoint. Built once per geometry and
+    shared (about 0.1 s for the 361-beam laser).
     """
 
     def __init__(self, lo: np.ndarray, hi: np.ndarray, turn_radius: float, touch: float) -> None:
