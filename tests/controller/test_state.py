@@ -416,3 +416,29 @@ def test_an_older_file_loads_and_acts_as_it_was_saved(tmp_path: Path, version: i
     noarc = tmp_path / "v7-no-arc.state"
     _write_version(new, noarc, 7, drop=V7_NEW)
     _refused(noarc, r"missing \['oa_arc_sides'\]")
+
+
+@pytest.mark.parametrize("arc", [False, True])
+def test_a_version_7_file_keeps_its_own_arc_test_whatever_the_default(
+    tmp_path: Path, arc: bool
+) -> None:
+    """The arc test became the default after version-7 files were first written: a file
+    records ``oa_arc_sides``, so a module learned without it loads without it (and decides as
+    it did), and one learned with it loads with it -- no new version was needed."""
+    assert CoordinationModule().oa_arc_sides is True  # today's default
+    cm = experienced(oa_arc_sides=arc)
+    path = tmp_path / "cm.state"
+    cm.save(path)
+    back = load_controller(path)
+    assert back.oa_arc_sides is arc and back.oa.arc_sides is arc
+    assert_same_state(cm, back)
+    for seed in range(3):  # and the two decide alike from here on
+        rng = np.random.default_rng(seed)
+        obs = Observation(
+            ranges=rng.uniform(0.2, 3.0, 361).astype(np.float32),
+            angles=LASER,
+            max_range=5.0,
+            target_bearing=float(rng.uniform(-3.0, 3.0)),
+            target_distance=float(rng.uniform(0.2, 9.0)),
+        )
+        assert back.step(obs).dhead == cm.step(obs).dhead
