@@ -287,8 +287,7 @@ class _ArcTable:
         first = np.where(hit.any(axis=1), turned[hit.argmax(axis=1)], ARC_LIMIT)
         values = np.concatenate((first, np.full((2, n, 1), ARC_LIMIT)), axis=2)
         self.cap = cap
-        self._step = cap + 1.0
-        offsets = np.arange(2 * n, dtype=np.float64).reshape(2, n, 1) * self._step
+        offsets = np.arange(2 * n, dtype=np.float64).reshape(2, n, 1) * (cap + 1.0)
         keys, values = (bps + offsets).ravel(), values.ravel()
         # only the breakpoints where the value changes, and each beam's first: a short table
         starts = np.zeros(bps.shape, dtype=bool)

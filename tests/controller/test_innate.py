@@ -23,7 +23,7 @@ from controller import (
 )
 from controller.baselines import PriorityArbitration
 from controller.cm import CoordinationModule
-from controller.innate import ARC_LIMIT, arc_points, arc_touches
+from controller.innate import ARC_LIMIT, TURN_MARGIN, arc_points, arc_touches
 
 MAX_RANGE = 5.0
 LASER = np.linspace(-math.pi / 2, math.pi / 2, 361).astype(np.float32)
@@ -379,7 +379,7 @@ def test_the_tabulated_arc_test_gives_the_stepped_test_exactly(geom: str) -> Non
     angles = GEOMETRIES[geom]
     oa = ObstacleAvoidance()
     turned, x, y = arc_points(oa.turn_radius)
-    touch = oa.robot_radius + 0.05  # TURN_MARGIN
+    touch = oa.robot_radius + TURN_MARGIN
     seen = set()
     for r in random_scans(angles, 400, seed=7):
         oa.propose(Observation(ranges=r, angles=angles, max_range=MAX_RANGE))
