@@ -47,6 +47,39 @@ class Action:
     info: dict[str, float] = field(default_factory=dict)  # introspection, e.g. w_OA, w_TS
 
 
+class SameAngles:
+    """Recognises the beam angles last remembered, for the caches built per beam geometry.
+
+    The same array costs an identity test. A new array holding the same angles, which is what
+    every scan decoded from the wire brings, costs one comparison of its bytes (1.4 kB for the
+    laser), a fraction of ``np.array_equal``. Equal bytes are equal angles; angles equal as
+    numbers but not as bytes (0.0 and -0.0, another dtype) only cost a rebuild.
+    """
+
+    __slots__ = ("_key", "_source")
+
+    def __init__(self) -> None:
+        self._source: np.ndarray | None = None
+        self._key: tuple[str, tuple[int, ...], bytes] | None = None
+
+    @staticmethod
+    def _key_of(angles: np.ndarray) -> tuple[str, tuple[int, ...], bytes]:
+        return angles.dtype.str, angles.shape, angles.tobytes()
+
+    def __call__(self, angles: np.ndarray) -> bool:
+        """Whether ``angles`` are the angles last remembered."""
+        if angles is self._source:
+            return True
+        if self._key is not None and self._key == self._key_of(angles):
+            self._source = angles
+            return True
+        return False
+
+    def remember(self, angles: np.ndarray) -> None:
+        """Remember ``angles`` (after building what depends on them)."""
+        self._source, self._key = angles, self._key_of(angles)
+
+
 @runtime_checkable
 class Controller(Protocol):
     """Every controller (OA, TS, blends, the coordination module, VFH) has this shape."""

@@ -35,7 +35,7 @@ import math
 
 import numpy as np
 
-from .base import MAX_TURN, Action, Observation
+from .base import MAX_TURN, Action, Observation, SameAngles
 from .innate import DEFAULT_SPEED, ObstacleAvoidance, TargetSeeking
 
 #: Priority arbitration's switch distance (m): OA takes over when a reading in front is nearer.
@@ -147,9 +147,8 @@ class VFH:
         self.robot_radius = robot_radius
         self.mu = (float(mu[0]), float(mu[1]), float(mu[2]))
         self._centres = (np.arange(n) + 0.5) * self._alpha  # sector k: [k, k+1) alpha, CCW
-        self._geom_angles: np.ndarray | None = None
         self._spans: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self._source: np.ndarray | None = None  # the angles array last seen (identity cache)
+        self._same_angles = SameAngles()
         self.reset()
 
     def reset(self) -> None:
@@ -161,12 +160,7 @@ class VFH:
 
     def _beam_spans(self, angles: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Each beam's angle and its half-extents below/above (rad), all (N,); cached."""
-        g = self._geom_angles
-        same = g is not None and (
-            angles is self._source or (g.shape == angles.shape and np.array_equal(g, angles))
-        )
-        if same and self._spans is not None:
-            self._source = angles
+        if self._spans is not None and self._same_angles(angles):
             return self._spans
         phi = np.asarray(angles, dtype=np.float64)
         order = np.argsort(phi)
@@ -179,8 +173,7 @@ class VFH:
         below, above = np.empty_like(phi), np.empty_like(phi)
         below[order], above[order] = b_sorted, a_sorted
         self._spans = (phi, below, above)
-        self._geom_angles = np.array(angles, copy=True)
-        self._source = angles
+        self._same_angles.remember(angles)
         return self._spans
 
     def polar_histogram(self, obs: Observation) -> np.ndarray:

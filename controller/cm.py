@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from .base import Action, Observation
+from .base import Action, Observation, SameAngles
 from .fields import (
     DEFAULT_D_MAX,
     DEFAULT_REACH,
@@ -86,8 +86,7 @@ class SectorPool:
         if n < 2:
             raise ValueError(f"need at least 2 obstacle sectors, got {n}")
         self.n = n
-        self._angles: np.ndarray | None = None
-        self._source: np.ndarray | None = None  # the array last seen (identity cache)
+        self._same = SameAngles()
         self._index = np.zeros((n, 1), dtype=np.int64)
         self._padded = np.full(1, np.inf)
 
@@ -109,16 +108,13 @@ class SectorPool:
         for j, m in enumerate(members):
             index[j, : len(m)] = m
         self._index = index
-        self._angles = np.array(angles, copy=True)
         self._padded = np.full(phi.size + 1, np.inf)  # the readings, then the padding
 
     def __call__(self, ranges: np.ndarray, angles: np.ndarray) -> np.ndarray:
         """``ranges`` (N,) (m) along ``angles`` (N,) -> the nearest reading per sector, (n,)."""
-        if angles is not self._source:  # a new array: the same geometry, or a new one?
-            a = self._angles
-            if a is None or a.shape != angles.shape or not np.array_equal(a, angles):
-                self._build(angles)
-            self._source = angles
+        if not self._same(angles):
+            self._build(angles)
+            self._same.remember(angles)
         padded = self._padded
         padded[:-1] = ranges
         return np.minimum.reduce(padded[self._index], axis=1)
@@ -446,7 +442,10 @@ class CoordinationModule:
     def step(self, obs: Observation) -> Action:
         """One decision: propose (OA, TS) -> weigh (CM) -> resolve (output neuron)."""
         o, a, b = self.fields(obs)
-        p_oa, p_ts = self._hold(self.oa.propose(obs)), self.ts.propose(obs)
+        p_oa = self._hold(self.oa.propose(obs))
+        # TS reads the direction field TA reads: computed once when their widths agree
+        ts = self.ts
+        p_ts = ts.propose_field(a) if ts.n_direction == self.n_direction else ts.propose(obs)
         if obs.capture:
             self._yields_left = self.behind_yield_cycles
             self._guards_left = self.turn_guard_cycles

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base import MAX_TURN, Action, Observation
+from .base import MAX_TURN, Action, Observation, SameAngles
 from .fields import DEFAULT_REACH, N_SENSORS, decode_bearing, target_direction_field
 
 #: The one constant speed every controller commands (m/s): the paper's robot "moves one constant
@@ -86,6 +86,8 @@ FRONT_LIMIT = math.pi / 2 + 1e-6
 #: and the side sonars) stay blind gaps, which the turning-disk test covers from the side sonars.
 MAX_SECTOR_HALF = math.radians(15.0)
 
+
+_MIN, _MAX = np.minimum.reduce, np.maximum.reduce  # ndarray.min/max without their wrappers
 
 #: Stand-in distance (m) for "nothing seen": finite, unlike inf, so that ``far * 0`` is 0, not NaN.
 _FAR = 1e6
@@ -193,6 +195,8 @@ class _BeamGeometry:
         inner = np.where((lo <= 0.0) & (hi >= 0.0), 0.0, np.minimum(np.abs(lo), np.abs(hi)))
         self.lat = np.sin(inner)
         self.fwd = np.cos(inner)
+        #: ``lat`` and ``fwd`` stacked, so that one product gives the lateral and forward distances
+        self.lat_fwd = np.stack((self.lat, self.fwd))
         left, right = f > 0.0, f < 0.0
         self.sides = np.stack((left, right)).astype(np.float64)
         self.w_sides = self.sides / np.maximum(self.sides.sum(axis=1, keepdims=True), 1.0)
@@ -295,15 +299,18 @@ class _ArcTable:
         keep = starts.ravel() | np.concatenate(([True], values[1:] != values[:-1]))
         # _values[i] is the value from key i - 1 on: searchsorted's index reads it directly
         self._keys, self._values = keys[keep], np.concatenate(([ARC_LIMIT], values[keep]))
-        self._query = offsets[:, :, 0]  # (2, N): where each side's beam starts in the keys
+        # (N, 2): where each beam's left and right tables start in the keys, a row per beam
+        self._query = np.ascontiguousarray(offsets[:, :, 0].T)
 
     def clearance(self, d: np.ndarray) -> tuple[float, float]:
         """How far (rad) the body turns left and right before touching one of readings ``d``."""
-        near = np.flatnonzero(d < self.cap)
-        if not near.size:
+        near = d < self.cap
+        if not np.count_nonzero(near):
             return ARC_LIMIT, ARC_LIMIT
-        at = np.searchsorted(self._keys, (self._query[:, near] + d[near]).ravel(), "right")
-        left, right = self._values[at].reshape(2, -1).min(axis=1)
+        keys = self._query[near]  # (k, 2), a copy
+        keys += d[near][:, None]
+        at = np.searchsorted(self._keys, keys.ravel(), "right")
+        left, right = _MIN(self._values[at].reshape(-1, 2), axis=0)
         return float(left), float(right)
 
 
@@ -389,7 +396,7 @@ class ObstacleAvoidance:
         self.arc_sides = bool(arc_sides)
         self._arc_touch = robot_radius + TURN_MARGIN
         self._arc_table: tuple[_BeamGeometry, _ArcTable] | None = None
-        self._geom_angles: np.ndarray | None = None
+        self._same_angles = SameAngles()
         self._geom: _BeamGeometry | None = None
         self.reset()
 
@@ -433,21 +440,19 @@ class ObstacleAvoidance:
         """The squared distance of the nearest reading's nearest sector point to the left and
         the right turning centre (0, +-turn_radius)."""
         rho = self.turn_radius
-        rooms = (d * d + rho * rho - (2.0 * rho) * d * g.sin_sides).min(axis=1)
-        return float(rooms[0]), float(rooms[1])
+        near = d * d
+        near += rho * rho
+        rooms = np.multiply(2.0 * rho, d)
+        rooms = rooms * g.sin_sides
+        np.subtract(near, rooms, out=rooms)
+        room_left, room_right = _MIN(rooms, axis=1)
+        return float(room_left), float(room_right)
 
     def _geometry(self, angles: np.ndarray) -> _BeamGeometry:
         """The cached constants for ``angles``; recomputed only when the beam angles change."""
-        if self._geom is not None and self._geom_angles is not None:
-            if angles is self._geom_angles:
-                return self._geom
-            if angles.shape == self._geom_angles.shape and np.array_equal(
-                angles, self._geom_angles
-            ):
-                self._geom_angles = angles
-                return self._geom
-        self._geom = _BeamGeometry(angles)
-        self._geom_angles = angles
+        if self._geom is None or not self._same_angles(angles):
+            self._geom = _BeamGeometry(angles)
+            self._same_angles.remember(angles)
         return self._geom
 
     def propose(self, obs: Observation) -> Proposal:
@@ -458,7 +463,7 @@ class ObstacleAvoidance:
         d = np.where(d < obs.max_range, d, _FAR).astype(np.float64, copy=False)
         # in contact (the SIP's stall flag) something blocks the path even where a sparse
         # ranger sees nothing (a corner between two sonars): free distance 0, turn away fully
-        in_reach = obs.stall or (bool(d.size) and float(d.min()) < self.reach)
+        in_reach = obs.stall or (bool(d.size) and float(_MIN(d)) < self.reach)
         self.last_in_reach = in_reach
         if not in_reach:
             self._side = 0
@@ -467,19 +472,24 @@ class ObstacleAvoidance:
             return Proposal(0.0, 0.0)
         self._last = (d, g)
         # 1. the free distance along the body's corridor; what is only beside it pushes
-        lateral, forward = d * g.lat, d * g.fwd
+        lf = d * g.lat_fwd
+        lateral, forward = lf[0], lf[1]
         blocking = lateral < self._body_width
-        free = 0.0 if obs.stall else float(np.where(blocking, forward, np.inf).min())
+        free = 0.0 if obs.stall else float(_MIN(forward, where=blocking, initial=math.inf))
         self.last_free = free
-        beside = (lateral < self._half_width) & ~blocking & (forward < self.reach)
+        beside = lateral < self._half_width
+        beside &= forward < self.reach
+        beside &= ~blocking
         push = 0.0
-        if beside.any():
-            near = np.where(
-                beside,
-                (self._half_width - lateral) / self._band * (1.0 - forward / self.reach),
-                0.0,
-            )
-            near_left, near_right = (near * g.sides).max(axis=1)
+        if np.count_nonzero(beside):
+            # (half_width - lateral) / band * (1 - forward / reach) where beside, each side's
+            # largest (every value there is > 0, so the initial 0 changes nothing)
+            near = np.subtract(self._half_width, lateral)
+            near /= self._band
+            ahead = np.divide(forward, self.reach)
+            np.subtract(1.0, ahead, out=ahead)
+            near *= ahead
+            near_left, near_right = _MAX(near * g.sides, axis=1, where=beside, initial=0.0)
             push = MAX_TURN * float(near_right - near_left)
         if free >= self.reach:
             self._side = 0
@@ -515,20 +525,25 @@ class ObstacleAvoidance:
                 here, there = (arc_left, arc_right) if side > 0 else (arc_right, arc_left)
                 if here < ARC_SHORT and there >= here + ARC_SWITCH:
                     return -side
-        clears = g.w_sides @ np.minimum(d, self.reach)
-        left, right = float(clears[0]), float(clears[1])
         if side == 0:
             if ok_left != ok_right:
                 return 1 if ok_left else -1
+            left, right = self._clears(d, g)
             return 1 if left >= right else -1
         room_here, ok_there = (room_left, ok_right) if side > 0 else (room_right, ok_left)
         if room_here < self._body_disk2 and ok_there:  # hysteresis: TURN_MARGIN against noise
             return -side
         if free > self.full_turn_distance and ok_there:
+            left, right = self._clears(d, g)
             gain = (right - left) if side > 0 else (left - right)
             if gain > SIDE_SWITCH_MARGIN * self.reach:
                 return -side
         return side
+
+    def _clears(self, d: np.ndarray, g: _BeamGeometry) -> tuple[float, float]:
+        """The mean clearance ``min(d, reach)`` over the left and the right beams."""
+        clears = g.w_sides @ np.minimum(d, self.reach)
+        return float(clears[0]), float(clears[1])
 
     def step(self, obs: Observation) -> Action:
         p = self.propose(obs)
@@ -566,7 +581,12 @@ class TargetSeeking:
 
     def propose(self, obs: Observation) -> Proposal:
         """TS's heading change (rad, in +-MAX_TURN); strength 1 iff there is a target."""
-        beta = decode_bearing(target_direction_field(obs.target_bearing, self.n_direction))
+        return self.propose_field(target_direction_field(obs.target_bearing, self.n_direction))
+
+    def propose_field(self, field: np.ndarray) -> Proposal:
+        """:meth:`propose` from the target direction field (``n_direction`` sensors) itself, for
+        a caller that has computed it already (the coordination module's TA reads it too)."""
+        beta = decode_bearing(field)
         if beta is None:
             self.last_dhead = 0.0
             return Proposal(0.0, 0.0)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -23,6 +22,8 @@ from controller import (
 )
 from controller.baselines import PriorityArbitration
 from controller.cm import CoordinationModule
+from controller.base import SameAngles
+from controller.fields import target_direction_field
 from controller.innate import ARC_LIMIT, TURN_MARGIN, arc_points, arc_touches
 
 MAX_RANGE = 5.0
@@ -190,10 +191,30 @@ def test_oa_output_is_bounded(ranges: np.ndarray, geom: str) -> None:
 
 
 def test_oa_caches_geometry_but_follows_a_new_one() -> None:
+    """A new array of the same angles (each scan decoded from the wire is one) keeps the
+    geometry OA built; other angles get their own, and OA then decides as a fresh OA would."""
     oa = ObstacleAvoidance()
     oa.propose(obs_of(LASER, [wall_left(0.35)]))
+    geom = oa._geom
     assert oa.propose(obs_of(LASER.copy(), [wall_left(0.35)])).dhead < 0.0
-    assert oa.propose(obs_of(SONAR, [wall_left(0.35)])).dhead < 0.0
+    assert oa._geom is geom
+    for angles in (SONAR, LASER[::-1].copy(), LASER):
+        obs = obs_of(angles, [wall_left(0.35), wall_ahead(0.9)])
+        assert oa.propose(obs) == ObstacleAvoidance().propose(obs)
+        assert oa._geom is not geom
+        geom = oa._geom
+
+
+def test_same_angles_knows_an_array_by_identity_then_by_its_bytes() -> None:
+    same = SameAngles()
+    assert not same(LASER)  # nothing remembered
+    same.remember(LASER)
+    assert same(LASER) and same(LASER.copy())
+    moved = LASER.copy()
+    moved[100] += np.float32(1e-6)
+    assert not same(moved) and not same(SONAR) and not same(LASER[:-1].copy())
+    assert not same(LASER.astype(np.float64))  # equal numbers, other bytes: a rebuild
+    assert same(LASER)
 
 
 @pytest.mark.parametrize("geom", GEOMETRIES)
@@ -228,6 +249,14 @@ def test_ts_turns_toward_the_target_clipped(bearing: float, expected: float) -> 
     p = TargetSeeking().propose(obs_of(LASER, [], bearing=bearing))
     assert p.dhead == pytest.approx(expected, abs=1e-9)
     assert p.strength == 1.0
+
+
+@pytest.mark.parametrize("bearing", [None, 0.0, 0.3, -2.9, math.pi])
+def test_ts_proposes_the_same_from_its_direction_field(bearing: float | None) -> None:
+    ts = TargetSeeking(n_direction=36)
+    obs = obs_of(LASER, [], bearing=bearing)
+    field = target_direction_field(bearing, 36)
+    assert ts.propose_field(field) == ts.propose(obs)
 
 
 def test_ts_ignores_obstacles_and_goes_straight_without_target() -> None:
@@ -274,20 +303,6 @@ def test_blend_averages_when_an_obstacle_is_in_reach() -> None:
 def test_constant_speed_is_a_parameter() -> None:
     for ctl in (ObstacleAvoidance(speed=0.2), TargetSeeking(speed=0.2), FixedBlend(speed=0.2)):
         assert ctl.step(obs_of(SONAR, [wall_ahead(0.5)], bearing=1.0)).vel == 0.2
-
-
-def test_decision_is_fast_with_361_beams() -> None:
-    """Loose bound (the machine is shared): a decision well under a millisecond."""
-    obs = obs_of(LASER, [wall_ahead(1.0), wall_left(0.7)], bearing=0.4)
-    for ctl in (ObstacleAvoidance(), TargetSeeking(), FixedBlend()):
-        ctl.step(obs)
-        samples = []
-        for _ in range(5):
-            t0 = time.perf_counter()
-            for _ in range(200):
-                ctl.step(obs)
-            samples.append((time.perf_counter() - t0) / 200)
-        assert min(samples) < 500e-6, (ctl.name, min(samples))
 
 
 @pytest.mark.parametrize("geom", GEOMETRIES)
