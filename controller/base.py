@@ -36,6 +36,7 @@ class Observation:
     collision: bool = False
     capture: bool = False
     stall: bool = False
+    pose: tuple[float, float, float] | None = None
 
 
 @dataclass(slots=True)
@@ -127,4 +128,5 @@ def observation_from(
         collision=collision,
         capture=capture,
         stall=stall,
+        pose=sip_pose,
     )

@@ -36,7 +36,7 @@ import math
 import numpy as np
 
 from .base import MAX_TURN, Action, Observation, SameAngles
-from .innate import DEFAULT_SPEED, ObstacleAvoidance, TargetSeeking
+from .innate import DEFAULT_SPEED, MEMORY_CYCLES, ObstacleAvoidance, TargetSeeking
 
 #: Priority arbitration's switch distance (m): OA takes over when a reading in front is nearer.
 #: Measured in docs/CONTROLLER.md ("Baselines"): 0.75 m collided least at equal captures.
@@ -75,12 +75,17 @@ class PriorityArbitration:
         oa: ObstacleAvoidance | None = None,
         ts: TargetSeeking | None = None,
         oa_arc_sides: bool = True,
+        oa_memory: int = MEMORY_CYCLES,
     ) -> None:
         if threshold <= 0.0:
             raise ValueError(f"threshold must be > 0, got {threshold!r}")
         self.threshold = threshold
         self.speed = speed
-        self.oa = oa if oa is not None else ObstacleAvoidance(speed=speed, arc_sides=oa_arc_sides)
+        self.oa = (
+            oa
+            if oa is not None
+            else ObstacleAvoidance(speed=speed, arc_sides=oa_arc_sides, memory_cycles=oa_memory)
+        )
         self.ts = ts if ts is not None else TargetSeeking(speed=speed)
         self._last: dict[str, float] = {}
         self.reset()
@@ -98,6 +103,7 @@ class PriorityArbitration:
         return float(d[seen].min()) if seen.any() else math.inf
 
     def step(self, obs: Observation) -> Action:
+        obs = self.oa.perceive(obs)
         p_oa, p_ts = self.oa.propose(obs), self.ts.propose(obs)
         near = self.nearest(obs)
         oa_active = near < self.threshold and p_oa.strength > 0.0

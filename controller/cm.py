@@ -49,6 +49,7 @@ from .innate import (
     DEFAULT_SPEED,
     FRONT_LIMIT,
     MAX_SECTOR_HALF,
+    MEMORY_CYCLES,
     NO_BEHIND_YIELD,
     TIE_BREAKS,
     ObstacleAvoidance,
@@ -198,6 +199,9 @@ class CoordinationModule:
       (:meth:`ObstacleAvoidance.arc_clearance`: how far the body could turn along its real arc
       each way before it touches a reading); False: by the turning disk alone (versions 1-6,
       and version 7's default until 2026-12-18);
+    - ``oa_memory`` (cycles): OA's scan memory (:class:`~controller.innate.ScanMemory`): what
+      a sparse ranger saw in the path over the last cycles is folded into the scan that OA,
+      the fields and so OD read; 0: off (versions 1-7);
     - ``output``/``contrast``: the output neuron's form (OUTPUTS) and an exponent on both
       weights (1: the plain weighted mean);
     - ``capacity``: neurons per network at most;
@@ -253,6 +257,7 @@ class CoordinationModule:
         turn_guard_cycles: int = 1000,
         turn_guard_gap: float = 5.0,
         oa_arc_sides: bool = True,
+        oa_memory: int = MEMORY_CYCLES,
         output: str = "gated_ts",
         contrast: float = 4.0,
         capacity: int = 200,
@@ -341,6 +346,9 @@ class CoordinationModule:
         self.turn_guard_gap = float(turn_guard_gap)
         self._guard_gap = math.radians(self.turn_guard_gap)
         self.oa_arc_sides = bool(oa_arc_sides)
+        if oa_memory < 0:
+            raise ValueError(f"oa_memory must be >= 0 cycles, got {oa_memory!r}")
+        self.oa_memory = int(oa_memory)
         self.output = output
         self.contrast = float(contrast)
         self.capacity = int(capacity)
@@ -391,7 +399,9 @@ class CoordinationModule:
             spread=td_spread,
             **common,
         )
-        self.oa = ObstacleAvoidance(speed=speed, reach=reach, arc_sides=self.oa_arc_sides)
+        self.oa = ObstacleAvoidance(
+            speed=speed, reach=reach, arc_sides=self.oa_arc_sides, memory_cycles=self.oa_memory
+        )
         self.ts = TargetSeeking(speed=speed, n_direction=n_direction)
         self._credits = [self.credit_decay**h for h in range(self.history)]
         self._capture_credits = [self.capture_decay**h for h in range(self.capture_history)]
@@ -441,6 +451,7 @@ class CoordinationModule:
 
     def step(self, obs: Observation) -> Action:
         """One decision: propose (OA, TS) -> weigh (CM) -> resolve (output neuron)."""
+        obs = self.oa.perceive(obs)  # the scan memory: what OA and OD's field read
         o, a, b = self.fields(obs)
         p_oa = self._hold(self.oa.propose(obs))
         # TS reads the direction field TA reads: computed once when their widths agree
@@ -795,6 +806,7 @@ PARAM_NAMES = (
     "turn_guard_cycles",
     "turn_guard_gap",
     "oa_arc_sides",
+    "oa_memory",
     "output",
     "contrast",
     "capacity",

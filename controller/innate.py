@@ -24,8 +24,9 @@ Typical use::
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -77,6 +78,19 @@ ARC_STEP = math.radians(10.0)
 ARC_LIMIT = math.pi
 ARC_SHORT = math.radians(90.0)
 ARC_SWITCH = math.radians(40.0)
+
+#: The scan memory (``memory_cycles``, on by default; docs/CONTROLLER.md §6.15): a sparse
+#: ranger's thin rays can miss a post or a bar one cycle and see it the next, as the robot's
+#: turn swings them across it. What blocked or nearly blocked the path (within OA's corridor
+#: and push band, up to MEMORY_AHEAD ahead) is remembered for MEMORY_CYCLES cycles, in the
+#: odometry frame of the SIP's pose, and folded back into the beam whose sector then holds it,
+#: unless a beam looking at it (within MEMORY_SEEN) reads more than MEMORY_MARGIN beyond it.
+#: Only for beams more than MEMORY_GAP apart: the laser sees what is there every cycle.
+MEMORY_CYCLES = 5
+MEMORY_AHEAD = 2.0
+MEMORY_SEEN = math.radians(3.0)
+MEMORY_MARGIN = 0.1
+MEMORY_GAP = math.radians(5.0)
 
 #: Beams with |angle| up to this (rad) are "ahead": going forward can only hit what is in front.
 FRONT_LIMIT = math.pi / 2 + 1e-6
@@ -191,6 +205,8 @@ class _BeamGeometry:
         self.all_front = front.size == phi.size
         self.front = front
         f = phi[front]
+        #: the front beams' angles (rad) and their cosines and sines, for the scan memory
+        self.phi, self.cos, self.sin = f, np.cos(f), np.sin(f)
         lo, hi = self._sectors(f)
         inner = np.where((lo <= 0.0) & (hi >= 0.0), 0.0, np.minimum(np.abs(lo), np.abs(hi)))
         self.lat = np.sin(inner)
@@ -328,6 +344,69 @@ def _arc_table(g: _BeamGeometry, turn_radius: float, touch: float) -> _ArcTable:
     return table
 
 
+class ScanMemory:
+    """What a sparse ranger saw in the robot's path over the last cycles, folded into the scan.
+
+    Each cycle the readings ahead inside the band ``|lateral| < half_width`` and ``0 < forward
+    < MEMORY_AHEAD`` are remembered as points in the odometry frame of the SIP's pose. Then the
+    points of the last ``cycles`` cycles, seen from the pose now, shorten the reading of the
+    beam whose sector holds them (to their distance), unless a beam looking at a point (within
+    MEMORY_SEEN of it) reads more than MEMORY_MARGIN beyond it: the point is not there. Only
+    this cycle's own readings are remembered, never the folded ones, so a point is forgotten
+    ``cycles`` cycles after it was last seen. A scan with no pose, or with beams no more than
+    MEMORY_GAP apart (the laser), is returned as it is.
+    """
+
+    def __init__(self, cycles: int, half_width: float) -> None:
+        if cycles < 0:
+            raise ValueError(f"memory cycles must be >= 0, got {cycles!r}")
+        self.cycles = int(cycles)
+        self.half_width = float(half_width)
+        self._points: deque[np.ndarray] = deque(maxlen=max(self.cycles, 1))
+        self.folded = 0  # cycles in which a remembered point shortened a reading
+
+    def reset(self) -> None:
+        self._points.clear()
+        self.folded = 0
+
+    def __call__(self, obs: Observation, g: _BeamGeometry) -> Observation:
+        """``obs``, or a copy whose front readings hold the remembered points too."""
+        if not self.cycles or obs.pose is None or g.widest_gap <= MEMORY_GAP:
+            return obs
+        x0, y0, th = obs.pose
+        c, s = math.cos(th), math.sin(th)
+        ranges = np.asarray(obs.ranges)
+        d = ranges if g.all_front else ranges[g.front]
+        d = np.where(d < obs.max_range, d, _FAR).astype(np.float64, copy=False)
+        old = [p for p in self._points if p.shape[1]]
+        # this cycle's readings in the band, remembered in the odometry frame
+        lx, ly = d * g.cos, d * g.sin
+        band = (np.abs(ly) < self.half_width) & (lx > 0.0) & (lx < MEMORY_AHEAD)
+        lx, ly = lx[band], ly[band]
+        self._points.append(np.stack((x0 + c * lx - s * ly, y0 + s * lx + c * ly)))
+        if not old:
+            return obs
+        pts = np.concatenate(old, axis=1)
+        dx, dy = pts[0] - x0, pts[1] - y0
+        px, py = c * dx + s * dy, s * -dx + c * dy
+        dist, bearing = np.hypot(px, py), np.arctan2(py, px)
+        looked_at = np.abs(bearing[:, None] - g.phi) < MEMORY_SEEN
+        seen_through = (looked_at & (d > dist[:, None] + MEMORY_MARGIN)).any(axis=1)
+        holds = (bearing[:, None] >= g.lo) & (bearing[:, None] <= g.hi)
+        holds &= ~seen_through[:, None]
+        if not holds.any():
+            return obs
+        folded = np.minimum(d, np.where(holds, dist[:, None], np.inf).min(axis=0))
+        shorter = folded < d
+        if not shorter.any():
+            return obs
+        self.folded += 1
+        out = ranges.copy()
+        front = g.front if not g.all_front else np.arange(ranges.size)
+        out[front[shorter]] = folded[shorter]
+        return replace(obs, ranges=out)
+
+
 class ObstacleAvoidance:
     """OA: turn away from what is in the robot's path, harder when closer, to the freer side.
 
@@ -377,6 +456,7 @@ class ObstacleAvoidance:
         full_turn_distance: float = DEFAULT_FULL_TURN_DISTANCE,
         turn_radius: float | None = None,
         arc_sides: bool = True,
+        memory_cycles: int = MEMORY_CYCLES,
     ) -> None:
         if not 0.0 <= full_turn_distance < reach:
             raise ValueError("need 0 <= full_turn_distance < reach")
@@ -396,11 +476,13 @@ class ObstacleAvoidance:
         self.arc_sides = bool(arc_sides)
         self._arc_touch = robot_radius + TURN_MARGIN
         self._arc_table: tuple[_BeamGeometry, _ArcTable] | None = None
+        self.memory = ScanMemory(memory_cycles, self._half_width)
         self._same_angles = SameAngles()
         self._geom: _BeamGeometry | None = None
         self.reset()
 
     def reset(self) -> None:
+        self.memory.reset()
         self._side = 0  # +1 turning left, -1 right, 0 not committed
         self.last_free = math.inf
         self.last_dhead = 0.0
@@ -545,8 +627,16 @@ class ObstacleAvoidance:
         clears = g.w_sides @ np.minimum(d, self.reach)
         return float(clears[0]), float(clears[1])
 
+    def perceive(self, obs: Observation) -> Observation:
+        """The scan as OA reads it: ``obs`` with the scan memory folded in (step 0 of the class
+        docstring). Once per cycle, before :meth:`propose`; a controller built on OA passes
+        what this returns to every part that reads the scan."""
+        if not self.memory.cycles:
+            return obs
+        return self.memory(obs, self._geometry(obs.angles))
+
     def step(self, obs: Observation) -> Action:
-        p = self.propose(obs)
+        p = self.propose(self.perceive(obs))
         return Action(dhead=p.dhead, vel=self.speed, info={"dhead_oa": p.dhead})
 
     def learn(self, event: str, obs: Observation | None = None) -> None:
@@ -623,6 +713,7 @@ class FixedBlend:
         ts: TargetSeeking | None = None,
         tie_break: str = "mean",
         oa_arc_sides: bool = True,
+        oa_memory: int = MEMORY_CYCLES,
     ) -> None:
         if not 0.0 <= w_oa <= 1.0:
             raise ValueError(f"w_oa must be in [0, 1], got {w_oa!r}")
@@ -631,7 +722,11 @@ class FixedBlend:
         self.w_oa = w_oa
         self.tie_break = tie_break
         self.speed = speed
-        self.oa = oa if oa is not None else ObstacleAvoidance(speed=speed, arc_sides=oa_arc_sides)
+        self.oa = (
+            oa
+            if oa is not None
+            else ObstacleAvoidance(speed=speed, arc_sides=oa_arc_sides, memory_cycles=oa_memory)
+        )
         self.ts = ts if ts is not None else TargetSeeking(speed=speed)
         self._last: dict[str, float] = {}
         self.reset()
@@ -642,6 +737,7 @@ class FixedBlend:
         self._last = {"dhead": 0.0, "dhead_oa": 0.0, "dhead_ts": 0.0, "w_OA": 0.0, "w_TS": 0.0}
 
     def step(self, obs: Observation) -> Action:
+        obs = self.oa.perceive(obs)
         p_oa, p_ts = self.oa.propose(obs), self.ts.propose(obs)
         w_oa, w_ts = self.w_oa, 1.0 - self.w_oa
         dhead = resolve((p_oa, p_ts), (w_oa, w_ts))

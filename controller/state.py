@@ -7,7 +7,7 @@ damaged or foreign file must be refused, never half-read and never overwritten b
 load. The format is a numpy ``.npz`` archive (a zip of raw ``.npy`` arrays, no pickles) with one
 extra member, ``__header__``, a UTF-8 JSON document::
 
-    {"format": "hsoc-controller-state", "version": 6, "controller": "CM",
+    {"format": "hsoc-controller-state", "version": 8, "controller": "CM",
      "params": {...}, "counters": {...},
      "arrays": {"od_prototypes": {"dtype": "<f8", "shape": [12, 50]}, ...},
      "sha256": "..."}
@@ -50,15 +50,18 @@ if TYPE_CHECKING:
 #: ``oa_hold`` and ``monotony_extinction``, version 3 ``near_miss`` and the counter
 #: ``near_misses``, version 4 ``od_mirror``, ``tie_break`` and ``contact_reflex``, version 5
 #: ``behind_yield`` and ``behind_yield_cycles``, version 6 ``turn_guard_cycles`` and
-#: ``turn_guard_gap``, version 7 ``oa_arc_sides``; older files are still read, with the values
-#: that make them act as they did when they were saved (``oa_hold = 0``,
+#: ``turn_guard_gap``, version 7 ``oa_arc_sides``, version 8 ``oa_memory``; older files are
+#: still read, with the values that make them act as they did when they were saved
+#: (``oa_hold = 0``,
 #: ``monotony_extinction = "match"``, ``near_miss = 0``, ``od_mirror = False``, ``tie_break =
 #: "mean"``, ``contact_reflex = False``, ``behind_yield = 180``, ``behind_yield_cycles = 0``,
-#: ``turn_guard_cycles = 0``, ``oa_arc_sides = False``), see :data:`MIGRATIONS`.
+#: ``turn_guard_cycles = 0``, ``oa_arc_sides = False``, ``oa_memory = 0``), see
+#: :data:`MIGRATIONS`.
 FORMAT = "hsoc-controller-state"
-VERSION = 7
+VERSION = 8
 #: What a version-N file lacks of each later version: the values that make it act as saved.
-_SINCE_7: dict[str, Any] = {"oa_arc_sides": False}  # OA's sides by the disk alone
+_SINCE_8: dict[str, Any] = {"oa_memory": 0}  # OA reads this cycle's scan alone
+_SINCE_7: dict[str, Any] = {**_SINCE_8, "oa_arc_sides": False}  # OA's sides by the disk alone
 _SINCE_6: dict[str, Any] = {**_SINCE_7, "turn_guard_cycles": 0, "turn_guard_gap": 5.0}
 _SINCE_5: dict[str, Any] = {**_SINCE_6, "behind_yield": 180.0, "behind_yield_cycles": 0}
 _SINCE_4: dict[str, Any] = {
@@ -78,7 +81,8 @@ MIGRATIONS: dict[int, dict[str, Any]] = {
     4: _SINCE_5,
     5: _SINCE_6,
     6: _SINCE_7,
-    7: {},
+    7: _SINCE_8,
+    8: {},
 }
 #: Counters every version has; and those a version added (an older file starts them at 0).
 COUNTERS = ("collisions", "captures", "monotonies", "contacts", "decisions")

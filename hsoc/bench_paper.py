@@ -752,10 +752,12 @@ def write_plots(doc: Mapping[str, Any], out_dir: str) -> list[str] | str:
 # ---------------------------------------------------------------- ablation
 
 
-#: What version 7 changed from version 6's defaults (OA's arc test, on since 2026-12-18),
-#: version 6 from version 5's, version 5 from version 4's, and version 4 from version 3's
-#: (docs/CONTROLLER.md §6.7, §6.8, §6.13, §6.14).
-V6: dict[str, object] = {"oa_arc_sides": False}
+#: What version 8 changed from version 7's defaults (OA's scan memory, on since 2026-12-18),
+#: version 7 from version 6's (OA's arc test, on since 2026-12-18), version 6 from version
+#: 5's, version 5 from version 4's, and version 4 from version 3's (docs/CONTROLLER.md §6.7,
+#: §6.8, §6.13, §6.14, §6.15).
+V7: dict[str, object] = {"oa_memory": 0}
+V6: dict[str, object] = {**V7, "oa_arc_sides": False}
 V5: dict[str, object] = {**V6, "turn_guard_cycles": 0}
 V4: dict[str, object] = {**V5, "behind_yield": 180.0}
 V3: dict[str, object] = {
@@ -770,7 +772,8 @@ V3: dict[str, object] = {
 #: has the wider sweep of ``python -m hsoc.experiments ablation``). Groups: vigilance, learning
 #: rate, credit history, output-neuron form (with the tie-break and TS's yield), the turn
 #: guard, OA's hold, monotony, the bias, the near miss, OD's mirrored learning, the modules of
-#: versions 1-6 (version 6: OA without the arc test), and the fixed blend given the CM's
+#: versions 1-7 (version 7: OA without the scan memory; version 6: nor the arc test), the scan
+#: memory's length, and the fixed blend given the CM's
 #: tie-break (how much of the CM's lead is that rule alone).
 ABLATE: tuple[tuple[str, ex.ControllerSpec], ...] = (
     ("defaults", "cm"),
@@ -809,6 +812,9 @@ ABLATE: tuple[tuple[str, ex.ControllerSpec], ...] = (
     ("mirror", ("cm", {"od_mirror": False})),
     ("monotony", ("cm", {"monotony_steps": 20})),
     ("monotony", ("cm", {"monotony_steps": 100})),
+    ("scan memory", ("cm", {"oa_memory": 2})),
+    ("scan memory", ("cm", {"oa_memory": 10})),
+    ("version 7", ("cm", V7)),
     ("version 6", ("cm", V6)),
     ("version 5", ("cm", V5)),
     ("version 4", ("cm", V4)),

@@ -20,9 +20,9 @@ from controller import (
     TargetSeeking,
     resolve,
 )
+from controller.base import SameAngles
 from controller.baselines import PriorityArbitration
 from controller.cm import CoordinationModule
-from controller.base import SameAngles
 from controller.fields import target_direction_field
 from controller.innate import ARC_LIMIT, TURN_MARGIN, arc_points, arc_touches
 
@@ -437,3 +437,125 @@ def test_the_arc_rule_reaches_oa_through_every_controller_built_on_it() -> None:
     for make in (FixedBlend, PriorityArbitration, CoordinationModule):
         assert make().oa.arc_sides
         assert not make(oa_arc_sides=False).oa.arc_sides
+
+
+# -- the scan memory ----------------------------------------------------------------------------
+
+
+def post_scan(
+    angles: np.ndarray, pose: tuple[float, float, float], post: tuple[float, float]
+) -> Observation:
+    """What ``angles``' thin rays see of a post at ``post`` (world frame) from ``pose``: the
+    reading of the ray that passes within 1 cm of it, nothing (MAX_RANGE) on every other."""
+    x, y, th = pose
+    dx, dy = post[0] - x, post[1] - y
+    dist, bearing = math.hypot(dx, dy), math.atan2(dy, dx) - th
+    phi = angles.astype(np.float64)
+    hit = np.abs(dist * np.sin(phi - bearing)) < 0.01
+    ranges = np.where(hit & (np.cos(phi - bearing) > 0.0), dist, MAX_RANGE).astype(np.float32)
+    return Observation(ranges=ranges, angles=angles, max_range=MAX_RANGE, pose=pose)
+
+
+START = (1.0, -2.0, 0.4)  # anywhere in the odometry frame
+C, S = math.cos(START[2]), math.sin(START[2])
+POST = (START[0] + 0.6 * C, START[1] + 0.6 * S)  # 0.6 m straight ahead: in the 0 deg ray
+#: a cycle later, 3 cm on and 5.7 deg to the left: the post between the 0 and -15 deg rays
+TURNED = (START[0] + 0.03 * C, START[1] + 0.03 * S, START[2] + 0.1)
+
+
+def test_the_scan_memory_folds_a_post_the_rays_lost_into_the_beam_that_now_holds_it() -> None:
+    oa = ObstacleAvoidance()
+    first = post_scan(SONAR, START, POST)
+    assert first.ranges[3] == pytest.approx(0.6)
+    oa.perceive(first)
+    lost = post_scan(SONAR, TURNED, POST)
+    assert (lost.ranges == MAX_RANGE).all()  # between the 0 and -15 deg rays: unseen
+    seen = oa.perceive(lost)
+    dist = math.hypot(POST[0] - TURNED[0], POST[1] - TURNED[1])
+    # the 0 deg beam's sector (-7.5..7.5 deg) holds it, at -5.7 deg: that reading only
+    assert seen.ranges[3] == pytest.approx(dist, abs=1e-6)
+    assert np.array_equal(np.delete(seen.ranges, 3), np.delete(lost.ranges, 3))
+    assert lost.ranges[3] == MAX_RANGE and seen.pose == lost.pose  # the input is not changed
+    assert oa.memory.folded == 1
+    oa.propose(seen)
+    assert oa.last_free < oa.reach and oa.last_dhead != 0.0  # blocked: OA turns
+    fresh = ObstacleAvoidance()
+    fresh.propose(lost)
+    assert not fresh.last_in_reach  # without the memory the path looks free
+
+
+def test_a_ray_looking_at_a_remembered_point_and_reading_past_it_forgets_it() -> None:
+    oa = ObstacleAvoidance()
+    oa.perceive(post_scan(SONAR, START, POST))
+    # the post is gone: the 0 deg ray, which would see it, reads nothing
+    gone = Observation(
+        ranges=np.full(SONAR.size, MAX_RANGE, np.float32),
+        angles=SONAR,
+        max_range=MAX_RANGE,
+        pose=(START[0] + 0.03 * C, START[1] + 0.03 * S, START[2]),
+    )
+    assert oa.perceive(gone) is gone
+
+
+def test_the_scan_memory_forgets_a_point_cycles_after_it_was_last_seen() -> None:
+    oa = ObstacleAvoidance(memory_cycles=2)
+    oa.perceive(post_scan(SONAR, START, POST))
+    lost = post_scan(SONAR, TURNED, POST)
+    assert oa.perceive(lost) is not lost  # 1 cycle later
+    assert oa.perceive(lost) is not lost  # 2: a folded reading is not remembered again
+    assert oa.perceive(lost) is lost  # 3: forgotten
+    oa.perceive(post_scan(SONAR, START, POST))
+    oa.reset()
+    assert oa.perceive(lost) is lost  # reset forgets too
+
+
+def test_the_scan_memory_keeps_only_the_path_and_leaves_the_laser_and_poseless_scans() -> None:
+    far = (2.5, 0.0)  # beyond MEMORY_AHEAD
+    # in the 30 deg ray, 0.7 m to the left: beyond the corridor and the push band
+    beside = (1.4 * math.cos(math.radians(30.0)), 0.7)
+    near = (0.6, 0.0)  # in the path: remembered (the check that the two above mean something)
+    for post, kept in ((far, False), (beside, False), (near, True)):
+        oa = ObstacleAvoidance()
+        first = post_scan(SONAR, (0.0, 0.0, 0.0), post)
+        assert (first.ranges < MAX_RANGE).any(), post  # a ray sees it
+        oa.perceive(first)
+        # then 5 deg, or 5.7, off the ray that saw it, inside that ray's sector
+        lost = post_scan(SONAR, (0.0, 0.0, math.radians(5.0) if post is beside else 0.1), post)
+        assert (lost.ranges == MAX_RANGE).all(), post
+        assert (oa.perceive(lost) is not lost) is kept, post
+    laser = ObstacleAvoidance()
+    laser.perceive(post_scan(LASER, START, POST))
+    lost = post_scan(LASER, TURNED, POST)
+    assert laser.perceive(lost) is lost  # 0.5 deg apart: the laser sees what is there
+    poseless = ObstacleAvoidance()
+    poseless.perceive(post_scan(SONAR, START, POST))
+    blind = Observation(ranges=lost.ranges[:0], angles=SONAR[:0], max_range=MAX_RANGE)
+    assert poseless.perceive(blind) is blind
+    off = ObstacleAvoidance(memory_cycles=0)
+    off.perceive(post_scan(SONAR, START, POST))
+    sonar_lost = post_scan(SONAR, TURNED, POST)
+    assert off.perceive(sonar_lost) is sonar_lost
+    with pytest.raises(ValueError, match="memory"):
+        ObstacleAvoidance(memory_cycles=-1)
+
+
+@pytest.mark.parametrize("memory", [0, 5])
+def test_every_controller_built_on_oa_reads_the_scan_through_its_memory(memory: int) -> None:
+    """The CM, priority and the blend fold the memory in once per cycle and hand the result to
+    OA (and the CM's fields); ``oa_memory=0`` turns it off."""
+    first = post_scan(SONAR, START, POST)
+    lost = post_scan(SONAR, TURNED, POST)
+    ctls = [
+        CoordinationModule(oa_memory=memory),
+        PriorityArbitration(oa_memory=memory),
+        FixedBlend(oa_memory=memory),
+    ]
+    for ctl in ctls:
+        assert ctl.oa.memory.cycles == memory
+        ctl.step(first)
+        ctl.step(lost)
+        assert (ctl.oa.last_free < ctl.oa.reach) is (memory > 0), ctl.name
+    oa = ObstacleAvoidance(memory_cycles=memory)
+    oa.step(first)
+    oa.step(lost)
+    assert (oa.last_free < oa.reach) is (memory > 0)
