@@ -91,6 +91,9 @@ MEMORY_AHEAD = 2.0
 MEMORY_SEEN = math.radians(3.0)
 MEMORY_MARGIN = 0.1
 MEMORY_GAP = math.radians(5.0)
+#: A pose that moves more than this from one cycle to the next (m, rad) is a new odometry frame
+#: (a SETO, a reconnected robot), not motion: the memory starts again.
+MEMORY_JUMP = (0.5, math.radians(45.0))
 
 #: Beams with |angle| up to this (rad) are "ahead": going forward can only hit what is in front.
 FRONT_LIMIT = math.pi / 2 + 1e-6
@@ -353,8 +356,9 @@ class ScanMemory:
     beam whose sector holds them (to their distance), unless a beam looking at a point (within
     MEMORY_SEEN of it) reads more than MEMORY_MARGIN beyond it: the point is not there. Only
     this cycle's own readings are remembered, never the folded ones, so a point is forgotten
-    ``cycles`` cycles after it was last seen. A scan with no pose, or with beams no more than
-    MEMORY_GAP apart (the laser), is returned as it is.
+    ``cycles`` cycles after it was last seen, and all are when the pose jumps (MEMORY_JUMP: a
+    new odometry frame). A scan with no pose, or with beams no more than MEMORY_GAP apart (the
+    laser), is returned as it is.
     """
 
     def __init__(self, cycles: int, half_width: float) -> None:
@@ -363,10 +367,12 @@ class ScanMemory:
         self.cycles = int(cycles)
         self.half_width = float(half_width)
         self._points: deque[np.ndarray] = deque(maxlen=max(self.cycles, 1))
+        self._pose: tuple[float, float, float] | None = None  # the last cycle's
         self.folded = 0  # cycles in which a remembered point shortened a reading
 
     def reset(self) -> None:
         self._points.clear()
+        self._pose = None
         self.folded = 0
 
     def __call__(self, obs: Observation, g: _BeamGeometry) -> Observation:
@@ -374,6 +380,12 @@ class ScanMemory:
         if not self.cycles or obs.pose is None or g.widest_gap <= MEMORY_GAP:
             return obs
         x0, y0, th = obs.pose
+        last, self._pose = self._pose, (x0, y0, th)
+        if last is not None and (
+            math.hypot(x0 - last[0], y0 - last[1]) > MEMORY_JUMP[0]
+            or abs(math.remainder(th - last[2], 2.0 * math.pi)) > MEMORY_JUMP[1]
+        ):
+            self._points.clear()
         c, s = math.cos(th), math.sin(th)
         ranges = np.asarray(obs.ranges)
         d = ranges if g.all_front else ranges[g.front]

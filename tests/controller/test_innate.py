@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -507,6 +508,17 @@ def test_the_scan_memory_forgets_a_point_cycles_after_it_was_last_seen() -> None
     oa.perceive(post_scan(SONAR, START, POST))
     oa.reset()
     assert oa.perceive(lost) is lost  # reset forgets too
+
+
+def test_a_jump_of_the_pose_is_a_new_odometry_frame_and_starts_the_memory_again() -> None:
+    """0.45 m back in one cycle is still read as motion (the post then stands 1.05 m ahead),
+    0.55 m is not (a SETO, a reconnected robot): nothing remembered is carried over."""
+    nothing = Observation(np.full(SONAR.size, MAX_RANGE, np.float32), SONAR, MAX_RANGE)
+    for back, folded in ((0.45, True), (0.55, False)):
+        oa = ObstacleAvoidance()
+        oa.perceive(post_scan(SONAR, START, POST))
+        obs = replace(nothing, pose=(START[0] - back * C, START[1] - back * S, START[2] + 0.1))
+        assert (oa.perceive(obs) is not obs) is folded, back
 
 
 def test_the_scan_memory_keeps_only_the_path_and_leaves_the_laser_and_poseless_scans() -> None:
