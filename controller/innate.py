@@ -425,6 +425,10 @@ class ObstacleAvoidance:
     CONTROLLER.md allows "a smooth weighted variant" of ``-sign(phi_k*) 15 deg o_k*``; ours looks
     at the *corridor* the robot is about to sweep going straight on:
 
+    0. with a sparse ranger (beams more than MEMORY_GAP apart) it reads the scan through its
+       :class:`ScanMemory` (``memory_cycles``; :meth:`perceive`): what the rays saw in the path
+       over the last cycles stays there after they swing off it; ``memory_cycles=0``: each
+       scan alone, as before 2026-12-18;
     1. the free distance ``f`` is the nearest forward distance of an obstacle inside the body's
        corridor (half-width ``robot_radius + BODY_MARGIN``); obstacles in the ``clearance`` band
        beyond it only *push* the heading away from their side, more when nearer (laterally and
