@@ -228,6 +228,12 @@ class _BeamGeometry:
         #: cannot see between its beams (pi with fewer than two beams)
         self.widest_gap = float(np.diff(np.sort(f)).max()) if f.size >= 2 else math.pi
 
+    def readings(self, obs: Observation) -> np.ndarray:
+        """The front beams' readings (m, float64), where nothing seen (>= max_range, NaN, inf)
+        stands at _FAR: finite, so that far * 0 stays 0."""
+        d = obs.ranges if self.all_front else obs.ranges[self.front]
+        return np.where(d < obs.max_range, d, _FAR).astype(np.float64, copy=False)
+
     @staticmethod
     def _sectors(f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Each beam's sector ``[lo, hi]`` (rad), both (M,): half-way to the neighbours, capped."""
@@ -388,8 +394,7 @@ class ScanMemory:
             self._points.clear()
         c, s = math.cos(th), math.sin(th)
         ranges = np.asarray(obs.ranges)
-        d = ranges if g.all_front else ranges[g.front]
-        d = np.where(d < obs.max_range, d, _FAR).astype(np.float64, copy=False)
+        d = g.readings(obs)
         old = [p for p in self._points if p.shape[1]]
         # this cycle's readings in the band, remembered in the odometry frame
         lx, ly = d * g.cos, d * g.sin
@@ -556,9 +561,7 @@ class ObstacleAvoidance:
     def propose(self, obs: Observation) -> Proposal:
         """OA's heading change (rad, in +-MAX_TURN); strength 1 iff an obstacle is within reach."""
         g = self._geometry(obs.angles)
-        d = obs.ranges if g.all_front else obs.ranges[g.front]
-        # nothing seen (>= max_range, NaN, inf) -> far: finite, so that far * 0 stays 0
-        d = np.where(d < obs.max_range, d, _FAR).astype(np.float64, copy=False)
+        d = g.readings(obs)
         # in contact (the SIP's stall flag) something blocks the path even where a sparse
         # ranger sees nothing (a corner between two sonars): free distance 0, turn away fully
         in_reach = obs.stall or (bool(d.size) and float(_MIN(d)) < self.reach)

@@ -485,6 +485,16 @@ def test_the_scan_memory_folds_a_post_the_rays_lost_into_the_beam_that_now_holds
     assert not fresh.last_in_reach  # without the memory the path looks free
 
 
+def test_the_scan_memory_folds_into_the_front_beams_of_a_ring_with_beams_behind() -> None:
+    ring = np.concatenate((np.float32([math.pi, -2.5]), SONAR)).astype(np.float32)
+    oa = ObstacleAvoidance()
+    oa.perceive(post_scan(ring, START, POST))
+    lost = post_scan(ring, TURNED, POST)
+    seen = oa.perceive(lost)
+    assert seen.ranges[5] < MAX_RANGE  # the 0 deg beam, after the two behind
+    assert np.array_equal(np.delete(seen.ranges, 5), np.delete(lost.ranges, 5))
+
+
 def test_a_ray_looking_at_a_remembered_point_and_reading_past_it_forgets_it() -> None:
     oa = ObstacleAvoidance()
     oa.perceive(post_scan(SONAR, START, POST))
