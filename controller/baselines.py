@@ -19,8 +19,8 @@ comparison with the coordination module is about steering only (EXPERIMENTS.md, 
   5. the turn toward that direction is clipped to +-15 deg a step; the speed is constant.
 
   The original builds its histogram from a certainty grid accumulated over time in world
-  coordinates; a controller here sees no pose (``controller.base.Observation``), so the
-  histogram is the current scan's. The sectors the ranger cannot see (behind a 180 deg laser)
+  coordinates; ours is the current scan's (``Observation.pose``, there since OA's scan memory,
+  would allow a grid; none is built). The sectors the ranger cannot see (behind a 180 deg laser)
   read as free: turning at most 15 deg a step, the robot sees them before it drives there.
 
 Typical use::
