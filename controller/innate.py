@@ -419,8 +419,7 @@ class ScanMemory:
             return obs
         self.folded += 1
         out = ranges.copy()
-        front = g.front if not g.all_front else np.arange(ranges.size)
-        out[front[shorter]] = folded[shorter]
+        out[g.front[shorter]] = folded[shorter]
         return replace(obs, ranges=out)
 
 
