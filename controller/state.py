@@ -52,11 +52,10 @@ if TYPE_CHECKING:
 #: ``behind_yield`` and ``behind_yield_cycles``, version 6 ``turn_guard_cycles`` and
 #: ``turn_guard_gap``, version 7 ``oa_arc_sides``, version 8 ``oa_memory``; older files are
 #: still read, with the values that make them act as they did when they were saved
-#: (``oa_hold = 0``,
-#: ``monotony_extinction = "match"``, ``near_miss = 0``, ``od_mirror = False``, ``tie_break =
-#: "mean"``, ``contact_reflex = False``, ``behind_yield = 180``, ``behind_yield_cycles = 0``,
-#: ``turn_guard_cycles = 0``, ``oa_arc_sides = False``, ``oa_memory = 0``), see
-#: :data:`MIGRATIONS`.
+#: (``oa_hold = 0``, ``monotony_extinction = "match"``, ``near_miss = 0``, ``od_mirror =
+#: False``, ``tie_break = "mean"``, ``contact_reflex = False``, ``behind_yield = 180``,
+#: ``behind_yield_cycles = 0``, ``turn_guard_cycles = 0``, ``oa_arc_sides = False``,
+#: ``oa_memory = 0``), see :data:`MIGRATIONS`.
 FORMAT = "hsoc-controller-state"
 VERSION = 8
 #: What a version-N file lacks of each later version: the values that make it act as saved.

@@ -773,8 +773,8 @@ V3: dict[str, object] = {
 #: rate, credit history, output-neuron form (with the tie-break and TS's yield), the turn
 #: guard, OA's hold, monotony, the bias, the near miss, OD's mirrored learning, the modules of
 #: versions 1-7 (version 7: OA without the scan memory; version 6: nor the arc test), the scan
-#: memory's length, and the fixed blend given the CM's
-#: tie-break (how much of the CM's lead is that rule alone).
+#: memory's length, and the fixed blend given the CM's tie-break (how much of the CM's lead is
+#: that rule alone).
 ABLATE: tuple[tuple[str, ex.ControllerSpec], ...] = (
     ("defaults", "cm"),
     ("vigilance", ("cm", {"vigilance": 0.7})),
