@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from . import kernels
 from .base import Action, Observation, SameAngles
 from .fields import (
     DEFAULT_D_MAX,
@@ -89,7 +90,6 @@ class SectorPool:
         self.n = n
         self._same = SameAngles()
         self._index = np.zeros((n, 1), dtype=np.int64)
-        self._padded = np.full(1, np.inf)
 
     def _build(self, angles: np.ndarray) -> None:
         phi = np.asarray(angles, dtype=np.float64)
@@ -109,16 +109,13 @@ class SectorPool:
         for j, m in enumerate(members):
             index[j, : len(m)] = m
         self._index = index
-        self._padded = np.full(phi.size + 1, np.inf)  # the readings, then the padding
 
     def __call__(self, ranges: np.ndarray, angles: np.ndarray) -> np.ndarray:
         """``ranges`` (N,) (m) along ``angles`` (N,) -> the nearest reading per sector, (n,)."""
         if not self._same(angles):
             self._build(angles)
             self._same.remember(angles)
-        padded = self._padded
-        padded[:-1] = ranges
-        return np.minimum.reduce(padded[self._index], axis=1)
+        return kernels.sector_min(ranges, self._index)
 
 
 class CoordinationModule:

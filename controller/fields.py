@@ -26,6 +26,8 @@ import math
 
 import numpy as np
 
+from . import kernels
+
 #: The paper's field size: "There are 50 of each type of sensor" (section II).
 N_SENSORS = 50
 
@@ -67,13 +69,7 @@ def obstacle_field(
     if reach <= 0.0:
         raise ValueError(f"reach must be > 0, got {reach!r}")
     d = np.asarray(ranges, dtype=np.float64)
-    seen = np.isfinite(d)
-    seen &= d < max_range
-    # 1 - clip(d, 0, R)/R, without np.clip's Python-level overhead (the same values)
-    o = np.minimum(np.maximum(d, 0.0), reach)
-    o /= reach
-    np.subtract(1.0, o, out=o)
-    return np.where(seen, o, 0.0)
+    return kernels.proximity(d, float(max_range), float(reach))
 
 
 # -- 2. target direction -----------------------------------------------------------------------
@@ -114,8 +110,7 @@ def decode_bearing(field: np.ndarray) -> float | None:
     """
     a = np.asarray(field, dtype=np.float64)
     n = a.shape[0]
-    j = int(np.argmax(a))
-    lo, mid, hi = a[(j - 1) % n], a[j], a[(j + 1) % n]
+    j, lo, mid, hi = kernels.peak(a)
     total = lo + mid + hi
     if total <= 0.0:
         return None

@@ -30,6 +30,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from . import kernels
 from .base import MAX_TURN, Action, Observation, SameAngles
 from .fields import DEFAULT_REACH, N_SENSORS, decode_bearing, target_direction_field
 
@@ -103,8 +104,6 @@ FRONT_LIMIT = math.pi / 2 + 1e-6
 #: and the side sonars) stay blind gaps, which the turning-disk test covers from the side sonars.
 MAX_SECTOR_HALF = math.radians(15.0)
 
-
-_MIN, _MAX = np.minimum.reduce, np.maximum.reduce  # ndarray.min/max without their wrappers
 
 #: Stand-in distance (m) for "nothing seen": finite, unlike inf, so that ``far * 0`` is 0, not NaN.
 _FAR = 1e6
@@ -196,10 +195,10 @@ class _BeamGeometry:
     either side: an obstacle a reading reports may be anywhere in it, so OA counts it at its most
     dangerous place. ``front``: indices (M,) of the beams ahead; ``lat``/``fwd``: (M,) the sine and
     cosine of the sector's direction nearest straight ahead (the smallest lateral and the largest
-    forward factor); ``sides``: (2, M) 1 for the left / right beams; ``w_sides``: (2, M) averaging
-    weights over each side's beams; ``sin_sides``: (2, M) the largest sine over each sector and
-    minus the smallest, which place the sector's point nearest to the left / right turning centre
-    (see ``ObstacleAvoidance``). Left first in every (2, M) pair, so one vectorised call does both.
+    forward factor); ``left``/``right``: (M,) which beams are on that side; ``w_sides``: (2, M)
+    averaging weights over each side's beams (left first); ``sin_left``/``sin_right``: (M,) the
+    largest sine over each sector and minus the smallest, which place the sector's point nearest
+    to the left / right turning centre (see ``ObstacleAvoidance``).
     """
 
     def __init__(self, angles: np.ndarray) -> None:
@@ -214,14 +213,11 @@ class _BeamGeometry:
         inner = np.where((lo <= 0.0) & (hi >= 0.0), 0.0, np.minimum(np.abs(lo), np.abs(hi)))
         self.lat = np.sin(inner)
         self.fwd = np.cos(inner)
-        #: ``lat`` and ``fwd`` stacked, so that one product gives the lateral and forward distances
-        self.lat_fwd = np.stack((self.lat, self.fwd))
-        left, right = f > 0.0, f < 0.0
-        self.sides = np.stack((left, right)).astype(np.float64)
-        self.w_sides = self.sides / np.maximum(self.sides.sum(axis=1, keepdims=True), 1.0)
-        self.sin_sides = np.stack(
-            (np.sin(np.clip(math.pi / 2, lo, hi)), -np.sin(np.clip(-math.pi / 2, lo, hi)))
-        )
+        self.left, self.right = f > 0.0, f < 0.0
+        sides = np.stack((self.left, self.right)).astype(np.float64)
+        self.w_sides = sides / np.maximum(sides.sum(axis=1, keepdims=True), 1.0)
+        self.sin_left = np.sin(np.clip(math.pi / 2, lo, hi))
+        self.sin_right = -np.sin(np.clip(-math.pi / 2, lo, hi))
         #: each sector's bounds (rad), for the arc test
         self.lo, self.hi = lo, hi
         #: the widest angle (rad) between two neighbouring beams ahead: what a sparse ranger
@@ -231,8 +227,10 @@ class _BeamGeometry:
     def readings(self, obs: Observation) -> np.ndarray:
         """The front beams' readings (m, float64), where nothing seen (>= max_range, NaN, inf)
         stands at _FAR: finite, so that far * 0 stays 0."""
-        d = obs.ranges if self.all_front else obs.ranges[self.front]
-        return np.where(d < obs.max_range, d, _FAR).astype(np.float64, copy=False)
+        r = obs.ranges
+        # compared in float32 with float32 readings, as numpy compares them with a Python float
+        top = np.float32(obs.max_range) if r.dtype == np.float32 else float(obs.max_range)
+        return kernels.front_readings(r, self.front, self.all_front, top, _FAR)
 
     @staticmethod
     def _sectors(f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -329,14 +327,7 @@ class _ArcTable:
 
     def clearance(self, d: np.ndarray) -> tuple[float, float]:
         """How far (rad) the body turns left and right before touching one of readings ``d``."""
-        near = d < self.cap
-        if not np.count_nonzero(near):
-            return ARC_LIMIT, ARC_LIMIT
-        keys = self._query[near]  # (k, 2), a copy
-        keys += d[near][:, None]
-        at = np.searchsorted(self._keys, keys.ravel(), "right")
-        left, right = _MIN(self._values[at].reshape(-1, 2), axis=0)
-        return float(left), float(right)
+        return kernels.arc_clearance(d, self.cap, self._query, self._keys, self._values, ARC_LIMIT)
 
 
 _ARC_TABLES: dict[tuple[bytes, bytes, float, float], _ArcTable] = {}
@@ -541,14 +532,7 @@ class ObstacleAvoidance:
     def _rooms(self, d: np.ndarray, g: _BeamGeometry) -> tuple[float, float]:
         """The squared distance of the nearest reading's nearest sector point to the left and
         the right turning centre (0, +-turn_radius)."""
-        rho = self.turn_radius
-        near = d * d
-        near += rho * rho
-        rooms = np.multiply(2.0 * rho, d)
-        rooms = rooms * g.sin_sides
-        np.subtract(near, rooms, out=rooms)
-        room_left, room_right = _MIN(rooms, axis=1)
-        return float(room_left), float(room_right)
+        return kernels.rooms(d, g.sin_left, g.sin_right, self.turn_radius)
 
     def _geometry(self, angles: np.ndarray) -> _BeamGeometry:
         """The cached constants for ``angles``; recomputed only when the beam angles change."""
@@ -561,9 +545,22 @@ class ObstacleAvoidance:
         """OA's heading change (rad, in +-MAX_TURN); strength 1 iff an obstacle is within reach."""
         g = self._geometry(obs.angles)
         d = g.readings(obs)
+        # 1. the free distance along the body's corridor; what is only beside it pushes (each
+        # side's nearest, laterally and ahead)
+        nearest, free, near_left, near_right = kernels.corridor(
+            d,
+            g.lat,
+            g.fwd,
+            g.left,
+            g.right,
+            self._body_width,
+            self._half_width,
+            self._band,
+            self.reach,
+        )
         # in contact (the SIP's stall flag) something blocks the path even where a sparse
         # ranger sees nothing (a corner between two sonars): free distance 0, turn away fully
-        in_reach = obs.stall or (bool(d.size) and float(_MIN(d)) < self.reach)
+        in_reach = obs.stall or nearest < self.reach
         self.last_in_reach = in_reach
         if not in_reach:
             self._side = 0
@@ -571,26 +568,10 @@ class ObstacleAvoidance:
             self._last = None
             return Proposal(0.0, 0.0)
         self._last = (d, g)
-        # 1. the free distance along the body's corridor; what is only beside it pushes
-        lf = d * g.lat_fwd
-        lateral, forward = lf[0], lf[1]
-        blocking = lateral < self._body_width
-        free = 0.0 if obs.stall else float(_MIN(forward, where=blocking, initial=math.inf))
+        if obs.stall:
+            free = 0.0
         self.last_free = free
-        beside = lateral < self._half_width
-        beside &= forward < self.reach
-        beside &= ~blocking
-        push = 0.0
-        if np.count_nonzero(beside):
-            # (half_width - lateral) / band * (1 - forward / reach) where beside, each side's
-            # largest (every value there is > 0, so the initial 0 changes nothing)
-            near = np.subtract(self._half_width, lateral)
-            near /= self._band
-            ahead = np.divide(forward, self.reach)
-            np.subtract(1.0, ahead, out=ahead)
-            near *= ahead
-            near_left, near_right = _MAX(near * g.sides, axis=1, where=beside, initial=0.0)
-            push = MAX_TURN * float(near_right - near_left)
+        push = MAX_TURN * (near_right - near_left)
         if free >= self.reach:
             self._side = 0
             self.last_dhead = push

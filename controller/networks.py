@@ -55,6 +55,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from . import kernels
+
 SIMILARITIES = ("gaussian", "l1", "dice", "inclusion", "or_product", "or_min")
 UPDATES = ("move", "art")
 TNORMS = ("product", "min")
@@ -252,16 +254,7 @@ class FuzzyNetwork:
             # z_m = max_k min(u_k, r_mk) >= 0: the sensors with u_k = 0 add min(0, .) = 0, so
             # when few are active only those rows are read (exact; an obstacle field is mostly
             # dark: nothing within reach in most directions)
-            k = np.count_nonzero(u)
-            if k == 0:
-                return np.zeros(m)
-            if 4 * k < u.shape[0]:
-                active = np.flatnonzero(u)
-                t = np.minimum(self._proto_t[active, :m], u[active, None])
-            else:
-                t = self._scratch[:, :m]
-                np.minimum(self._proto_t[:, :m], u[:, None], out=t)
-            z = np.maximum.reduce(t, axis=0)  # = t.max(axis=0), without its wrapper
+            z = kernels.or_min(self._proto_t, u, m)
         else:
             rt, t, uc = self._proto_t[:, :m], self._scratch[:, :m], u[:, None]
             if sim == "or_product":
@@ -291,6 +284,8 @@ class FuzzyNetwork:
         v = self.weights[:m]
         if self.snorm == "cog":
             return float(z @ v) / (self.background + float(z.sum()))
+        if self.snorm == "max" and self.tnorm == "product":
+            return float(kernels.max_product(v, z))
         t = v * z if self.tnorm == "product" else np.minimum(v, z)
         if self.snorm == "max":
             return float(np.maximum.reduce(t))

@@ -15,6 +15,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 
 @pytest.fixture(autouse=True, scope="session")
+def _compiled_kernels() -> None:
+    """The controller's numba kernels compiled before any test: the first call would otherwise
+    compile them inside a test (2.5 s on a new machine, past a hypothesis deadline)."""
+    from controller import kernels
+
+    kernels.warm_up()
+
+
+@pytest.fixture(autouse=True, scope="session")
 def _isolated_history(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
     """Every process a test starts records its runs under a temporary HSOC_DATA."""
     old = os.environ.get("HSOC_DATA")
