@@ -78,9 +78,7 @@ def test_corridor_and_rooms(angles: np.ndarray) -> None:
         free = float(np.minimum.reduce(forward, where=blocking, initial=math.inf))
         beside = (lateral < hw) & (forward < reach) & ~blocking
         near = (hw - lateral) / band * (1.0 - forward / reach)
-        want_left, want_right = np.maximum.reduce(
-            near * sides, axis=1, where=beside, initial=0.0
-        )
+        want_left, want_right = np.maximum.reduce(near * sides, axis=1, where=beside, initial=0.0)
         got = kernels.corridor(d, g.lat, g.fwd, g.left, g.right, bw, hw, band, reach)
         assert same(got, (np.minimum.reduce(d), free, want_left, want_right))
         rho = oa.turn_radius
