@@ -71,6 +71,8 @@ MONOTONY_EXTINCTIONS = ("firing", "match")
 EVENTS = ("collision", "capture", "monotony", "near_miss")
 #: A near miss re-arms once the path ahead is this many times the ``near_miss`` distance clear.
 NEAR_MISS_REARM = 2.0
+#: ``y_OD`` below which OD counts as silent for ``oa_reflex``: nothing it learned matches.
+REFLEX_SILENT = 0.1
 
 
 class SectorPool:
@@ -196,6 +198,11 @@ class CoordinationModule:
       (:meth:`ObstacleAvoidance.arc_clearance`: how far the body could turn along its real arc
       each way before it touches a reading); False: by the turning disk alone (versions 1-6,
       and version 7's default until 2026-12-18);
+    - ``oa_reflex`` (m): while OD is silent (``y_OD`` below REFLEX_SILENT: nothing it has
+      learned matches the landscape) and OA's corridor is blocked nearer than this, OA alone
+      steers -- a module that has learned no danger here defers to the innate reflex rather
+      than to what TA/TD learned of seeking, which an untrained OD's weight cannot outvote;
+      once OD has learned the landscape its output decides again; 0: off (versions 1-8);
     - ``oa_memory`` (cycles): OA's scan memory (:class:`~controller.innate.ScanMemory`): what
       a sparse ranger saw in the path over the last cycles is folded into the scan that OA,
       the fields and so OD read; 0: off (versions 1-7);
@@ -255,6 +262,7 @@ class CoordinationModule:
         turn_guard_gap: float = 5.0,
         oa_arc_sides: bool = True,
         oa_memory: int = MEMORY_CYCLES,
+        oa_reflex: float = 0.75,
         output: str = "gated_ts",
         contrast: float = 4.0,
         capacity: int = 200,
@@ -346,6 +354,9 @@ class CoordinationModule:
         if oa_memory < 0:
             raise ValueError(f"oa_memory must be >= 0 cycles, got {oa_memory!r}")
         self.oa_memory = int(oa_memory)
+        if not oa_reflex >= 0.0:
+            raise ValueError(f"oa_reflex must be >= 0 m, got {oa_reflex!r}")
+        self.oa_reflex = float(oa_reflex)
         self.output = output
         self.contrast = float(contrast)
         self.capacity = int(capacity)
@@ -474,6 +485,9 @@ class CoordinationModule:
             dhead = self._turn_guard(p_oa, dhead)
         if self.contact_reflex and obs.stall and p_oa.strength > 0.0:
             dhead = p_oa.dhead  # pressed against something: OA alone turns away
+        reflex = self.oa_reflex > 0.0 and self.oa.last_free < self.oa_reflex
+        if reflex and y_od < REFLEX_SILENT and p_oa.strength > 0.0:
+            dhead = p_oa.dhead  # the path closes where OD knows nothing: OA's reflex
         self.decisions += 1
         self._quiet += 1
         if self.learning:
@@ -804,6 +818,7 @@ PARAM_NAMES = (
     "turn_guard_gap",
     "oa_arc_sides",
     "oa_memory",
+    "oa_reflex",
     "output",
     "contrast",
     "capacity",
