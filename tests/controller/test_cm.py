@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from controller import MAX_TURN, Controller, FixedBlend, Observation, registry
-from controller.cm import OUTPUTS, CoordinationModule, SectorPool
+from controller.cm import OUTPUTS, REFLEX_SILENT, CoordinationModule, SectorPool
 from controller.fields import decode_bearing
 from controller.innate import Proposal, ts_yield_behind
 
@@ -370,7 +370,7 @@ def test_in_contact_oa_alone_steers_whatever_the_weights() -> None:
     free = obs(bearing=-1.0)
     pressed = obs(wall_ahead(LASER, 0.26), bearing=-1.0, stall=True)
     for reflex in (True, False):
-        cm = quiet(contact_learning=False, contact_reflex=reflex)
+        cm = quiet(contact_learning=False, contact_reflex=reflex, oa_reflex=0.0)
         cm.step(free)
         cm.learn("capture")  # seeking toward -1 rad paid off: TS leads where OD knows nothing
         cm.learning = False
@@ -382,6 +382,43 @@ def test_in_contact_oa_alone_steers_whatever_the_weights() -> None:
             assert act.dhead == pytest.approx(oa_turn)
         else:
             assert act.dhead < 0.0  # TS wins the mean, into the wall's corner
+
+
+def test_where_od_is_silent_oa_steers_once_the_path_closes() -> None:
+    """``oa_reflex``: with the path blocked nearer than 0.75 m and nothing OD learned matching
+    (y_OD < REFLEX_SILENT), OA's turn is the output even where TA/TD's learned weight lets TS
+    lead; farther off, or once OD has learned the landscape, the output neuron decides again,
+    exactly as without the reflex (0: versions 1-8)."""
+    free = obs(bearing=-1.0)
+    near, far = obs(wall_ahead(LASER, 0.6), bearing=-1.0), obs(wall_ahead(LASER, 1.2), bearing=-1.0)
+
+    def trained(**kw: object) -> CoordinationModule:
+        cm = quiet(**kw)
+        cm.step(free)
+        cm.learn("capture")  # seeking toward -1 rad paid off: TS leads where OD knows nothing
+        cm.learning = False
+        return cm
+
+    with_reflex, without = trained(), trained(oa_reflex=0.0)
+    assert with_reflex.oa_reflex == 0.75 and REFLEX_SILENT == 0.1
+    act, plain = with_reflex.step(near), without.step(near)
+    assert act.info["y_OD"] < REFLEX_SILENT and act.info["w_TS"] > act.info["w_OA"]
+    oa_turn = with_reflex.oa.last_dhead
+    assert oa_turn > 0.0 > act.info["dhead_ts"] and with_reflex.oa.last_free < 0.75
+    assert act.dhead == oa_turn
+    assert plain.dhead < 0.0  # the mean follows TS, toward the wall
+    # farther than 0.75 m the reflex waits: the same output as without it
+    assert with_reflex.step(far).dhead == without.step(far).dhead < 0.0
+    # once OD has learned the landscape as dangerous it speaks, and the output neuron decides
+    taught, taught_plain = trained(), trained(oa_reflex=0.0)
+    for cm in (taught, taught_plain):
+        cm.learning = True
+        cm.step(near)
+        cm.learn("collision")
+        cm.learning = False
+    act, plain = taught.step(near), taught_plain.step(near)
+    assert act.info["y_OD"] >= REFLEX_SILENT
+    assert act == plain
 
 
 def test_contact_teaches_od_every_cycle_while_stalled() -> None:

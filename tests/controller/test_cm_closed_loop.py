@@ -32,24 +32,34 @@ def test_cm_learns_table3_all_captures_few_collisions_fewer_later(seed: int) -> 
     assert blank["captures"] <= 2 and blank["neurons"] == {"OD": 0, "TA": 0, "TD": 0}, blank
 
 
-def test_the_virtual_bumper_learns_before_the_first_collision() -> None:
-    """Same seed, same targets: learning at near misses collides less than learning at
-    collisions only (``near_miss=0``, the paper's rule), and captures as much."""
-    bumper = run_episode("table3", "laser", "ideal", "cm", 0)
-    paper = run_episode("table3", "laser", "ideal", ("cm", {"near_miss": 0.0}), 0)
-    assert bumper["near_misses"] >= 1 and paper["near_misses"] == 0
-    assert paper["collisions"] >= 1, paper
-    assert bumper["collisions"] < paper["collisions"], (bumper, paper)
-    assert bumper["captures"] >= paper["captures"] == 15
+@pytest.mark.parametrize("first", ["near_miss", "oa_reflex"])
+def test_the_virtual_bumper_and_the_reflex_act_before_the_first_collision(first: str) -> None:
+    """Same seed, same targets: learning at near misses, or OA's reflex where OD is silent,
+    each alone collides less than the module with neither (learning at collisions only,
+    ``near_miss=0``, the paper's rule, without the reflex), and captures as much."""
+    neither = {"near_miss": 0.0, "oa_reflex": 0.0}
+    one = {k: v for k, v in neither.items() if k != first}  # that one at its default
+    paper = run_episode("table3", "laser", "ideal", ("cm", neither), 0)
+    early = run_episode("table3", "laser", "ideal", ("cm", one), 0)
+    assert paper["near_misses"] == 0 and paper["collisions"] >= 1, paper
+    assert (early["near_misses"] >= 1) == (first == "near_miss"), early
+    assert early["collisions"] < paper["collisions"], (early, paper)
+    assert early["captures"] >= paper["captures"] == 15
 
 
 def test_learned_state_saved_then_run_frozen_in_an_unseen_world(tmp_path: Path) -> None:
-    path = tmp_path / "cm.state"
-    learned = run_episode("table3", "laser", "ideal", "cm", 0, save_state=path)
-    assert learned["captures"] == 15
-    cm = CoordinationModule.load(path)
-    frozen = run_episode("transfer", "laser", "ideal", cm, 0, learning=False)
-    assert frozen["learning"] is False
-    assert frozen["captures"] >= 14, frozen
-    assert frozen["collisions"] <= 2, frozen
-    assert cm.collisions == learned["collisions"]  # frozen: its experience did not change
+    """The issue's criterion on three seeds: learned in table3, saved, loaded and run frozen
+    in the unseen world, a median of >= 14 captures and <= 2 collisions."""
+    captures, collisions = [], []
+    for seed in (0, 1, 2):
+        path = tmp_path / f"cm{seed}.state"
+        learned = run_episode("table3", "laser", "ideal", "cm", seed, save_state=path)
+        assert learned["captures"] == 15
+        cm = CoordinationModule.load(path)
+        frozen = run_episode("transfer", "laser", "ideal", cm, seed, learning=False)
+        assert frozen["learning"] is False
+        assert cm.collisions == learned["collisions"]  # frozen: its experience did not change
+        captures.append(frozen["captures"])
+        collisions.append(frozen["collisions"])
+    assert sorted(captures)[1] >= 14, captures
+    assert sorted(collisions)[1] <= 2, collisions

@@ -321,7 +321,8 @@ def _write_version(src: Path, dst: Path, version: int, drop: tuple[str, ...] = (
     dst.write_bytes(buf.getvalue())
 
 
-V8_NEW = ("oa_memory",)
+V9_NEW = ("oa_reflex",)
+V8_NEW = ("oa_memory", *V9_NEW)
 V7_NEW = ("oa_arc_sides", *V8_NEW)
 V6_NEW = ("turn_guard_cycles", "turn_guard_gap", *V7_NEW)
 V5_NEW = ("behind_yield", "behind_yield_cycles", *V6_NEW)
@@ -329,22 +330,26 @@ V4_NEW = ("od_mirror", "tie_break", "contact_reflex", *V5_NEW)
 V1_NEW = ("oa_hold", "monotony_extinction", "near_miss", "near_misses", *V4_NEW)
 
 
-@pytest.mark.parametrize("version", [1, 2, 3, 4, 5, 6, 7])
+@pytest.mark.parametrize("version", [1, 2, 3, 4, 5, 6, 7, 8])
 def test_an_older_file_loads_and_acts_as_it_was_saved(tmp_path: Path, version: int) -> None:
     """Version 2 added ``oa_hold`` and ``monotony_extinction``, version 3 ``near_miss`` and
     the counter ``near_misses``, version 4 ``od_mirror``, ``tie_break`` and ``contact_reflex``,
     version 5 ``behind_yield`` and ``behind_yield_cycles``, version 6 ``turn_guard_cycles`` and
-    ``turn_guard_gap``, version 7 ``oa_arc_sides``, version 8 ``oa_memory``; an older state
-    (written before them) still loads, with what its build did (no hold, the old monotony rule,
-    no near misses, no mirrored learning, the plain mean on a tie, no contact reflex, TS never
-    yielding, no turn guard, OA's sides by the disk alone, no scan memory), so the module acts
+    ``turn_guard_gap``, version 7 ``oa_arc_sides``, version 8 ``oa_memory``, version 9
+    ``oa_reflex``; an older state (written before them) still loads, with what its build did
+    (no hold, the old monotony rule, no near misses, no mirrored learning, the plain mean on a
+    tie, no contact reflex, TS never yielding, no turn guard, OA's sides by the disk alone, no
+    scan memory, no reflex where OD is silent), so the module acts
     exactly as the one that saved it -- with the laser and with the sonars, moving -- and
     anything else is refused."""
-    assert VERSION == 8
-    cm = experienced(oa_memory=0)  # as versions 1-7 did
-    drop: tuple[str, ...] = V8_NEW
+    assert VERSION == 9
+    cm = experienced(oa_reflex=0.0)  # as versions 1-8 did
+    drop: tuple[str, ...] = V9_NEW
+    if version <= 7:
+        cm = experienced(oa_memory=0, oa_reflex=0.0)  # as versions 1-7 did
+        drop = V8_NEW
     if version <= 6:
-        cm = experienced(oa_arc_sides=False, oa_memory=0)  # as versions 1-6 did
+        cm = experienced(oa_arc_sides=False, oa_memory=0, oa_reflex=0.0)  # as versions 1-6 did
         drop = V7_NEW
     if version <= 5:
         cm.turn_guard_cycles = 0  # as versions 1-5 did
@@ -361,14 +366,16 @@ def test_an_older_file_loads_and_acts_as_it_was_saved(tmp_path: Path, version: i
     if version == 1:
         cm.oa_hold, cm.monotony_extinction = 0, "match"
         drop = V1_NEW
-    new = tmp_path / "v8.state"
+    new = tmp_path / "v9.state"
     cm.save(new)
     old = tmp_path / f"v{version}.state"
     _write_version(new, old, version, drop=drop)
     before = old.read_bytes()
     back = load_controller(old)
     assert old.read_bytes() == before  # a load never writes
-    assert back.oa_memory == 0 and back.oa.memory.cycles == 0
+    assert back.oa_reflex == 0.0
+    if version <= 7:
+        assert back.oa_memory == 0 and back.oa.memory.cycles == 0
     if version <= 6:
         assert back.oa_arc_sides is False and back.oa.arc_sides is False
     if version <= 5:
@@ -406,7 +413,7 @@ def test_an_older_file_loads_and_acts_as_it_was_saved(tmp_path: Path, version: i
     _refused(bad, f"version {version} file with parameter ")
     zero = tmp_path / "v0.state"
     _write_version(new, zero, 0, drop=V1_NEW)
-    _refused(zero, "format version 0; this build reads 1, 2, 3, 4, 5, 6, 7, 8")
+    _refused(zero, "format version 0; this build reads 1, 2, 3, 4, 5, 6, 7, 8, 9")
     # a version-3 or later file must have the version-3 counter
     nocount = tmp_path / "v4-no-counter.state"
     _write_version(new, nocount, 4, drop=("near_misses", *V5_NEW))
@@ -427,6 +434,9 @@ def test_an_older_file_loads_and_acts_as_it_was_saved(tmp_path: Path, version: i
     nomemory = tmp_path / "v8-no-memory.state"
     _write_version(new, nomemory, 8, drop=V8_NEW)
     _refused(nomemory, r"missing \['oa_memory'\]")
+    noreflex = tmp_path / "v9-no-reflex.state"
+    _write_version(new, noreflex, 9, drop=V9_NEW)
+    _refused(noreflex, r"missing \['oa_reflex'\]")
 
 
 @pytest.mark.parametrize("arc", [False, True])
