@@ -1,4 +1,4 @@
-"""The MCAP recording of a run: a real CM run (lockstep simulator, RunService, real zenoh), its
+"""The MCAP recording of a run: a real run (lockstep simulator, RunService, real zenoh), its
 record and its MCAP fetched over the daemon's queryables, read back with mcap's own reader."""
 
 from __future__ import annotations
@@ -54,19 +54,20 @@ def _get(s: zenoh.Session, key: str) -> tuple[bytes | None, RunError | None]:
 def exported(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Exported]:
     s = open_session(ZenohOptions(listen=[], connect=[]))
     stop = threading.Event()
-    server = RobotServer(s, "r1", SimBackend(Simulator(load_world("table2"))), clock="lockstep")
+    server = RobotServer(s, "r1", SimBackend(Simulator(load_world("highrisk"))), clock="lockstep")
     t = threading.Thread(target=server.run, args=(stop,), daemon=True)
     t.start()
     data_dir = tmp_path_factory.mktemp("mcap-data")
     svc = RunService(s, NAME, data_dir, robots=["r1"]).start()
     try:
-        # table2 (a wall between the start and the target), the realistic laser: the learning
-        # CM touches the wall once on its way round in every run (docs/RESULTS.md, Table II),
-        # then captures the target, and the run ends there
+        # highrisk (targets within a robot length of an obstacle), the realistic laser: TS alone
+        # captures the first target and then drives into an obstacle and stays pressed against
+        # it (the learning CM, since OA's reflex where OD is silent, touches nothing on its way
+        # to a target in any of the short runs tried, so it cannot give both markers)
         req = RunRequest(
             robot="r1",
-            controller="cm",
-            world="table2",
+            controller="ts",
+            world="highrisk",
             model="realistic",
             ranger="laser",
             seed=1,
@@ -93,10 +94,10 @@ def _messages(data: bytes) -> list[tuple[Any, Any, Any]]:
     return list(reader.iter_messages(log_time_order=False))
 
 
-def test_the_run_is_a_real_learning_run(exported: Exported) -> None:
+def test_the_run_is_a_real_run_with_a_capture_and_a_collision(exported: Exported) -> None:
     rec = exported.record
     assert rec.summary.status == "finished" and 100 < rec.summary.steps <= STEPS
-    assert rec.summary.captures == rec.summary.targets_total == 1
+    assert rec.summary.captures == 1 and rec.summary.targets_total == 15
     kinds = {e.kind for e in rec.events}
     assert {"collision", "capture"} <= kinds, kinds  # markers and log levels get exercised
     assert len(rec.trajectory) > 50 and len(rec.curve) >= 2  # a pose every 5 steps
@@ -184,9 +185,9 @@ def test_the_messages_carry_the_record(exported: Exported) -> None:
     (summary,) = by["/run/summary"]
     assert summary["metrics"] == rec.metrics and summary["status"] == "finished"
     (config,) = by["/run/config"]
-    assert config["world"] == "table2" and config["controller"] == "cm" and config["seed"] == 1
+    assert config["world"] == "highrisk" and config["controller"] == "ts" and config["seed"] == 1
     (scene,) = by["/world"]
-    world = load_world("table2")
+    world = load_world("highrisk")
     (ent,) = scene["entities"]
     assert len(ent["lines"]) == 1 + len(world.obstacles)  # the bounds and each obstacle
     assert len(ent["spheres"]) == len(world.targets) == len(ent["texts"])
@@ -249,7 +250,7 @@ def test_a_streaming_reader_reads_it_front_to_back(exported: Exported) -> None:
 
 def test_the_record_and_its_dict_give_the_same_file(exported: Exported) -> None:
     rec = exported.record
-    world = shipped_world("table2")
+    world = shipped_world("highrisk")
     assert record_to_mcap(rec, world) == record_to_mcap(record_dict(rec), world)
     assert record_to_mcap(rec, world) == exported.data  # what the queryable served
     assert shipped_world("no-such-world") is None and shipped_world(None) is None
@@ -284,7 +285,7 @@ def test_the_queryable_answers_errors_for_unknown_runs(exported: Exported) -> No
 def test_write_to_a_file(exported: Exported, tmp_path: Path) -> None:
     path = tmp_path / "run.mcap"
     with open(path, "wb") as f:
-        n = write_mcap(exported.record, f, shipped_world("table2"))
+        n = write_mcap(exported.record, f, shipped_world("highrisk"))
     summary = make_reader(io.BytesIO(path.read_bytes())).get_summary()
     assert summary is not None and summary.statistics is not None
     assert summary.statistics.message_count == n

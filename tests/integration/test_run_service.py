@@ -158,8 +158,8 @@ def test_a_cm_run_from_start_to_stop_with_telemetry_history_and_state(
     tel = _Telemetry(s)
     try:
         # table2: a wall between start and target, which the learning CM with the realistic
-        # laser touches once on its way round in every run (docs/RESULTS.md, Table II); then it
-        # captures (that a run sets the sonar on a laser server: the kill -9 test below)
+        # laser near-misses (OD learns it) on its way round, then it captures (docs/RESULTS.md,
+        # Table II; that a run sets the sonar on a laser server: the kill -9 test below)
         run_id = _start(
             s,
             controller="cm",
@@ -179,7 +179,10 @@ def test_a_cm_run_from_start_to_stop_with_telemetry_history_and_state(
 
         def learning() -> bool:
             got = tel.samples(run_id)
-            return bool(got) and got[-1].collisions >= 1 and got[-1].captures >= 1
+            if not got:
+                return False
+            events = got[-1].collisions + (got[-1].near_misses or 0)  # OD's learning events
+            return events >= 1 and got[-1].captures >= 1
 
         assert wait_until(learning, 60, interval=0.1), f"no learning: {tel.samples(run_id)[-1:]}"
         live = tel.samples(run_id)[-1]
@@ -210,7 +213,7 @@ def test_a_cm_run_from_start_to_stop_with_telemetry_history_and_state(
         5,
     )
     assert summary.operator == "t" and summary.has_state and summary.ended is not None
-    assert summary.collisions >= 1 and summary.steps >= live.step
+    assert summary.captures >= 1 and summary.steps >= live.step
 
     rec = _ok(s, keys.run_record(NAME, run_id), RunRecord)
     kinds = [e.kind for e in rec.events]
