@@ -43,10 +43,25 @@ def session() -> Iterator[zenoh.Session]:
     s.close()
 
 
+class _Stop(threading.Event):
+    """The server loop's stop event; ``set`` also waits for the loop to end, so that no test
+    closes the session under a server still publishing (a ``session closed`` in its thread)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.thread: threading.Thread | None = None
+
+    def set(self) -> None:
+        super().set()
+        if self.thread is not None:
+            self.thread.join(10)
+
+
 def _serve(session: zenoh.Session, backend: BrokenSim) -> tuple[RobotServer, threading.Event]:
     server = RobotServer(session, "r1", backend, clock="realtime", speedup=10)
-    stop = threading.Event()
-    threading.Thread(target=server.run, args=(stop,), daemon=True).start()
+    stop = _Stop()
+    stop.thread = threading.Thread(target=server.run, args=(stop,), daemon=True)
+    stop.thread.start()
     return server, stop
 
 
