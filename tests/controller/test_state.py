@@ -422,21 +422,16 @@ def test_an_older_file_loads_and_acts_as_it_was_saved(tmp_path: Path, version: i
     noparam = tmp_path / "v4-no-tie-break.state"
     _write_version(new, noparam, 4, drop=("tie_break", *V5_NEW))
     _refused(noparam, r"missing \['tie_break'\]")
-    noyield = tmp_path / "v5-no-behind-yield.state"
-    _write_version(new, noyield, 5, drop=V5_NEW)
-    _refused(noyield, r"missing \['behind_yield', 'behind_yield_cycles'\]")
-    noguard = tmp_path / "v6-no-turn-guard.state"
-    _write_version(new, noguard, 6, drop=V6_NEW)
-    _refused(noguard, r"missing \['turn_guard_cycles', 'turn_guard_gap'\]")
-    noarc = tmp_path / "v7-no-arc.state"
-    _write_version(new, noarc, 7, drop=V7_NEW)
-    _refused(noarc, r"missing \['oa_arc_sides'\]")
-    nomemory = tmp_path / "v8-no-memory.state"
-    _write_version(new, nomemory, 8, drop=V8_NEW)
-    _refused(nomemory, r"missing \['oa_memory'\]")
-    noreflex = tmp_path / "v9-no-reflex.state"
-    _write_version(new, noreflex, 9, drop=V9_NEW)
-    _refused(noreflex, r"missing \['oa_reflex'\]")
+    for v, lacks, missing in (
+        (5, V5_NEW, "'behind_yield', 'behind_yield_cycles'"),
+        (6, V6_NEW, "'turn_guard_cycles', 'turn_guard_gap'"),
+        (7, V7_NEW, "'oa_arc_sides'"),
+        (8, V8_NEW, "'oa_memory'"),
+        (9, V9_NEW, "'oa_reflex'"),
+    ):
+        lacking = tmp_path / f"v{v}-lacking.state"
+        _write_version(new, lacking, v, drop=lacks)
+        _refused(lacking, rf"missing \[{missing}\]")
 
 
 @pytest.mark.parametrize("arc", [False, True])
