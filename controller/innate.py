@@ -282,7 +282,7 @@ class _ArcTable:
     function's only breakpoints, and nothing farther than ``cap = 2 turn_radius + touch``
     touches at all. The table holds the breakpoints where the value changes, each with the
     value just after it, offset per side and beam into one sorted array, so :meth:`clearance`
-    is one ``searchsorted`` of the scan's near readings: the stepped test of
+    is a binary search per near reading (``kernels.arc_clearance``): the stepped test of
     :func:`arc_touches`, exactly, up to rounding at a breakpoint. Built once per geometry and
     shared (about 0.1 s for the 361-beam laser).
     """
