@@ -389,17 +389,20 @@ def _run_client(args: argparse.Namespace, session: object, stop: threading.Event
 
 
 class _Progress:
-    """A one-line, once-a-second progress report on the terminal."""
+    """A one-line, once-a-second progress report on the terminal: redrawn in place on a tty;
+    otherwise (a pipe, a log) a line a second, leaving out a line that would repeat the last
+    one and the lines before the run's first step."""
 
     def __init__(self, enabled: bool, interval: float = 1.0) -> None:
         self.enabled = enabled
         self.interval = interval
         self._next = 0.0
         self.tty = sys.stdout.isatty()
+        self._last_line = ""
 
     def __call__(self, r: object) -> None:
         now = time.monotonic()
-        if not self.enabled or now < self._next:
+        if not self.enabled or now < self._next or not r.steps:  # type: ignore[attr-defined]
             return
         self._next = now + self.interval
         self._print(r, final=False)
@@ -411,15 +414,14 @@ class _Progress:
             f"step {r.steps:6d}  captures {caps:>7}  "  # type: ignore[attr-defined]
             f"collisions {r.collisions:4d}"  # type: ignore[attr-defined]
         )
-        if self.tty and not final:
-            print("\r" + line, end="", flush=True)
-        else:
+        if self.tty:
+            print("\r" + line, end="\n" if final else "", flush=True)
+        elif line != self._last_line:
             print(line, flush=True)
+        self._last_line = line
 
     def finish(self, r: object) -> None:
         if self.enabled:
-            if self.tty:
-                print()
             self._print(r, final=True)
 
 

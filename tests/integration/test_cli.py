@@ -5,6 +5,7 @@ from __future__ import annotations
 import subprocess
 import threading
 
+import pytest
 from zenoh_helpers import ROOT, endpoint, free_port, hsoc_cmd, run_client, start_server, stop
 
 from client.daemon import RunConfig, run_controller
@@ -143,3 +144,33 @@ def test_same_seed_same_numbers_in_one_process_and_across_two() -> None:
             assert a["collisions"]  # the run did something worth comparing
     finally:
         stop(proc)
+
+
+def test_progress_log_skips_repeats_and_the_lines_before_the_first_step(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """Off a terminal (a pipe, a log file) the progress is a line per report, but a report that
+    would print the line before it again, or comes before the run's first step (its target count
+    still unknown), prints nothing; the final line is printed unless it is already the last."""
+    from types import SimpleNamespace
+
+    from hsoc.cli import _Progress
+
+    def run(steps: int, captures: int, total: int | None = 15) -> SimpleNamespace:
+        return SimpleNamespace(steps=steps, captures=captures, collisions=0, targets_total=total)
+
+    p = _Progress(enabled=True, interval=0.0)
+    for r in (run(0, 0, None), run(10, 0), run(10, 0), run(21, 1), run(21, 1)):
+        p(r)
+    p.finish(run(21, 1))
+    lines = capsys.readouterr().out.splitlines()
+    assert lines == [
+        "step     10  captures    0/15  collisions    0",
+        "step     21  captures    1/15  collisions    0",
+    ]
+    p.finish(run(30, 2))
+    assert capsys.readouterr().out == "step     30  captures    2/15  collisions    0\n"
+    quiet = _Progress(enabled=False, interval=0.0)
+    quiet(run(5, 0))
+    quiet.finish(run(5, 0))
+    assert capsys.readouterr().out == ""
