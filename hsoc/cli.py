@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import faulthandler
 import json
 import logging
 import os
@@ -24,6 +25,7 @@ from collections.abc import Sequence
 from types import FrameType
 from typing import Any
 
+from hsoc import shutdown
 from hsoc.affinity import add_cpus_arg, pin
 from hsoc.zconf import DEFAULT_ENDPOINT, ZenohOptions, add_zenoh_args, open_session
 
@@ -42,13 +44,10 @@ def _setup_logging(level: str) -> None:
 
 
 def _stop_on_signals(stop: threading.Event) -> None:
-    """SIGTERM/SIGINT set ``stop`` so sessions close in ``finally`` (never a hang at exit)."""
-
-    def handler(signum: int, frame: FrameType | None) -> None:
-        stop.set()
-
-    signal.signal(signal.SIGTERM, handler)
-    signal.signal(signal.SIGINT, handler)
+    """SIGTERM/SIGINT set ``stop`` so sessions close in ``finally`` (never a hang at exit); a
+    shutdown that hangs is reported with every thread's stack, a second signal exits at once
+    (hsoc/shutdown.py)."""
+    shutdown.stop_on_signals(stop)
 
 
 # ---------------------------------------------------------------- server sim
@@ -978,9 +977,15 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     _setup_logging(args.log_level)
+    # `kill -USR1 PID` prints every thread's Python stack to stderr, even while the main thread
+    # is blocked inside zenoh: how a daemon that will not stop tells where it is stuck.
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     if getattr(args, "cpus", None):
         pin(args.cpus)  # before any session opens: zenoh's threads inherit it
-    return int(args.func(args))
+    try:
+        return int(args.func(args))
+    finally:
+        shutdown.finished()
 
 
 if __name__ == "__main__":

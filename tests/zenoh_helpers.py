@@ -57,13 +57,20 @@ def start_server(port: int, *args: str, robot: str = "r1") -> subprocess.Popen[s
 
 
 def stop(proc: subprocess.Popen[str], timeout: float = 10.0) -> tuple[str, str]:
-    """SIGTERM (then SIGKILL) a process; return its stdout and stderr."""
+    """SIGTERM (then SIGKILL) a process; return its stdout and stderr.
+
+    A process still running ``timeout`` s after SIGTERM gets SIGUSR1 first: ``hsoc`` answers it
+    with every thread's stack on stderr (faulthandler), so a failing test shows where it hung.
+    """
     if proc.poll() is None:
         with contextlib.suppress(ProcessLookupError):
             os.killpg(proc.pid, signal.SIGTERM)
     try:
         out, err = proc.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(proc.pid, signal.SIGUSR1)
+        time.sleep(1.0)
         with contextlib.suppress(ProcessLookupError):
             os.killpg(proc.pid, signal.SIGKILL)
         out, err = proc.communicate(timeout=timeout)

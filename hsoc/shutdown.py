@@ -1,0 +1,146 @@
+"""Stopping on SIGTERM/SIGINT, and saying so when stopping hangs.
+
+Python runs a signal handler only when the main thread is back in the interpreter. A main thread
+blocked inside native code (a zenoh ``put`` waiting on a congested link, a ``get``) would leave a
+SIGTERM unanswered, silently, until that call returns. So the C-level handler's wake-up byte
+(:func:`signal.set_wakeup_fd`) is read by a small thread, which:
+
+- sets the ``stop`` event and logs ``SIGTERM: stopping`` at once, wherever the main thread is
+  (the Python-level handler does nothing: an ``Event.set()`` in a handler deadlocks when the
+  signal lands while the main thread holds that event's lock inside ``stop.wait()``);
+- if the process has not finished stopping ``stuck_after`` seconds later, logs an error and
+  prints every thread's stack to stderr (the place it hangs, for the bug report);
+- on a second SIGTERM/SIGINT exits at once with status 128 + the signal number, the shell's
+  convention (a second Ctrl-C: "stop now"). Saved files are never half-written (they are
+  written atomically), but what was not yet saved is lost; the first signal loses nothing.
+
+``kill -USR1 PID`` prints the stacks at any time (:func:`faulthandler.register`, in ``main``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import faulthandler
+import logging
+import os
+import signal
+import sys
+import threading
+from types import FrameType
+from typing import Any
+
+log = logging.getLogger("hsoc")
+
+#: Seconds after the first signal before a shutdown still in progress is reported as stuck.
+STUCK_AFTER_S = 5.0
+
+SIGNALS = (signal.SIGTERM, signal.SIGINT)
+
+
+class SignalGuard:
+    """SIGTERM/SIGINT set ``stop``; see the module docstring. Install from the main thread."""
+
+    def __init__(self, stop: threading.Event, stuck_after: float = STUCK_AFTER_S) -> None:
+        self.stop = stop
+        self.stuck_after = stuck_after
+        #: The signals received so far, in order.
+        self.received: list[int] = []
+        self._finished = threading.Event()
+        self._timer: threading.Timer | None = None
+        self._old_handlers: dict[int, Any] = {}
+        self._old_fd = -1
+        self._w = -1
+        self._installed = False
+
+    def install(self) -> SignalGuard:
+        def handler(signum: int, frame: FrameType | None) -> None:
+            # Nothing: the watcher thread sets ``stop``. Setting it here could deadlock, since a
+            # handler runs between two bytecodes of the main thread, which may be inside
+            # ``stop.wait()`` holding the event's (non-reentrant) lock.
+            pass
+
+        r, w = os.pipe()
+        os.set_blocking(w, False)  # the C handler must never block on it
+        for sig in SIGNALS:
+            self._old_handlers[sig] = signal.signal(sig, handler)
+        self._old_fd = signal.set_wakeup_fd(w, warn_on_full_buffer=False)
+        self._w = w
+        threading.Thread(target=self._watch, args=(r,), name="hsoc-signals", daemon=True).start()
+        self._installed = True
+        return self
+
+    def finish(self) -> None:
+        """The process has stopped what it was doing: no stuck report; signals as before."""
+        self._finished.set()
+        if self._timer is not None:
+            self._timer.cancel()
+        if not self._installed:
+            return
+        self._installed = False
+        signal.set_wakeup_fd(self._old_fd)
+        for sig, old in self._old_handlers.items():
+            signal.signal(sig, old)
+        os.close(self._w)  # the watcher reads end-of-file and ends
+
+    # ------------------------------------------------------------ the watcher thread
+
+    def _watch(self, r: int) -> None:
+        try:
+            while True:
+                try:
+                    data = os.read(r, 64)
+                except OSError:
+                    return
+                if not data:
+                    return
+                for signum in data:
+                    if signum in SIGNALS:
+                        self._on_signal(signum)
+        finally:
+            with contextlib.suppress(OSError):
+                os.close(r)
+
+    def _on_signal(self, signum: int) -> None:
+        name = signal.Signals(signum).name
+        self.received.append(signum)
+        if len(self.received) > 1:
+            sys.stderr.write(f"hsoc: {name} again: exiting now\n")
+            sys.stderr.flush()
+            os._exit(128 + signum)
+        self.stop.set()
+        log.info("%s: stopping (send it again to exit at once)", name)
+        self._timer = threading.Timer(self.stuck_after, self._stuck, args=(name,))
+        self._timer.daemon = True
+        self._timer.start()
+
+    def _stuck(self, name: str) -> None:
+        if self._finished.is_set():
+            return
+        log.error(
+            "still stopping %.1f s after %s; every thread's stack follows (send %s again to "
+            "exit at once)",
+            self.stuck_after,
+            name,
+            name,
+        )
+        faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
+
+
+_guard: SignalGuard | None = None
+
+
+def stop_on_signals(stop: threading.Event, stuck_after: float = STUCK_AFTER_S) -> SignalGuard:
+    """Install the process's guard (one at a time); :func:`finished` when the command is done."""
+    global _guard
+    if _guard is not None:
+        _guard.finish()
+    _guard = SignalGuard(stop, stuck_after).install()
+    return _guard
+
+
+def finished() -> None:
+    """The command has returned (its sessions closed): end the guard, if one was installed."""
+    global _guard
+    if _guard is not None:
+        _guard.finish()
+        _guard = None

@@ -1,0 +1,118 @@
+"""Stopping on signals (hsoc/shutdown.py), with real signals to real processes.
+
+The hard case is a main thread blocked inside zenoh: Python would run its signal handler only
+when the call returns. Here it waits on a ``get`` that no queryable answers (a real session).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+from zenoh_helpers import ROOT, free_port, start_server, stop, wait_until
+
+STUCK = """
+import logging, sys, threading
+sys.path.insert(0, {root!r})
+import zenoh
+from hsoc import shutdown
+from hsoc.zconf import ZenohOptions, open_session
+
+logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+stop = threading.Event()
+shutdown.stop_on_signals(stop, stuck_after=1.0)
+s = open_session(ZenohOptions(listen=[], connect=[]))
+try:
+    q = s.declare_queryable("stuck/q", zenoh.handlers.FifoChannel(10))  # never answered
+    print("blocking", flush=True)
+    replies = list(s.get("stuck/q", timeout=60.0))  # line 15: the stack must name it
+    print("get returned", flush=True)
+finally:
+    s.close()
+    shutdown.finished()
+"""
+
+
+class Lines:
+    """Collects a pipe's lines on a thread, so a test can wait for one while the process runs."""
+
+    def __init__(self, pipe: object) -> None:
+        self.lines: list[str] = []
+        self._t = threading.Thread(target=self._read, args=(pipe,), daemon=True)
+        self._t.start()
+
+    def _read(self, pipe: object) -> None:
+        for line in pipe:  # type: ignore[attr-defined]
+            self.lines.append(line)
+
+    def has(self, text: str) -> bool:
+        return any(text in line for line in self.lines)
+
+    def text(self) -> str:
+        return "".join(self.lines)
+
+
+def test_a_signal_is_answered_while_the_main_thread_is_blocked_inside_zenoh(
+    tmp_path: Path,
+) -> None:
+    script = tmp_path / "stuck.py"
+    script.write_text(STUCK.format(root=str(ROOT)))
+    proc = subprocess.Popen(
+        [sys.executable, str(script)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    try:
+        out, err = Lines(proc.stdout), Lines(proc.stderr)
+        assert wait_until(lambda: out.has("blocking"), 20), err.text()
+        time.sleep(0.3)  # into the get
+        os.kill(proc.pid, signal.SIGTERM)
+        # answered at once, though the main thread is still inside the get
+        assert wait_until(lambda: err.has("SIGTERM: stopping"), 10), err.text()
+        # and a second later reported as stuck, with the main thread's stack
+        assert wait_until(lambda: err.has("still stopping 1.0 s after SIGTERM"), 10), err.text()
+        assert wait_until(lambda: err.has(str(script)), 5), err.text()
+        assert f'File "{script}", line 15' in err.text(), err.text()
+        assert proc.poll() is None and not out.has("get returned")
+        os.kill(proc.pid, signal.SIGTERM)  # again: exit now
+        assert proc.wait(timeout=10) == 128 + signal.SIGTERM
+        assert wait_until(lambda: err.has("SIGTERM again: exiting now"), 5), err.text()
+        assert not out.has("get returned")
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+
+
+def test_a_server_logs_the_signal_and_stops_cleanly_without_a_stuck_report() -> None:
+    port = free_port()
+    proc = start_server(port, "--clock", "lockstep")
+    time.sleep(1.0)
+    _out, err = stop(proc)
+    assert proc.returncode == 0, err
+    assert "SIGTERM: stopping" in err, err
+    assert err.index("SIGTERM: stopping") < err.index("robot r1 stopped"), err
+    assert "still stopping" not in err, err
+
+
+def test_finished_restores_the_signal_handlers_and_the_wakeup_fd() -> None:
+    from hsoc.shutdown import SignalGuard
+
+    before = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGINT)}
+    fd_before = signal.set_wakeup_fd(-1)
+    signal.set_wakeup_fd(fd_before)
+    guard = SignalGuard(threading.Event(), stuck_after=0.1).install()
+    assert signal.getsignal(signal.SIGTERM) is not before[signal.SIGTERM]
+    ours = signal.set_wakeup_fd(-1)
+    signal.set_wakeup_fd(ours)
+    assert ours not in (-1, fd_before)
+    guard.finish()
+    assert {s: signal.getsignal(s) for s in before} == before
+    assert signal.set_wakeup_fd(fd_before) == fd_before
