@@ -46,7 +46,6 @@ class SignalGuard:
         #: The signals received so far, in order.
         self.received: list[int] = []
         self._finished = threading.Event()
-        self._timer: threading.Timer | None = None
         self._old_handlers: dict[int, Any] = {}
         self._old_fd = -1
         self._w = -1
@@ -72,8 +71,6 @@ class SignalGuard:
     def finish(self) -> None:
         """The process has stopped what it was doing: no stuck report; signals as before."""
         self._finished.set()
-        if self._timer is not None:
-            self._timer.cancel()
         if not self._installed:
             return
         self._installed = False
@@ -101,20 +98,24 @@ class SignalGuard:
                 os.close(r)
 
     def _on_signal(self, signum: int) -> None:
+        # The watcher never logs or writes itself: a main thread blocked on a full stderr pipe
+        # holds the logging lock, and the second signal must still end the process.
         name = signal.Signals(signum).name
         self.received.append(signum)
         if len(self.received) > 1:
-            sys.stderr.write(f"hsoc: {name} again: exiting now\n")
-            sys.stderr.flush()
+            say = threading.Thread(target=_say, args=(f"hsoc: {name} again: exiting now\n",))
+            say.daemon = True
+            say.start()
+            say.join(0.5)
             os._exit(128 + signum)
         self.stop.set()
-        log.info("%s: stopping (send it again to exit at once)", name)
-        self._timer = threading.Timer(self.stuck_after, self._stuck, args=(name,))
-        self._timer.daemon = True
-        self._timer.start()
+        report = threading.Thread(target=self._report, args=(name,), name="hsoc-stopping")
+        report.daemon = True
+        report.start()
 
-    def _stuck(self, name: str) -> None:
-        if self._finished.is_set():
+    def _report(self, name: str) -> None:
+        log.info("%s: stopping (send it again to exit at once)", name)
+        if self._finished.wait(self.stuck_after):
             return
         log.error(
             "still stopping %.1f s after %s; every thread's stack follows (send %s again to "
@@ -124,6 +125,11 @@ class SignalGuard:
             name,
         )
         faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
+
+
+def _say(text: str) -> None:
+    sys.stderr.write(text)
+    sys.stderr.flush()
 
 
 _guard: SignalGuard | None = None

@@ -91,6 +91,43 @@ def test_a_signal_is_answered_while_the_main_thread_is_blocked_inside_zenoh(
             proc.wait(timeout=10)
 
 
+FLOODED = """
+import logging, sys, threading
+sys.path.insert(0, {root!r})
+from hsoc import shutdown
+
+logging.basicConfig(level=logging.INFO)
+shutdown.stop_on_signals(threading.Event(), stuck_after=0.5)
+print("flooding", flush=True)
+while True:  # nobody reads stderr: the pipe fills and the main thread blocks holding the lock
+    logging.info("x" * 1000)
+"""
+
+
+def test_a_second_signal_exits_even_while_stderr_is_blocked() -> None:
+    """A log pipe nobody drains blocks the main thread inside logging, holding its lock; the
+    signal thread must not wait on it, so a second SIGTERM still ends the process."""
+    proc = subprocess.Popen(
+        [sys.executable, "-c", FLOODED.format(root=str(ROOT))],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,  # never read
+        text=True,
+        start_new_session=True,
+    )
+    try:
+        assert proc.stdout is not None and proc.stdout.readline() == "flooding\n"
+        time.sleep(1.0)  # 64 KiB of log lines: the pipe is full long before this
+        os.kill(proc.pid, signal.SIGTERM)
+        time.sleep(0.5)
+        assert proc.poll() is None  # the first asks; the main thread never gets to it
+        os.kill(proc.pid, signal.SIGTERM)
+        assert proc.wait(timeout=10) == 128 + signal.SIGTERM
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+
+
 def test_a_server_logs_the_signal_and_stops_cleanly_without_a_stuck_report() -> None:
     port = free_port()
     proc = start_server(port, "--clock", "lockstep")
