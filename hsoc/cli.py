@@ -980,6 +980,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     # `kill -USR1 PID` prints every thread's Python stack to stderr, even while the main thread
     # is blocked inside zenoh: how a daemon that will not stop tells where it is stuck.
     faulthandler.register(signal.SIGUSR1, all_threads=True)
+    if os.environ.get("RUST_LOG"):  # zenoh's own log (on stdout), as zenoh reads RUST_LOG
+        if getattr(args, "json", False):
+            print("hsoc: RUST_LOG ignored with --json (zenoh logs to stdout)", file=sys.stderr)
+        else:
+            import zenoh
+
+            if not sys.stdout.isatty():
+                os.environ.setdefault("NO_COLOR", "1")  # no terminal colour codes in a log
+            zenoh.try_init_log_from_env()
     if getattr(args, "cpus", None):
         pin(args.cpus)  # before any session opens: zenoh's threads inherit it
     try:

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import json
+import os
 import subprocess
 import threading
+import time
 
 import pytest
 from zenoh_helpers import ROOT, endpoint, free_port, hsoc_cmd, run_client, start_server, stop
@@ -174,3 +177,50 @@ def test_progress_log_skips_repeats_and_the_lines_before_the_first_step(
     quiet(run(5, 0))
     quiet.finish(run(5, 0))
     assert capsys.readouterr().out == ""
+
+
+def test_rust_log_turns_on_zenohs_own_log_on_stdout_without_colour_codes() -> None:
+    """Zenoh's log is silent unless RUST_LOG asks (zenoh's own convention); off a terminal
+    its lines carry no colour codes."""
+
+    def first_lines(env: dict[str, str]) -> str:
+        port = free_port()
+        proc = subprocess.Popen(
+            hsoc_cmd("server", "sim", "--listen", f"tcp/127.0.0.1:{port}", "--clock", "lockstep"),
+            cwd=ROOT,
+            env={k: v for k, v in {**os.environ, **env}.items() if v},  # "": unset
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            start_new_session=True,
+        )
+        time.sleep(1.5)
+        out, err = stop(proc)
+        assert proc.returncode == 0, err
+        return out
+
+    plain = first_lines({"RUST_LOG": "", "NO_COLOR": ""})
+    assert "zenoh::" not in plain and "serving" in plain
+    logged = first_lines({"RUST_LOG": "info", "NO_COLOR": ""})
+    assert "INFO" in logged and "zenoh::net::runtime" in logged, logged
+    assert "\x1b[" not in logged
+
+
+def test_rust_log_leaves_a_json_result_alone() -> None:
+    port = free_port()
+    server = start_server(port, "--clock", "lockstep")
+    try:
+        proc = subprocess.run(
+            hsoc_cmd("client", "--connect", endpoint(port), "--json", "--steps", "20"),
+            cwd=ROOT,
+            env={**os.environ, "RUST_LOG": "info"},
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+    finally:
+        stop(server)
+    assert proc.returncode == 0, proc.stderr
+    assert "RUST_LOG ignored with --json" in proc.stderr
+    assert "zenoh::" not in proc.stdout
+    assert json.loads(proc.stdout.strip().splitlines()[-1])["steps"] == 20
