@@ -45,8 +45,8 @@ def _setup_logging(level: str) -> None:
 
 def _stop_on_signals(stop: threading.Event) -> None:
     """SIGTERM/SIGINT set ``stop`` so sessions close in ``finally`` (never a hang at exit); a
-    shutdown that hangs is reported with every thread's stack, a second signal exits at once
-    (hsoc/shutdown.py)."""
+    shutdown still running 5 s on is reported with every thread's stack, and a signal then
+    exits at once (hsoc/shutdown.py)."""
     shutdown.stop_on_signals(stop)
 
 
@@ -991,10 +991,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             zenoh.try_init_log_from_env()
     if getattr(args, "cpus", None):
         pin(args.cpus)  # before any session opens: zenoh's threads inherit it
-    try:
-        return int(args.func(args))
-    finally:
-        shutdown.finished()
+    # a signal guard installed by the command stays until the process ends: a signal during
+    # the interpreter's exit is handled (and a hang there reported) like one before it
+    return int(args.func(args))
 
 
 if __name__ == "__main__":

@@ -10,9 +10,11 @@ SIGTERM unanswered, silently, until that call returns. So the C-level handler's 
   signal lands while the main thread holds that event's lock inside ``stop.wait()``);
 - if the process has not finished stopping ``stuck_after`` seconds later, logs an error and
   prints every thread's stack to stderr (the place it hangs, for the bug report);
-- on a second SIGTERM/SIGINT exits at once with status 128 + the signal number, the shell's
-  convention (a second Ctrl-C: "stop now"). Saved files are never half-written (they are
-  written atomically), but what was not yet saved is lost; the first signal loses nothing.
+- on another SIGTERM/SIGINT once stopping has taken ``stuck_after`` seconds, exits at once with
+  status 128 + the signal number, the shell's convention: the escape from a shutdown that
+  hangs. What was not yet saved is then lost (saved files are never half-written: they are
+  written atomically). Before that a repeated signal (an impatient second Ctrl-C while a run's
+  learned state and record are being saved) only says to wait: an orderly stop loses nothing.
 
 ``kill -USR1 PID`` prints the stacks at any time (:func:`faulthandler.register`, in ``main``).
 """
@@ -26,6 +28,7 @@ import os
 import signal
 import sys
 import threading
+import time
 from types import FrameType
 from typing import Any
 
@@ -45,6 +48,7 @@ class SignalGuard:
         self.stuck_after = stuck_after
         #: The signals received so far, in order.
         self.received: list[int] = []
+        self._first_at = 0.0
         self._finished = threading.Event()
         self._old_handlers: dict[int, Any] = {}
         self._old_fd = -1
@@ -103,23 +107,28 @@ class SignalGuard:
         name = signal.Signals(signum).name
         self.received.append(signum)
         if len(self.received) > 1:
-            say = threading.Thread(target=_say, args=(f"hsoc: {name} again: exiting now\n",))
-            say.daemon = True
-            say.start()
-            say.join(0.5)
+            waited = time.monotonic() - self._first_at
+            if waited < self.stuck_after:
+                _say_soon(
+                    f"hsoc: {name}: already stopping ({waited:.1f} s); a signal once stopping "
+                    f"has taken {self.stuck_after:.0f} s exits at once\n"
+                )
+                return
+            _say_soon(f"hsoc: {name} again: exiting now\n").join(0.5)
             os._exit(128 + signum)
+        self._first_at = time.monotonic()
         self.stop.set()
         report = threading.Thread(target=self._report, args=(name,), name="hsoc-stopping")
         report.daemon = True
         report.start()
 
     def _report(self, name: str) -> None:
-        log.info("%s: stopping (send it again to exit at once)", name)
+        log.info("%s: stopping", name)
         if self._finished.wait(self.stuck_after):
             return
         log.error(
-            "still stopping %.1f s after %s; every thread's stack follows (send %s again to "
-            "exit at once)",
+            "still stopping %.1f s after %s; every thread's stack follows (another %s exits "
+            "at once)",
             self.stuck_after,
             name,
             name,
@@ -132,11 +141,20 @@ def _say(text: str) -> None:
     sys.stderr.flush()
 
 
+def _say_soon(text: str) -> threading.Thread:
+    """Write ``text`` to stderr on a thread of its own (stderr may be blocked)."""
+    t = threading.Thread(target=_say, args=(text,), daemon=True)
+    t.start()
+    return t
+
+
 _guard: SignalGuard | None = None
 
 
 def stop_on_signals(stop: threading.Event, stuck_after: float = STUCK_AFTER_S) -> SignalGuard:
-    """Install the process's guard (one at a time); :func:`finished` when the command is done."""
+    """Install the process's guard (one at a time). ``hsoc``'s commands keep it to the end of
+    the process, so a signal while the interpreter exits is handled like one before; code that
+    goes on after stopping (a test, an embedding) calls :func:`finished`."""
     global _guard
     if _guard is not None:
         _guard.finish()

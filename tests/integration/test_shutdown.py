@@ -76,12 +76,15 @@ def test_a_signal_is_answered_while_the_main_thread_is_blocked_inside_zenoh(
         os.kill(proc.pid, signal.SIGTERM)
         # answered at once, though the main thread is still inside the get
         assert wait_until(lambda: err.has("SIGTERM: stopping"), 10), err.text()
+        os.kill(proc.pid, signal.SIGTERM)  # an impatient second one, before 1 s: wait
+        assert wait_until(lambda: err.has("SIGTERM: already stopping"), 10), err.text()
+        assert proc.poll() is None
         # and a second later reported as stuck, with the main thread's stack
         assert wait_until(lambda: err.has("still stopping 1.0 s after SIGTERM"), 10), err.text()
         assert wait_until(lambda: err.has(str(script)), 5), err.text()
         assert f'File "{script}", line 15' in err.text(), err.text()
         assert proc.poll() is None and not out.has("get returned")
-        os.kill(proc.pid, signal.SIGTERM)  # again: exit now
+        os.kill(proc.pid, signal.SIGTERM)  # once stopping has taken 1 s: exit now
         assert proc.wait(timeout=10) == 128 + signal.SIGTERM
         assert wait_until(lambda: err.has("SIGTERM again: exiting now"), 5), err.text()
         assert not out.has("get returned")
@@ -104,9 +107,9 @@ while True:  # nobody reads stderr: the pipe fills and the main thread blocks ho
 """
 
 
-def test_a_second_signal_exits_even_while_stderr_is_blocked() -> None:
+def test_a_later_signal_exits_even_while_stderr_is_blocked() -> None:
     """A log pipe nobody drains blocks the main thread inside logging, holding its lock; the
-    signal thread must not wait on it, so a second SIGTERM still ends the process."""
+    signal thread must not wait on it, so a later SIGTERM still ends the process."""
     proc = subprocess.Popen(
         [sys.executable, "-c", FLOODED.format(root=str(ROOT))],
         stdout=subprocess.PIPE,
@@ -118,9 +121,9 @@ def test_a_second_signal_exits_even_while_stderr_is_blocked() -> None:
         assert proc.stdout is not None and proc.stdout.readline() == "flooding\n"
         time.sleep(1.0)  # 64 KiB of log lines: the pipe is full long before this
         os.kill(proc.pid, signal.SIGTERM)
-        time.sleep(0.5)
+        time.sleep(1.0)
         assert proc.poll() is None  # the first asks; the main thread never gets to it
-        os.kill(proc.pid, signal.SIGTERM)
+        os.kill(proc.pid, signal.SIGTERM)  # 1 s on, past the 0.5 s: exit now
         assert proc.wait(timeout=10) == 128 + signal.SIGTERM
     finally:
         if proc.poll() is None:
