@@ -154,17 +154,9 @@ _guard: SignalGuard | None = None
 def stop_on_signals(stop: threading.Event, stuck_after: float = STUCK_AFTER_S) -> SignalGuard:
     """Install the process's guard (one at a time). ``hsoc``'s commands keep it to the end of
     the process, so a signal while the interpreter exits is handled like one before; code that
-    goes on after stopping (a test, an embedding) calls :func:`finished`."""
+    goes on after stopping (a test, an embedding) calls the guard's :meth:`SignalGuard.finish`."""
     global _guard
     if _guard is not None:
         _guard.finish()
     _guard = SignalGuard(stop, stuck_after).install()
     return _guard
-
-
-def finished() -> None:
-    """The command has returned (its sessions closed): end the guard, if one was installed."""
-    global _guard
-    if _guard is not None:
-        _guard.finish()
-        _guard = None

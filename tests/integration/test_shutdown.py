@@ -25,7 +25,7 @@ from hsoc.zconf import ZenohOptions, open_session
 
 logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
 stop = threading.Event()
-shutdown.stop_on_signals(stop, stuck_after=1.0)
+guard = shutdown.stop_on_signals(stop, stuck_after=1.0)
 s = open_session(ZenohOptions(listen=[], connect=[]))
 try:
     q = s.declare_queryable("stuck/q", zenoh.handlers.FifoChannel(10))  # never answered
@@ -34,7 +34,7 @@ try:
     print("get returned", flush=True)
 finally:
     s.close()
-    shutdown.finished()
+    guard.finish()
 """
 
 
