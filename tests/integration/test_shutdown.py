@@ -25,7 +25,7 @@ from hsoc.zconf import ZenohOptions, open_session
 
 logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
 stop = threading.Event()
-guard = shutdown.stop_on_signals(stop, stuck_after=1.0)
+guard = shutdown.stop_on_signals(stop, stuck_after=3.0)
 s = open_session(ZenohOptions(listen=[], connect=[]))
 try:
     q = s.declare_queryable("stuck/q", zenoh.handlers.FifoChannel(10))  # never answered
@@ -76,15 +76,15 @@ def test_a_signal_is_answered_while_the_main_thread_is_blocked_inside_zenoh(
         os.kill(proc.pid, signal.SIGTERM)
         # answered at once, though the main thread is still inside the get
         assert wait_until(lambda: err.has("SIGTERM: stopping"), 10), err.text()
-        os.kill(proc.pid, signal.SIGTERM)  # an impatient second one, before 1 s: wait
+        os.kill(proc.pid, signal.SIGTERM)  # an impatient second one, before 3 s: wait
         assert wait_until(lambda: err.has("SIGTERM: already stopping"), 10), err.text()
         assert proc.poll() is None
-        # and a second later reported as stuck, with the main thread's stack
-        assert wait_until(lambda: err.has("still stopping 1.0 s after SIGTERM"), 10), err.text()
+        # and 3 s on reported as stuck, with the main thread's stack
+        assert wait_until(lambda: err.has("still stopping 3.0 s after SIGTERM"), 10), err.text()
         assert wait_until(lambda: err.has(str(script)), 5), err.text()
         assert f'File "{script}", line 15' in err.text(), err.text()
         assert proc.poll() is None and not out.has("get returned")
-        os.kill(proc.pid, signal.SIGTERM)  # once stopping has taken 1 s: exit now
+        os.kill(proc.pid, signal.SIGTERM)  # once stopping has taken 3 s: exit now
         assert proc.wait(timeout=10) == 128 + signal.SIGTERM
         assert wait_until(lambda: err.has("SIGTERM again: exiting now"), 5), err.text()
         assert not out.has("get returned")
