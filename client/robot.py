@@ -52,6 +52,8 @@ COMPLETE_WAIT_S = 0.2
 POLL_S = 0.002
 #: How often take_control repeats an unanswered OPEN (s).
 OPEN_RESEND_S = 0.5
+#: How long close() waits for the server to confirm a CLOSE before dropping the control token.
+RELEASE_WAIT_S = 0.5
 #: Scans kept between two reads (a few cycles of every device); older ones are dropped.
 RANGES_RING = 16
 #: Events buffered between two reads. Full, it would stall this session's receive path, so it is
@@ -239,14 +241,31 @@ class RobotClient:
                 next_open = time.monotonic() + OPEN_RESEND_S
             self._take(min(remaining, POLL_S))
 
-    def release_control(self) -> None:
+    def release_control(self, wait: float = 0.0) -> None:
+        """Send STOP and CLOSE if in control; with ``wait`` > 0, wait that long at most for the
+        server's release event (so a liveliness DELETE sent next cannot overtake the CLOSE)."""
         if self.in_control:
+            seen = len(self._events)
             try:
                 self.send(Cmd.STOP)
                 self.send(Cmd.CLOSE)
             except zenoh.ZError:
-                pass
+                wait = 0.0
+            deadline = time.monotonic() + wait
+            while self.alive and not self._released_since(seen):
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    break
+                self._take(min(remaining, POLL_S))
         self.in_control = False
+
+    def _released_since(self, seen: int) -> bool:
+        return any(
+            ev.kind == EventKind.CONTROL
+            and ev.data.get("client") == self.name
+            and not ev.data.get("granted")
+            for ev in self._events[seen:]
+        )
 
     # ------------------------------------------------------------ receiving
 
@@ -381,7 +400,7 @@ class RobotClient:
     # ------------------------------------------------------------ lifetime
 
     def close(self) -> None:
-        self.release_control()
+        self.release_control(wait=RELEASE_WAIT_S)
         if self._control_token is not None:
             # kept from the first grant until now: undeclaring it at each CLOSE would race a
             # later OPEN (the server could see the DELETE after granting control again)

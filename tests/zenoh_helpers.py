@@ -13,9 +13,11 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import IO
 
 import zenoh
 
@@ -38,18 +40,52 @@ def hsoc_cmd(*args: str) -> list[str]:
     return [sys.executable, "-m", "hsoc", *args]
 
 
+#: Each started process's stderr, by pid: a file, never a pipe (see :func:`start`).
+_STDERR: dict[int, IO[bytes]] = {}
+
+
 def start(*args: str, log_level: str = "info") -> subprocess.Popen[str]:
-    """Start ``hsoc ARGS`` in its own process (group), output captured as text."""
+    """Start ``hsoc ARGS`` in its own process (group); stdout a text pipe, stderr a file.
+
+    The log goes to an unnamed temporary file rather than a pipe: a pipe nobody reads fills at
+    64 KiB and then blocks the process inside ``logging``, which would freeze a chatty server
+    mid-test. :func:`stderr_of` reads it at any time, :func:`stop` returns it.
+    """
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    return subprocess.Popen(
-        hsoc_cmd("--log-level", log_level, *args),
-        cwd=ROOT,
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
+    err = tempfile.TemporaryFile()  # noqa: SIM115 -- closed by stop(), finish() or kill9()
+    try:
+        proc = subprocess.Popen(
+            hsoc_cmd("--log-level", log_level, *args),
+            cwd=ROOT,
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=err,
+            text=True,
+            start_new_session=True,
+        )
+    except BaseException:
+        err.close()
+        raise
+    _STDERR[proc.pid] = err
+    return proc
+
+
+def stderr_of(proc: subprocess.Popen[str]) -> str:
+    """What a process from :func:`start` has written to stderr so far."""
+    f = _STDERR.get(proc.pid)
+    if f is None:
+        return ""
+    # pread, not seek + read: the child shares the file's offset and is still writing at it
+    data = os.pread(f.fileno(), os.fstat(f.fileno()).st_size, 0)
+    return data.decode("utf-8", errors="replace")
+
+
+def _forget(proc: subprocess.Popen[str]) -> str:
+    text = stderr_of(proc)
+    f = _STDERR.pop(proc.pid, None)
+    if f is not None:
+        f.close()
+    return text
 
 
 def start_server(port: int, *args: str, robot: str = "r1") -> subprocess.Popen[str]:
@@ -74,13 +110,22 @@ def stop(proc: subprocess.Popen[str], timeout: float = 10.0) -> tuple[str, str]:
         with contextlib.suppress(ProcessLookupError):
             os.killpg(proc.pid, signal.SIGKILL)
         out, err = proc.communicate(timeout=timeout)
+    if proc.pid in _STDERR:
+        err = _forget(proc)
     return out, err
+
+
+def finish(proc: subprocess.Popen[str], timeout: float) -> tuple[str, str]:
+    """Wait for a process from :func:`start` to end by itself; return its stdout and stderr."""
+    out, _ = proc.communicate(timeout=timeout)
+    return out, _forget(proc)
 
 
 def kill9(proc: subprocess.Popen[str]) -> None:
     with contextlib.suppress(ProcessLookupError):
         os.killpg(proc.pid, signal.SIGKILL)
     proc.wait(timeout=10)
+    _forget(proc)
 
 
 def run_client(port: int, *args: str, timeout: float = 120.0) -> dict[str, object]:

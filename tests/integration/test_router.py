@@ -24,6 +24,7 @@ import zenoh
 from zenoh_helpers import (
     ROOT,
     endpoint,
+    finish,
     free_port,
     hsoc_cmd,
     kill9,
@@ -193,7 +194,7 @@ def test_router_restart_everything_reconnects_and_the_client_finishes() -> None:
         kill9(rt)
         time.sleep(1.0)
         rt = start("router", "--listen", endpoint(port))
-        out, err = client.communicate(timeout=90)
+        out, err = finish(client, 90)
         assert client.returncode == 0, err
         result = json.loads(out.strip().splitlines()[-1])
         assert result["steps"] == 500

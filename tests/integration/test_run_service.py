@@ -19,6 +19,7 @@ import zenoh
 from zenoh_helpers import (
     ROOT,
     endpoint,
+    finish,
     free_port,
     hsoc_cmd,
     kill9,
@@ -93,7 +94,7 @@ def _err(s: zenoh.Session, key: str, payload: bytes | None = None) -> RunError:
 
 def _wait_daemon(s: zenoh.Session, proc: subprocess.Popen[str]) -> None:
     def up() -> bool:
-        assert proc.poll() is None, f"daemon exited: {proc.communicate()}"
+        assert proc.poll() is None, f"daemon exited: {finish(proc, 10)}"
         return any(r.ok is not None for r in s.get(keys.client_status(NAME), timeout=1.0))
 
     assert wait_until(up, 30, interval=0.2), "the daemon never answered its status"

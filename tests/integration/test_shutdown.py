@@ -14,7 +14,7 @@ import threading
 import time
 from pathlib import Path
 
-from zenoh_helpers import ROOT, free_port, start_server, stop, wait_until
+from zenoh_helpers import ROOT, free_port, start_server, stderr_of, stop, wait_until
 
 STUCK = """
 import logging, sys, threading
@@ -134,7 +134,8 @@ def test_a_later_signal_exits_even_while_stderr_is_blocked() -> None:
 def test_a_server_logs_the_signal_and_stops_cleanly_without_a_stuck_report() -> None:
     port = free_port()
     proc = start_server(port, "--clock", "lockstep")
-    time.sleep(1.0)
+    # the log is readable while the server runs (a file, not a pipe that could fill)
+    assert wait_until(lambda: "serving" in stderr_of(proc), 20), stderr_of(proc)
     _out, err = stop(proc)
     assert proc.returncode == 0, err
     assert "SIGTERM: stopping" in err, err

@@ -10,7 +10,7 @@ import httpx2
 import pytest
 from fastapi.testclient import TestClient
 from web_helpers import wait_for
-from zenoh_helpers import endpoint, free_port, kill9, start, start_server, stop
+from zenoh_helpers import endpoint, finish, free_port, kill9, start, start_server, stop
 
 from hsoc.zconf import ZenohOptions
 from web.app import create_app
@@ -97,7 +97,7 @@ def test_hsoc_web_prints_a_login_url_serves_and_exits_cleanly() -> None:
 
 def test_hsoc_web_refuses_a_short_token() -> None:
     web = start("web", "--port", str(free_port()), "--token", "short")
-    _, err = web.communicate(timeout=30)
+    _, err = finish(web, 30)
     assert web.returncode != 0 and "shorter than" in err
 
 
