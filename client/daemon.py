@@ -16,7 +16,7 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
-from client.robot import Back, ClientError, Lost, RobotClient, Update
+from client.robot import Back, ClientError, Lost, NoServerError, RobotClient, Update
 from controller.base import Controller, observation_from
 from protocol import Cmd, Event, EventKind, RangeScan, RobotInfo
 
@@ -89,19 +89,30 @@ def _scan_for(update: Update, device: str | None) -> RangeScan | None:
     return next(iter(update.scans.values()), None)
 
 
-def _start(robot: RobotClient, seed: int | None, timeout: float = 5.0) -> Update:
+def _start(robot: RobotClient, seed: int | None, timeout: float = 5.0) -> Update | Lost | None:
     """Take control (and reset a simulator with ``seed``); return the update to decide on first.
 
     Waiting for that update keeps exactly one lockstep step in flight from the start, so a run
     is the same sequence of states and decisions in one process and across processes.
+
+    A server lost on the way is waited for as it is mid-run, instead of failing the run: lost
+    before that update, this returns the Lost marker; lost before it answered OPEN, None (the
+    marker is then the next thing ``next_update`` returns).
     """
-    robot.take_control()
+    try:
+        robot.take_control()
+    except NoServerError:
+        if robot.alive:
+            raise
+        return None
     if seed is not None:
         robot.send(Cmd.SIM_RESET, seed)
     robot.send(Cmd.ENABLE, 1)
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         u = robot.next_update(timeout=deadline - time.monotonic())
+        if isinstance(u, Lost):
+            return u
         if isinstance(u, Update) and (
             seed is None or any(e.kind == EventKind.RESET for e in u.events)
         ):
@@ -136,7 +147,7 @@ def run_controller(
     started = time.monotonic()
     controller.reset()
     reset = config.seed is not None and info.kind == "sim"
-    pending: Update | None = _start(robot, config.seed if reset else None)
+    pending: Update | Lost | None = _start(robot, config.seed if reset else None)
     if info.kind == "sim":
         try:
             result.targets_total = len(robot.world().targets)

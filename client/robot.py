@@ -52,7 +52,7 @@ COMPLETE_WAIT_S = 0.2
 POLL_S = 0.002
 #: How often take_control repeats an unanswered OPEN (s).
 OPEN_RESEND_S = 0.5
-#: How long close() waits for the server to confirm a CLOSE before dropping the control token.
+#: How long release_control() (and so close()) waits for the server to confirm a CLOSE.
 RELEASE_WAIT_S = 0.5
 #: Scans kept between two reads (a few cycles of every device); older ones are dropped.
 RANGES_RING = 16
@@ -241,9 +241,12 @@ class RobotClient:
                 next_open = time.monotonic() + OPEN_RESEND_S
             self._take(min(remaining, POLL_S))
 
-    def release_control(self, wait: float = 0.0) -> None:
-        """Send STOP and CLOSE if in control; with ``wait`` > 0, wait that long at most for the
-        server's release event (so a liveliness DELETE sent next cannot overtake the CLOSE)."""
+    def release_control(self, wait: float | None = None) -> None:
+        """Send STOP and CLOSE if in control, and wait ``wait`` s at most (``RELEASE_WAIT_S`` by
+        default; 0: not at all) for the server's release event, so that the control token's
+        DELETE, if the process goes next, cannot overtake the CLOSE."""
+        if wait is None:
+            wait = RELEASE_WAIT_S
         if self.in_control:
             seen = len(self._events)
             try:
@@ -400,7 +403,7 @@ class RobotClient:
     # ------------------------------------------------------------ lifetime
 
     def close(self) -> None:
-        self.release_control(wait=RELEASE_WAIT_S)
+        self.release_control()
         if self._control_token is not None:
             # kept from the first grant until now: undeclaring it at each CLOSE would race a
             # later OPEN (the server could see the DELETE after granting control again)

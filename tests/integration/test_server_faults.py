@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import json
 import os
+import threading
 import time
 
 import msgpack
@@ -22,7 +24,7 @@ from zenoh_helpers import (
 )
 
 from client.robot import ControlRefused, RobotClient
-from protocol import Cmd, Command, Sip, decode, encode, keys
+from protocol import Cmd, Command, Event, EventKind, Sip, decode, encode, keys
 
 
 class Watcher:
@@ -120,21 +122,27 @@ def test_watchdog_stops_a_silent_client_and_the_next_command_resumes(
         w.close()
 
 
-def test_a_closing_client_releases_control_by_close_not_by_vanishing() -> None:
-    """close() waits for the server's release before it drops its control token, so the token's
-    DELETE cannot overtake the CLOSE. Without the wait, 134 of 300 quick sessions were released
-    as "client vanished" and their STOP and CLOSE refused (measured 2026-12-20)."""
+@pytest.mark.parametrize("clock", ["lockstep", "realtime"])
+def test_a_client_releases_control_by_close_not_by_vanishing(clock: str) -> None:
+    """A run's end releases control and waits for the server's confirmation before the client
+    goes on (and, here, drops its token and its session), so the token's DELETE cannot overtake
+    the CLOSE. Without the wait, 134 of 300 quick sessions were released as "client vanished",
+    their STOP and CLOSE refused, and 2 of 5 `hsoc client` runs against a realtime server
+    (measured 2026-12-20)."""
+    from client.daemon import RunConfig, run_controller
+    from controller.innate import ObstacleAvoidance
+
     port = free_port()
-    server = start_server(port, "--clock", "lockstep")
-    n = 20
+    extra = ("--speedup", "5") if clock == "realtime" else ()
+    server = start_server(port, "--clock", clock, *extra)
+    n = 12
     try:
         for _ in range(n):
             with session_to(port) as s:
                 c = RobotClient(s, "r1")
                 c.wait_info(10.0)
-                c.take_control()
-                c.send(Cmd.SIM_STEP, 1)
-                assert c.next_update(5.0) is not None
+                r = run_controller(c, ObstacleAvoidance(), RunConfig(steps=3, until_done=False))
+                assert r.steps == 3
                 c.close()
         assert wait_until(lambda: stderr_of(server).count("(closed)") == n, 10), stderr_of(server)
     finally:
@@ -236,8 +244,6 @@ def test_client_reports_a_lost_server_and_resumes_when_it_returns() -> None:
         server = start_server(port, *args)
         out, err = finish(client, 90)
         assert client.returncode == 0, err
-        import json
-
         result = json.loads(out.strip().splitlines()[-1])
         assert result["server_losses"] == 1
         assert result["steps"] == 600
@@ -246,3 +252,57 @@ def test_client_reports_a_lost_server_and_resumes_when_it_returns() -> None:
         for p in (client, server):
             if p.poll() is None:
                 kill9(p)
+
+
+@pytest.mark.parametrize("attempt", range(4))
+def test_a_server_killed_as_it_grants_control_is_waited_for_not_a_failed_run(
+    attempt: int,
+) -> None:
+    """The server dies the moment it grants control: before the grant reaches the client, or
+    before the client's first state. Either way the run waits for the server, as it does
+    mid-run, and finishes on the restarted one. Without the fix in ``client/daemon.py``'s
+    ``_start`` all four attempts fail ("no answer to OPEN within 3.0 s", "no state after taking
+    control"); a CI run of 2026-12-20 failed on the second, in the test above."""
+    port = free_port()
+    args = ("--world", "table1", "--clock", "realtime", "--speedup", "5")
+    server = start_server(port, *args)
+    granted = threading.Event()
+
+    def on_event(sample: zenoh.Sample) -> None:
+        ev = decode(sample.payload.to_bytes(), Event)
+        if ev.kind == EventKind.CONTROL and ev.data.get("granted"):
+            granted.set()
+
+    client = None
+    try:
+        with session_to(port) as s:
+            sub = s.declare_subscriber(keys.event("r1"), on_event)
+            w = Watcher(s)  # connected and routed before the client starts: no grant missed
+            assert wait_until(lambda: len(w.sips) > 3, 20), "no SIPs from the server"
+            w.close()
+            client = start(
+                "client",
+                "--connect",
+                endpoint(port),
+                "--controller",
+                "oa",
+                "--steps",
+                "200",
+                "--json",
+                "--timeout",
+                "20",
+            )
+            assert granted.wait(30), "no control granted"
+            kill9(server)
+            sub.undeclare()
+        time.sleep(1.0)
+        server = start_server(port, *args)
+        out, err = finish(client, 90)
+        assert client.returncode == 0, err
+        result = json.loads(out.strip().splitlines()[-1])
+        assert result["steps"] == 200
+        assert result["server_losses"] == 1, err
+    finally:
+        if client is not None and client.poll() is None:
+            kill9(client)
+        stop(server)
