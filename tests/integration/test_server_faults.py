@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import subprocess
 import threading
 import time
 
@@ -25,6 +26,13 @@ from zenoh_helpers import (
 
 from client.robot import ControlRefused, RobotClient
 from protocol import Cmd, Command, Event, EventKind, Sip, decode, encode, keys
+
+
+def oa_client(port: int, steps: int, *args: str) -> subprocess.Popen[str]:
+    """``hsoc client`` driving robot r1 with OA for ``steps`` cycles, in its own process."""
+    return start(
+        "client", "--connect", endpoint(port), "--controller", "oa", "--steps", str(steps), *args
+    )
 
 
 class Watcher:
@@ -65,17 +73,7 @@ def test_killing_the_client_stops_the_robot_within_the_watchdog_period(
     realtime_server: tuple[int, object],
 ) -> None:
     port, _ = realtime_server
-    client = start(
-        "client",
-        "--connect",
-        endpoint(port),
-        "--controller",
-        "oa",
-        "--steps",
-        "0",
-        "--name",
-        "victim",
-    )
+    client = oa_client(port, 0, "--name", "victim")
     try:
         with session_to(port) as s:
             w = Watcher(s)
@@ -222,18 +220,7 @@ def test_client_reports_a_lost_server_and_resumes_when_it_returns() -> None:
     port = free_port()
     args = ("--world", "table1", "--clock", "realtime", "--speedup", "5")
     server = start_server(port, *args)
-    client = start(
-        "client",
-        "--connect",
-        endpoint(port),
-        "--controller",
-        "oa",
-        "--steps",
-        "600",
-        "--json",
-        "--timeout",
-        "20",
-    )
+    client = oa_client(port, 600, "--json", "--timeout", "20")
     try:
         with session_to(port) as s:
             w = Watcher(s)
@@ -280,18 +267,7 @@ def test_a_server_killed_as_it_grants_control_is_waited_for_not_a_failed_run(
             w = Watcher(s)  # connected and routed before the client starts: no grant missed
             assert wait_until(lambda: len(w.sips) > 3, 20), "no SIPs from the server"
             w.close()
-            client = start(
-                "client",
-                "--connect",
-                endpoint(port),
-                "--controller",
-                "oa",
-                "--steps",
-                "200",
-                "--json",
-                "--timeout",
-                "20",
-            )
+            client = oa_client(port, 200, "--json", "--timeout", "20")
             assert granted.wait(30), "no control granted"
             kill9(server)
             sub.undeclare()
