@@ -99,8 +99,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             app.state.started = time.time()
             yield
         finally:
+            interrupted: BaseException | None = None
             if teleop is not None:
-                teleop.close()
+                try:
+                    await teleop.aclose()
+                except BaseException as e:  # cancelled on the way out: release without the wait
+                    teleop.close()
+                    interrupted = e
             if runs is not None:
                 runs.close()
             if directory is not None:
@@ -108,6 +113,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             if own:
                 session.close()
             log.info("dashboard stopped (zenoh session %s)", "closed" if own else "left open")
+            if interrupted is not None:
+                raise interrupted
 
     app = FastAPI(
         title="hsoc dashboard",

@@ -32,6 +32,8 @@ log = logging.getLogger(__name__)
 
 #: How long the server has to answer an OPEN.
 GRANT_TIMEOUT_S = 3.0
+#: How long shutting down waits for the servers to confirm the CLOSEs it sent.
+RELEASE_WAIT_S = 0.5
 
 Arg = float | int | str | tuple[float, ...] | None
 
@@ -222,8 +224,23 @@ class Teleop:
                         await self._send(ctl, [(Cmd.STOP, None), (Cmd.CLOSE, None)])
                     ctl.held = False
 
+    async def aclose(self, wait: float = RELEASE_WAIT_S) -> None:
+        """Release everything at shutdown, in order: STOP/CLOSE to every robot held, up to
+        ``wait`` s for the servers' release events (so the tokens' DELETE cannot overtake the
+        CLOSEs, and the servers see "closed", not "client vanished"), then :meth:`close`."""
+        if self._reaper is not None:
+            self._reaper.cancel()
+        held = [ctl for ctl in self._controls.values() if ctl.held]
+        for ctl in held:
+            with contextlib.suppress(Exception):
+                await self._send(ctl, [(Cmd.STOP, None), (Cmd.CLOSE, None)])
+        deadline = time.monotonic() + wait
+        while any(ctl.held for ctl in held) and time.monotonic() < deadline:
+            await asyncio.sleep(0.01)  # the directory's events clear ``held`` on the loop
+        self.close()
+
     def close(self) -> None:
-        """Release everything (send STOP/CLOSE synchronously: the loop is ending)."""
+        """Release everything (send STOP/CLOSE synchronously to what is still held), undeclare."""
         if self._reaper is not None:
             self._reaper.cancel()
         for ctl in self._controls.values():

@@ -10,7 +10,10 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 from starlette.websockets import WebSocketDisconnect
-from web_helpers import AUTH, AUTH_BOB, BOB, ONE_TIME, wait_for
+from web_helpers import AUTH, AUTH_BOB, BOB, ONE_TIME, Stack, robot_ready, wait_for
+from zenoh_helpers import stderr_of
+
+from web.app import create_app
 
 pytestmark = pytest.mark.timeout(180)
 
@@ -199,6 +202,26 @@ def test_teleop_take_drive_stop_release(client: TestClient) -> None:
     assert client.post("/api/robots/r1/control/take", headers=AUTH_BOB).status_code == 200
     assert client.post("/api/robots/r1/control/release", headers=AUTH_BOB).status_code == 200
     wait_for(lambda: _robot(client)["holder"] is None, 10, "bob released")
+
+
+def test_a_dashboard_shutting_down_releases_teleop_by_close_not_by_vanishing(
+    stack: Stack,
+) -> None:
+    """The app's shutdown sends STOP/CLOSE for what teleop holds and waits for the releases
+    before it drops the control tokens and closes its session (Teleop.aclose). Without the wait
+    one shutdown in three was released as "client vanished" (measured 2026-12-20), hence 8."""
+    log = stack.procs[0]  # the simulator, started first
+    closed = "control released by 'web-bob' (closed)"
+    for i in range(8):
+        before = stderr_of(log).count(closed)
+        with TestClient(create_app(stack.settings())) as c:
+            wait_for(lambda: robot_ready(c), 60, "robot r1 in /api/robots")
+            r = c.post("/api/robots/r1/control/take", headers=AUTH_BOB)
+            assert r.status_code == 200, r.text
+            wait_for(lambda: _robot(c)["holder"] == "web-bob", 10, "bob holding r1")
+        n = before + 1
+        wait_for(lambda n=n: stderr_of(log).count(closed) == n, 10, f"bob's CLOSE {i}")
+        assert "'web-bob' (client vanished)" not in stderr_of(log), stderr_of(log)
 
 
 @pytest.mark.parametrize(
