@@ -259,9 +259,9 @@ def _wait_port(port: int, timeout: float = 20.0) -> None:
 
 def web_available() -> str | None:
     """None if the dashboard and the viewers can run here, else why not."""
-    for mod in ("fastapi", "uvicorn", "websockets", "httpx"):
+    for mod in ("fastapi", "uvicorn", "websockets"):  # the dashboard and the viewers
         if importlib.util.find_spec(mod) is None:
-            return f"the Python package {mod!r} is not installed (pip install -e '.[web]')"
+            return f"the Python package {mod!r} (an hsoc dependency) is not installed"
     if importlib.util.find_spec("web.app") is None:
         return "the dashboard (web/app.py) is not part of this build"
     return None

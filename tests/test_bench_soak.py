@@ -59,8 +59,7 @@ def test_no_command_is_lost_and_the_watchdog_never_fires(soak: dict[str, Any]) -
 
 
 def test_memory_of_every_process_is_sampled(soak: dict[str, Any]) -> None:
-    web = bench_soak.web_available() is None
-    names = {"server", "client", *(("web", "viewers") if web else ())}
+    names = {"server", "client", "web", "viewers"}
     assert set(soak["memory"]) == names
     for name, m in soak["memory"].items():
         assert m["start_mib"] is not None and 10 < m["start_mib"] < 2000, (name, m)
@@ -73,10 +72,10 @@ def test_memory_of_every_process_is_sampled(soak: dict[str, Any]) -> None:
 
 
 def test_the_viewers_get_frames(soak: dict[str, Any]) -> None:
-    if bench_soak.web_available() is not None:
-        assert soak["viewers"] == 0 and soak["viewers_skipped"]
-        return
-    assert soak["viewers"] == VIEWERS
+    # the dashboard's packages are hsoc dependencies: here the viewers always run (until
+    # 2026-12-20 a stale check for httpx, which the tests no longer install, skipped them)
+    assert bench_soak.web_available() is None
+    assert soak["viewers"] == VIEWERS and soak["viewers_skipped"] is None
     assert len(soak["viewer_results"]) == VIEWERS
     for v in soak["viewer_results"]:
         assert v["connects"] == 1 and v["drops"] == 0
