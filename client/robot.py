@@ -241,12 +241,11 @@ class RobotClient:
                 next_open = time.monotonic() + OPEN_RESEND_S
             self._take(min(remaining, POLL_S))
 
-    def release_control(self, wait: float | None = None) -> None:
-        """Send STOP and CLOSE if in control, and wait ``wait`` s at most (``RELEASE_WAIT_S`` by
-        default; 0: not at all) for the server's release event, so that the control token's
-        DELETE, if the process goes next, cannot overtake the CLOSE."""
-        if wait is None:
-            wait = RELEASE_WAIT_S
+    def release_control(self) -> None:
+        """Send STOP and CLOSE if in control, and wait ``RELEASE_WAIT_S`` at most for the server's
+        release event, so that the control token's DELETE, if the process goes next, cannot
+        overtake the CLOSE."""
+        wait = RELEASE_WAIT_S
         if self.in_control:
             seen = len(self._events)
             try:
