@@ -36,7 +36,14 @@ import math
 import numpy as np
 
 from .base import MAX_TURN, Action, Observation, SameAngles
-from .innate import DEFAULT_SPEED, MEMORY_CYCLES, ObstacleAvoidance, TargetSeeking
+from .innate import (
+    ARC_SHORT_DEG,
+    DEFAULT_SPEED,
+    MEMORY_CYCLES,
+    ObstacleAvoidance,
+    TargetSeeking,
+    innate_oa,
+)
 
 #: Priority arbitration's switch distance (m): OA takes over when a reading in front is nearer.
 #: Measured in docs/CONTROLLER.md ("Baselines"): 0.75 m collided least at equal captures.
@@ -76,16 +83,13 @@ class PriorityArbitration:
         ts: TargetSeeking | None = None,
         oa_arc_sides: bool = True,
         oa_memory: int = MEMORY_CYCLES,
+        oa_arc_short: float = ARC_SHORT_DEG,
     ) -> None:
         if threshold <= 0.0:
             raise ValueError(f"threshold must be > 0, got {threshold!r}")
         self.threshold = threshold
         self.speed = speed
-        self.oa = (
-            oa
-            if oa is not None
-            else ObstacleAvoidance(speed=speed, arc_sides=oa_arc_sides, memory_cycles=oa_memory)
-        )
+        self.oa = oa if oa is not None else innate_oa(speed, oa_arc_sides, oa_memory, oa_arc_short)
         self.ts = ts if ts is not None else TargetSeeking(speed=speed)
         self._last: dict[str, float] = {}
         self.reset()

@@ -47,15 +47,16 @@ from .fields import (
     target_distance_field,
 )
 from .innate import (
+    ARC_SHORT_DEG,
     DEFAULT_SPEED,
     FRONT_LIMIT,
     MAX_SECTOR_HALF,
     MEMORY_CYCLES,
     NO_BEHIND_YIELD,
     TIE_BREAKS,
-    ObstacleAvoidance,
     Proposal,
     TargetSeeking,
+    innate_oa,
     oa_on_tie,
     resolve,
     ts_yield_behind,
@@ -198,6 +199,9 @@ class CoordinationModule:
       (:meth:`ObstacleAvoidance.arc_clearance`: how far the body could turn along its real arc
       each way before it touches a reading); False: by the turning disk alone (versions 1-6,
       and version 7's default until 2026-12-18);
+    - ``oa_arc_short`` (degrees, 0-180): a committed OA leaves a side whose arc touches a
+      reading before this much turn for one that clears ARC_SWITCH (40 deg) more -- OA's
+      ``arc_short`` (:data:`~controller.innate.ARC_SHORT_DEG`); 0: never;
     - ``oa_reflex`` (m): while OD is silent (``y_OD`` below REFLEX_SILENT: nothing it has
       learned matches the landscape) and OA's corridor is blocked nearer than this, OA alone
       steers -- a module that has learned no danger here defers to the innate reflex rather
@@ -261,6 +265,7 @@ class CoordinationModule:
         turn_guard_cycles: int = 1000,
         turn_guard_gap: float = 5.0,
         oa_arc_sides: bool = True,
+        oa_arc_short: float = ARC_SHORT_DEG,
         oa_memory: int = MEMORY_CYCLES,
         oa_reflex: float = 0.75,
         output: str = "gated_ts",
@@ -351,6 +356,9 @@ class CoordinationModule:
         self.turn_guard_gap = float(turn_guard_gap)
         self._guard_gap = math.radians(self.turn_guard_gap)
         self.oa_arc_sides = bool(oa_arc_sides)
+        if not 0.0 <= oa_arc_short <= 180.0:
+            raise ValueError(f"oa_arc_short must be in [0, 180] deg, got {oa_arc_short!r}")
+        self.oa_arc_short = float(oa_arc_short)
         if oa_memory < 0:
             raise ValueError(f"oa_memory must be >= 0 cycles, got {oa_memory!r}")
         self.oa_memory = int(oa_memory)
@@ -407,8 +415,8 @@ class CoordinationModule:
             spread=td_spread,
             **common,
         )
-        self.oa = ObstacleAvoidance(
-            speed=speed, reach=reach, arc_sides=self.oa_arc_sides, memory_cycles=self.oa_memory
+        self.oa = innate_oa(
+            speed, self.oa_arc_sides, self.oa_memory, self.oa_arc_short, reach=reach
         )
         self.ts = TargetSeeking(speed=speed, n_direction=n_direction)
         self._credits = [self.credit_decay**h for h in range(self.history)]
@@ -817,6 +825,7 @@ PARAM_NAMES = (
     "turn_guard_cycles",
     "turn_guard_gap",
     "oa_arc_sides",
+    "oa_arc_short",
     "oa_memory",
     "oa_reflex",
     "output",

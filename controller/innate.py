@@ -74,10 +74,12 @@ TURN_MARGIN = 0.05
 #: arc touches a reading (within the body and TURN_MARGIN) after fewer than ARC_SHORT is
 #: "short"; a committed OA leaves a short side for one whose arc clears ARC_SWITCH more, an
 #: uncommitted one takes a side that clears ARC_SWITCH more than the other. First values, not
-#: tuned (docs/CONTROLLER.md §6.14).
+#: tuned (docs/CONTROLLER.md §6.14); ARC_SHORT is OA's ``arc_short`` (the controllers'
+#: ``oa_arc_short``, in degrees), which §6.18 measured at 120 deg as well.
 ARC_STEP = math.radians(10.0)
 ARC_LIMIT = math.pi
-ARC_SHORT = math.radians(90.0)
+ARC_SHORT_DEG = 90.0
+ARC_SHORT = math.radians(ARC_SHORT_DEG)
 ARC_SWITCH = math.radians(40.0)
 
 #: The scan memory (``memory_cycles``, on by default; docs/CONTROLLER.md §6.15): a sparse
@@ -446,7 +448,8 @@ class ObstacleAvoidance:
        reading, step 4 alone keeps a turn that goes the long way round into a wall
        (docs/CONTROLLER.md §6.14). Only where it can change the side: a side whose disk (with
        the margin) is empty clears its whole arc. ``arc_sides=False``: steps 3-4 alone, as
-       before 2026-12-18.
+       before 2026-12-18. ``arc_short`` (rad, 0 to ARC_LIMIT) is ARC_SHORT: 0, a committed side
+       is never left for its arc.
 
     With nothing within reach it goes straight (strength 0: no opinion), so alone it explores and
     never seeks targets. In contact (``obs.stall``) the path counts as blocked at distance 0,
@@ -468,6 +471,7 @@ class ObstacleAvoidance:
         turn_radius: float | None = None,
         arc_sides: bool = True,
         memory_cycles: int = MEMORY_CYCLES,
+        arc_short: float = ARC_SHORT,
     ) -> None:
         if not 0.0 <= full_turn_distance < reach:
             raise ValueError("need 0 <= full_turn_distance < reach")
@@ -485,6 +489,9 @@ class ObstacleAvoidance:
         self._disk2 = (self.turn_radius + robot_radius + TURN_MARGIN) ** 2
         self._body_disk2 = (self.turn_radius + robot_radius) ** 2
         self.arc_sides = bool(arc_sides)
+        if not 0.0 <= arc_short <= ARC_LIMIT:
+            raise ValueError(f"need 0 <= arc_short <= pi rad, got {arc_short!r}")
+        self.arc_short = float(arc_short)
         self._arc_touch = robot_radius + TURN_MARGIN
         self._arc_table: tuple[_BeamGeometry, _ArcTable] | None = None
         self.memory = ScanMemory(memory_cycles, self._half_width)
@@ -604,7 +611,7 @@ class ObstacleAvoidance:
                     return 1 if arc_left > arc_right else -1
             else:
                 here, there = (arc_left, arc_right) if side > 0 else (arc_right, arc_left)
-                if here < ARC_SHORT and there >= here + ARC_SWITCH:
+                if here < self.arc_short and there >= here + ARC_SWITCH:
                     return -side
         if side == 0:
             if ok_left != ok_right:
@@ -693,6 +700,20 @@ class TargetSeeking:
         return {"dhead_ts": self.last_dhead}
 
 
+def innate_oa(
+    speed: float, arc_sides: bool, memory: int, arc_short_deg: float, reach: float = DEFAULT_REACH
+) -> ObstacleAvoidance:
+    """The OA a controller built on it makes from its ``oa_*`` parameters (``arc_short`` in
+    degrees there, as every angle a controller's parameters hold)."""
+    return ObstacleAvoidance(
+        speed=speed,
+        reach=reach,
+        arc_sides=arc_sides,
+        memory_cycles=memory,
+        arc_short=math.radians(arc_short_deg),
+    )
+
+
 class FixedBlend:
     """The untrained baseline: the output neuron with fixed weights ``w_OA``, ``w_TS = 1 - w_OA``.
 
@@ -713,6 +734,7 @@ class FixedBlend:
         tie_break: str = "mean",
         oa_arc_sides: bool = True,
         oa_memory: int = MEMORY_CYCLES,
+        oa_arc_short: float = ARC_SHORT_DEG,
     ) -> None:
         if not 0.0 <= w_oa <= 1.0:
             raise ValueError(f"w_oa must be in [0, 1], got {w_oa!r}")
@@ -721,11 +743,7 @@ class FixedBlend:
         self.w_oa = w_oa
         self.tie_break = tie_break
         self.speed = speed
-        self.oa = (
-            oa
-            if oa is not None
-            else ObstacleAvoidance(speed=speed, arc_sides=oa_arc_sides, memory_cycles=oa_memory)
-        )
+        self.oa = oa if oa is not None else innate_oa(speed, oa_arc_sides, oa_memory, oa_arc_short)
         self.ts = ts if ts is not None else TargetSeeking(speed=speed)
         self._last: dict[str, float] = {}
         self.reset()

@@ -372,6 +372,28 @@ def test_oa_with_arc_sides_leaves_a_committed_turn_its_arc_would_not_clear(geom:
     assert fresh.propose(obs_of(angles, [diagonal_wall(0.6, -37.0)])).dhead > 0.0
 
 
+@pytest.mark.parametrize("geom", GEOMETRIES)
+def test_arc_short_sets_how_short_a_committed_sides_arc_must_be_to_be_left(geom: str) -> None:
+    """Committed to the right, a wall 0.6 m to the right and another 0.9 m ahead, a post
+    0.85 m to the left: both turning disks (with the margin) hold a reading, the right arc
+    touches the wall after 90-100 deg, the left one clears 40 deg more. With ``arc_short`` at
+    its default 90 deg that side is not short and OA keeps turning right, the long way round;
+    at 120 deg it is, and OA turns left. 0: a committed side is never left for its arc."""
+    angles = GEOMETRIES[geom]
+    commit = [wall_ahead(0.9), wall_left(0.8)]  # a first scan that commits OA to the right
+    scene = [wall_ahead(0.9), wall_right(0.6), ((-0.05, 0.85), (0.05, 0.85))]
+    turns = {}
+    for deg in (0.0, 90.0, 120.0):
+        oa = ObstacleAvoidance(arc_short=math.radians(deg))
+        assert oa.propose(obs_of(angles, commit)).dhead == pytest.approx(-MAX_TURN)
+        turns[deg] = oa.propose(obs_of(angles, scene)).dhead
+        left, right = (math.degrees(a) for a in oa.arc_clearance())
+        assert 90.0 <= right < 120.0 and left >= right + 40.0
+    assert turns == {0.0: -MAX_TURN, 90.0: -MAX_TURN, 120.0: pytest.approx(MAX_TURN)}
+    with pytest.raises(ValueError, match="arc_short"):
+        ObstacleAvoidance(arc_short=4.0)
+
+
 def random_scans(angles: np.ndarray, n: int, seed: int) -> list[np.ndarray]:
     """``n`` scans of ``angles``: nothing within ``MAX_RANGE`` but up to three objects at random,
     each a run of neighbouring beams at one distance (0.1 to 1.5 m, up to a little beyond the
@@ -432,12 +454,16 @@ def test_a_side_whose_turning_disk_is_empty_clears_its_whole_arc(geom: str) -> N
 
 def test_the_arc_rule_reaches_oa_through_every_controller_built_on_it() -> None:
     """On by default in OA and in every controller built on it, so the baselines and the CM
-    share one innate OA; each can turn it off."""
+    share one innate OA; each can turn it off, or set its ``arc_short`` (in degrees)."""
     assert ObstacleAvoidance().arc_sides
     assert not ObstacleAvoidance(arc_sides=False).arc_sides
     for make in (FixedBlend, PriorityArbitration, CoordinationModule):
         assert make().oa.arc_sides
         assert not make(oa_arc_sides=False).oa.arc_sides
+        assert make().oa.arc_short == pytest.approx(math.radians(90.0))
+        assert make(oa_arc_short=120.0).oa.arc_short == pytest.approx(math.radians(120.0))
+    with pytest.raises(ValueError, match="oa_arc_short"):
+        CoordinationModule(oa_arc_short=200.0)
 
 
 # -- the scan memory ----------------------------------------------------------------------------

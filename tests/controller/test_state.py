@@ -321,7 +321,8 @@ def _write_version(src: Path, dst: Path, version: int, drop: tuple[str, ...] = (
     dst.write_bytes(buf.getvalue())
 
 
-V9_NEW = ("oa_reflex",)
+V10_NEW = ("oa_arc_short",)
+V9_NEW = ("oa_reflex", *V10_NEW)
 V8_NEW = ("oa_memory", *V9_NEW)
 V7_NEW = ("oa_arc_sides", *V8_NEW)
 V6_NEW = ("turn_guard_cycles", "turn_guard_gap", *V7_NEW)
@@ -330,26 +331,29 @@ V4_NEW = ("od_mirror", "tie_break", "contact_reflex", *V5_NEW)
 V1_NEW = ("oa_hold", "monotony_extinction", "near_miss", "near_misses", *V4_NEW)
 
 
-@pytest.mark.parametrize("version", [1, 2, 3, 4, 5, 6, 7, 8])
+@pytest.mark.parametrize("version", [1, 2, 3, 4, 5, 6, 7, 8, 9])
 def test_an_older_file_loads_and_acts_as_it_was_saved(tmp_path: Path, version: int) -> None:
     """Version 2 added ``oa_hold`` and ``monotony_extinction``, version 3 ``near_miss`` and
     the counter ``near_misses``, version 4 ``od_mirror``, ``tie_break`` and ``contact_reflex``,
     version 5 ``behind_yield`` and ``behind_yield_cycles``, version 6 ``turn_guard_cycles`` and
     ``turn_guard_gap``, version 7 ``oa_arc_sides``, version 8 ``oa_memory``, version 9
-    ``oa_reflex``; an older state (written before them) still loads, with what its build did
+    ``oa_reflex``, version 10 ``oa_arc_short``; an older state (written before them) still loads, with what its build did
     (no hold, the old monotony rule, no near misses, no mirrored learning, the plain mean on a
     tie, no contact reflex, TS never yielding, no turn guard, OA's sides by the disk alone, no
-    scan memory, no reflex where OD is silent), so the module acts
+    scan memory, no reflex where OD is silent, the arc test's 90 deg), so the module acts
     exactly as the one that saved it -- with the laser and with the sonars, moving -- and
     anything else is refused."""
-    assert VERSION == 9
-    cm = experienced(oa_reflex=0.0)  # as versions 1-8 did
-    drop: tuple[str, ...] = V9_NEW
+    assert VERSION == 10
+    cm = experienced(oa_arc_short=90.0)  # as versions 1-9 did
+    drop: tuple[str, ...] = V10_NEW
+    if version <= 8:
+        cm = experienced(oa_arc_short=90.0, oa_reflex=0.0)  # as versions 1-8 did
+        drop = V9_NEW
     if version <= 7:
-        cm = experienced(oa_memory=0, oa_reflex=0.0)  # as versions 1-7 did
+        cm = experienced(oa_arc_short=90.0, oa_memory=0, oa_reflex=0.0)  # as 1-7 did
         drop = V8_NEW
     if version <= 6:
-        cm = experienced(oa_arc_sides=False, oa_memory=0, oa_reflex=0.0)  # as versions 1-6 did
+        cm = experienced(oa_arc_short=90.0, oa_arc_sides=False, oa_memory=0, oa_reflex=0.0)
         drop = V7_NEW
     if version <= 5:
         cm.turn_guard_cycles = 0  # as versions 1-5 did
@@ -366,14 +370,16 @@ def test_an_older_file_loads_and_acts_as_it_was_saved(tmp_path: Path, version: i
     if version == 1:
         cm.oa_hold, cm.monotony_extinction = 0, "match"
         drop = V1_NEW
-    new = tmp_path / "v9.state"
+    new = tmp_path / "v10.state"
     cm.save(new)
     old = tmp_path / f"v{version}.state"
     _write_version(new, old, version, drop=drop)
     before = old.read_bytes()
     back = load_controller(old)
     assert old.read_bytes() == before  # a load never writes
-    assert back.oa_reflex == 0.0
+    assert back.oa_arc_short == 90.0 and back.oa.arc_short == pytest.approx(math.pi / 2)
+    if version <= 8:
+        assert back.oa_reflex == 0.0
     if version <= 7:
         assert back.oa_memory == 0 and back.oa.memory.cycles == 0
     if version <= 6:
