@@ -61,7 +61,8 @@ FORMAT = "hsoc-controller-state"
 VERSION = 10
 #: What a version-N file lacks of each later version: the values that make it act as saved.
 _SINCE_10: dict[str, Any] = {"oa_arc_short": 90.0}  # OA's arc test as versions 7-9 had it
-_SINCE_9: dict[str, Any] = {**_SINCE_10, "oa_reflex": 0.0}  # the output neuron decides even where OD is silent
+#: the output neuron decides even where OD is silent
+_SINCE_9: dict[str, Any] = {**_SINCE_10, "oa_reflex": 0.0}
 _SINCE_8: dict[str, Any] = {**_SINCE_9, "oa_memory": 0}  # OA reads this cycle's scan alone
 _SINCE_7: dict[str, Any] = {**_SINCE_8, "oa_arc_sides": False}  # OA's sides by the disk alone
 _SINCE_6: dict[str, Any] = {**_SINCE_7, "turn_guard_cycles": 0, "turn_guard_gap": 5.0}

@@ -337,12 +337,12 @@ def test_an_older_file_loads_and_acts_as_it_was_saved(tmp_path: Path, version: i
     the counter ``near_misses``, version 4 ``od_mirror``, ``tie_break`` and ``contact_reflex``,
     version 5 ``behind_yield`` and ``behind_yield_cycles``, version 6 ``turn_guard_cycles`` and
     ``turn_guard_gap``, version 7 ``oa_arc_sides``, version 8 ``oa_memory``, version 9
-    ``oa_reflex``, version 10 ``oa_arc_short``; an older state (written before them) still loads, with what its build did
-    (no hold, the old monotony rule, no near misses, no mirrored learning, the plain mean on a
-    tie, no contact reflex, TS never yielding, no turn guard, OA's sides by the disk alone, no
-    scan memory, no reflex where OD is silent, the arc test's 90 deg), so the module acts
-    exactly as the one that saved it -- with the laser and with the sonars, moving -- and
-    anything else is refused."""
+    ``oa_reflex``, version 10 ``oa_arc_short``; an older state (written before them) still
+    loads, with what its build did (no hold, the old monotony rule, no near misses, no
+    mirrored learning, the plain mean on a tie, no contact reflex, TS never yielding, no turn
+    guard, OA's sides by the disk alone, no scan memory, no reflex where OD is silent, the arc
+    test's 90 deg), so the module acts exactly as the one that saved it -- with the laser and
+    with the sonars, moving -- and anything else is refused."""
     assert VERSION == 10
     cm = experienced(oa_arc_short=90.0)  # as versions 1-9 did
     drop: tuple[str, ...] = V10_NEW
