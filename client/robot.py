@@ -109,7 +109,9 @@ class RobotClient:
         self.in_control = False
         self._lost = False
         self._n = 0
-        self._q: queue.SimpleQueue[tuple[str, Any]] = queue.SimpleQueue()
+        # queue.Queue, not SimpleQueue, whose get(timeout=...) can block past its deadline when
+        # a signal lands in it (server/core.py, RobotServer._inbox)
+        self._q: queue.Queue[tuple[str, Any]] = queue.Queue()
         self._scans: dict[str, RangeScan] = {}
         self._events: list[Event] = []
         self._stash: deque[Sip | Lost | Back] = deque()

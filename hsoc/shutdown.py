@@ -6,8 +6,10 @@ SIGTERM unanswered, silently, until that call returns. So the C-level handler's 
 (:func:`signal.set_wakeup_fd`) is read by a small thread, which:
 
 - sets the ``stop`` event and logs ``SIGTERM: stopping`` at once, wherever the main thread is
-  (the Python-level handler does nothing: an ``Event.set()`` in a handler deadlocks when the
-  signal lands while the main thread holds that event's lock inside ``stop.wait()``);
+  (the Python-level handler never sets it: an ``Event.set()`` in a handler deadlocks when the
+  signal lands while the main thread holds that event's lock inside ``stop.wait()``; it only
+  writes a marked byte of its own to the same pipe, a second path for a signal whose wake-up
+  byte is lost, which is logged as the fault it is);
 - if the process has not finished stopping ``stuck_after`` seconds later, logs an error and
   prints every thread's stack to stderr (the place it hangs, for the bug report);
 - on another SIGTERM/SIGINT once stopping has taken ``stuck_after`` seconds, exits at once with
@@ -39,6 +41,13 @@ STUCK_AFTER_S = 5.0
 
 SIGNALS = (signal.SIGTERM, signal.SIGINT)
 
+#: Seconds a signal seen only by Python's handler waits for its wake-up byte before the byte's
+#: loss is logged as the fault it is.
+WAKEUP_GRACE_S = 0.05
+
+#: Set in the byte the Python-level handler writes (signal numbers are below 128).
+_FROM_PYTHON = 0x80
+
 
 class SignalGuard:
     """SIGTERM/SIGINT set ``stop``; see the module docstring. Install from the main thread."""
@@ -48,6 +57,10 @@ class SignalGuard:
         self.stuck_after = stuck_after
         #: The signals received so far, in order.
         self.received: list[int] = []
+        #: Per signal, how many wake-up bytes the C handler wrote, and how many times Python's
+        #: handler ran (a signal is received once it has either).
+        self.via_wakeup: dict[int, int] = {}
+        self.via_python: dict[int, int] = {}
         self._first_at = 0.0
         self._finished = threading.Event()
         self._old_handlers: dict[int, Any] = {}
@@ -56,20 +69,25 @@ class SignalGuard:
         self._installed = False
 
     def install(self) -> SignalGuard:
-        def handler(signum: int, frame: FrameType | None) -> None:
-            # Nothing: the watcher thread sets ``stop``. Setting it here could deadlock, since a
-            # handler runs between two bytecodes of the main thread, which may be inside
-            # ``stop.wait()`` holding the event's (non-reentrant) lock.
-            pass
-
         r, w = os.pipe()
-        os.set_blocking(w, False)  # the C handler must never block on it
+        os.set_blocking(w, False)  # neither handler may ever block on it
+
+        def handler(signum: int, frame: FrameType | None) -> None:
+            # Runs in the main thread between two bytecodes, which may be inside ``stop.wait()``
+            # holding the event's (non-reentrant) lock: setting ``stop`` here could deadlock. It
+            # only tells the watcher, a second time (the C handler's wake-up byte is the first):
+            # a signal whose wake-up byte never came still stops the process.
+            if self._installed:
+                with contextlib.suppress(OSError):
+                    os.write(w, bytes([signum | _FROM_PYTHON]))
+
+        self._w = w
+        # the wake-up fd before the handlers: no signal is caught without reaching the watcher
+        self._old_fd = signal.set_wakeup_fd(w, warn_on_full_buffer=False)
+        self._installed = True
         for sig in SIGNALS:
             self._old_handlers[sig] = signal.signal(sig, handler)
-        self._old_fd = signal.set_wakeup_fd(w, warn_on_full_buffer=False)
-        self._w = w
         threading.Thread(target=self._watch, args=(r,), name="hsoc-signals", daemon=True).start()
-        self._installed = True
         return self
 
     def finish(self) -> None:
@@ -94,12 +112,27 @@ class SignalGuard:
                     return
                 if not data:
                     return
-                for signum in data:
-                    if signum in SIGNALS:
-                        self._on_signal(signum)
+                for byte in data:
+                    self._on_byte(byte)
         finally:
             with contextlib.suppress(OSError):
                 os.close(r)
+
+    def _on_byte(self, byte: int) -> None:
+        """One byte from the pipe: the C handler's wake-up byte (the signal number) or the
+        Python handler's (the number with :data:`_FROM_PYTHON` set). Each signal delivered
+        brings one of each, in either order (the main thread may run the Python handler before
+        the thread that caught the signal writes its byte), and Python runs its handler once for
+        several deliveries that land before it can: so the signals received are the larger of
+        the two counts, and each is acted on once."""
+        signum = byte & ~_FROM_PYTHON
+        if signum not in SIGNALS:
+            return
+        counts = self.via_python if byte & _FROM_PYTHON else self.via_wakeup
+        counts[signum] = counts.get(signum, 0) + 1
+        seen = max(self.via_wakeup.get(signum, 0), self.via_python.get(signum, 0))
+        while self.received.count(signum) < seen:
+            self._on_signal(signum)
 
     def _on_signal(self, signum: int) -> None:
         # The watcher never logs or writes itself: a main thread blocked on a full stderr pipe
@@ -118,13 +151,23 @@ class SignalGuard:
             os._exit(128 + signum)
         self._first_at = time.monotonic()
         self.stop.set()
-        report = threading.Thread(target=self._report, args=(name,), name="hsoc-stopping")
+        report = threading.Thread(target=self._report, args=(signum,), name="hsoc-stopping")
         report.daemon = True
         report.start()
 
-    def _report(self, name: str) -> None:
+    def _report(self, signum: int) -> None:
+        name = signal.Signals(signum).name
         log.info("%s: stopping", name)
-        if self._finished.wait(self.stuck_after):
+        if not self.via_wakeup.get(signum):
+            # Python's handler came first: the wake-up byte lags it by microseconds, if at all
+            time.sleep(WAKEUP_GRACE_S)
+            if not self.via_wakeup.get(signum):
+                log.warning(
+                    "%s reached Python's signal handler but wrote no wake-up byte (something "
+                    "replaced the wake-up fd or the C handler); stopping all the same",
+                    name,
+                )
+        if self._finished.wait(max(0.0, self.stuck_after - (time.monotonic() - self._first_at))):
             return
         log.error(
             "still stopping %.1f s after %s; every thread's stack follows (another %s exits "

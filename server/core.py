@@ -130,7 +130,10 @@ class RobotServer:
         self._wake = wake
         self.stats = ServerStats()
         self.holder: str | None = None
-        self._inbox: queue.SimpleQueue[tuple[str, Any]] = queue.SimpleQueue()
+        # queue.Queue, not SimpleQueue: CPython's SimpleQueue.get(timeout=...) blocks until the
+        # next put when a signal's handling outlasts its deadline (a SIGTERM landing in the idle
+        # poll hung the lockstep loop for good: docs/DEPLOY.md, "Stopping")
+        self._inbox: queue.Queue[tuple[str, Any]] = queue.Queue()
         self._last_cmd = time.monotonic()
         self._tripped = False
         self._event_n = 0

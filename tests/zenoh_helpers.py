@@ -104,15 +104,36 @@ def stop(proc: subprocess.Popen[str], timeout: float = 10.0) -> tuple[str, str]:
     try:
         out, err = proc.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
+        signals = signal_state(proc.pid)
         with contextlib.suppress(ProcessLookupError):
             os.kill(proc.pid, signal.SIGUSR1)
         time.sleep(1.0)
         with contextlib.suppress(ProcessLookupError):
             os.killpg(proc.pid, signal.SIGKILL)
         out, err = proc.communicate(timeout=timeout)
+        if proc.pid in _STDERR:
+            err = _forget(proc)
+        note = f"[still running {timeout} s after SIGTERM; its threads' signal masks]"
+        return out, f"{err}\n{note}\n{signals}"
     if proc.pid in _STDERR:
         err = _forget(proc)
     return out, err
+
+
+def signal_state(pid: int) -> str:
+    """Each thread's pending, blocked and caught signal masks (``/proc``): whether a SIGTERM
+    that went unanswered is still pending, blocked everywhere, or was taken and lost."""
+    keys = ("Name", "SigQ", "SigPnd", "ShdPnd", "SigBlk", "SigIgn", "SigCgt")
+    lines = []
+    with contextlib.suppress(OSError):
+        for task in sorted(os.listdir(f"/proc/{pid}/task"), key=int):
+            try:
+                with open(f"/proc/{pid}/task/{task}/status") as f:
+                    fields = dict(line.rstrip("\n").split(":\t", 1) for line in f if ":\t" in line)
+            except OSError:
+                continue  # the thread has ended
+            lines.append(f"{task} " + " ".join(f"{k}={fields.get(k, '?')}" for k in keys))
+    return "\n".join(lines)
 
 
 def finish(proc: subprocess.Popen[str], timeout: float) -> tuple[str, str]:

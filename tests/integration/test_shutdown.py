@@ -107,6 +107,46 @@ while True:  # nobody reads stderr: the pipe fills and the main thread blocks ho
 """
 
 
+LOST_WAKEUP = """
+import logging, signal, sys, threading, time
+sys.path.insert(0, {root!r})
+from hsoc import shutdown
+
+logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+stop = threading.Event()
+guard = shutdown.stop_on_signals(stop)
+signal.set_wakeup_fd(-1)  # the fault: the C handler's wake-up byte goes nowhere
+print("running", flush=True)
+while not stop.is_set():
+    time.sleep(0.01)
+print("stopped", guard.via_wakeup, guard.via_python, flush=True)
+time.sleep(0.5)  # a real shutdown: closing sessions, saving state
+"""
+
+
+def test_a_signal_whose_wakeup_byte_is_lost_still_stops_the_process_and_says_so() -> None:
+    """Python's own handler is the second path: without it this process would run on."""
+    proc = subprocess.Popen(
+        [sys.executable, "-c", LOST_WAKEUP.format(root=str(ROOT))],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    try:
+        assert proc.stdout is not None and proc.stdout.readline() == "running\n"
+        os.kill(proc.pid, signal.SIGTERM)
+        out, err = proc.communicate(timeout=20)
+        assert proc.returncode == 0, err
+        assert out == f"stopped {{}} {{{int(signal.SIGTERM)}: 1}}\n", out
+        assert "SIGTERM: stopping" in err, err
+        assert "SIGTERM reached Python's signal handler but wrote no wake-up byte" in err, err
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+
+
 def test_a_later_signal_exits_even_while_stderr_is_blocked() -> None:
     """A log pipe nobody drains blocks the main thread inside logging, holding its lock; the
     signal thread must not wait on it, so a later SIGTERM still ends the process."""
@@ -140,7 +180,7 @@ def test_a_server_logs_the_signal_and_stops_cleanly_without_a_stuck_report() -> 
     assert proc.returncode == 0, err
     assert "SIGTERM: stopping" in err, err
     assert err.index("SIGTERM: stopping") < err.index("robot r1 stopped"), err
-    assert "still stopping" not in err, err
+    assert "still stopping" not in err and "no wake-up byte" not in err, err
 
 
 def test_finished_restores_the_signal_handlers_and_the_wakeup_fd() -> None:

@@ -6,9 +6,10 @@ cannot be had any other way.
 
 from __future__ import annotations
 
+import signal
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
 import pytest
 import zenoh
@@ -205,3 +206,63 @@ def test_stats_report_how_late_realtime_cycles_start(session: zenoh.Session) -> 
         assert isinstance(p50, float) and 0 <= p50 <= p99 <= top
     assert slow["cycle_late_p50_ms"] > 5.0
     assert quick["cycle_late_p50_ms"] < slow["cycle_late_p50_ms"]
+
+
+def _signal_outlasting(
+    wait: float, put: Callable[[], None]
+) -> tuple[threading.Event, list[threading.Timer]]:
+    """Send this (main) thread a signal 10 ms into a ``wait`` s wait whose handler runs past the
+    wait's deadline, and ``put`` something 3 s later: the returned event is set just before that
+    late put. A wait that is not stuck has returned long before."""
+    signal.signal(signal.SIGUSR2, lambda *_: time.sleep(2 * wait))
+    late = threading.Event()
+    main = threading.main_thread().ident
+    assert main is not None
+
+    def put_late() -> None:
+        late.set()
+        put()
+
+    timers = [
+        threading.Timer(0.01, signal.pthread_kill, (main, signal.SIGUSR2)),
+        threading.Timer(3.0, put_late),
+    ]
+    for t in timers:
+        t.start()
+    return late, timers
+
+
+def test_a_signal_landing_in_the_idle_poll_does_not_hang_the_lockstep_loop(
+    session: zenoh.Session,
+) -> None:
+    """CPython's SimpleQueue.get(timeout) waits for the next put when a signal's handling
+    outlasts its deadline: a SIGTERM in a lockstep server's idle poll hung it for good."""
+    server = RobotServer(session, "r1", SimBackend(Simulator(load_world("open"))), clock="lockstep")
+    old = signal.getsignal(signal.SIGUSR2)
+    late, timers = _signal_outlasting(0.05, lambda: server._inbox.put(("control", ("a/b", True))))
+    try:
+        server.open()
+        assert server.poll(block=0.05) == 0
+        assert not late.is_set(), "the poll waited past its deadline for the next command"
+    finally:
+        for t in timers:
+            t.cancel()
+        signal.signal(signal.SIGUSR2, old)
+        server.close()
+
+
+def test_a_signal_landing_in_the_clients_wait_for_a_sip_does_not_hang_it(
+    session: zenoh.Session,
+) -> None:
+    """The same fault in the client: ``_take`` waits for the next SIP with a timeout."""
+    client = RobotClient(session, "nobody-here")
+    old = signal.getsignal(signal.SIGUSR2)
+    late, timers = _signal_outlasting(0.05, lambda: client._q.put(("alive", True)))
+    try:
+        assert client._take(0.05) is None
+        assert not late.is_set(), "the wait for a SIP went past its deadline"
+    finally:
+        for t in timers:
+            t.cancel()
+        signal.signal(signal.SIGUSR2, old)
+        client.close()
