@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import random
 import signal
 import socket
 import subprocess
@@ -26,7 +27,30 @@ from hsoc.zconf import ZenohOptions, open_session
 ROOT = Path(__file__).resolve().parent.parent
 
 
+def _ephemeral_low() -> int:
+    try:
+        with open("/proc/sys/net/ipv4/ip_local_port_range") as f:
+            return int(f.read().split()[0])
+    except (OSError, ValueError, IndexError):
+        return 0
+
+
 def free_port() -> int:
+    """A free loopback TCP port for a test's listener, below the kernel's ephemeral range.
+
+    A port the kernel hands out (``bind(0)``) comes from the range it also gives every outgoing
+    connection's local end, so between this call and the listener's bind a zenoh link of
+    another process could take it. Below the range only another explicit bind can.
+    """
+    low = _ephemeral_low()
+    for _ in range(200 if low > 12000 else 0):
+        port = random.randrange(10000, low)
+        with socket.socket() as s:
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                continue
+            return port
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
