@@ -73,12 +73,14 @@ TURN_MARGIN = 0.05
 #: centre sweeps at TURN_RATE, in steps of ARC_STEP up to ARC_LIMIT (rad) turned. A side whose
 #: arc touches a reading (within the body and TURN_MARGIN) after fewer than ARC_SHORT is
 #: "short"; a committed OA leaves a short side for one whose arc clears ARC_SWITCH more, an
-#: uncommitted one takes a side that clears ARC_SWITCH more than the other. First values, not
-#: tuned (docs/CONTROLLER.md §6.14); ARC_SHORT is OA's ``arc_short`` (the controllers'
-#: ``oa_arc_short``, in degrees), which §6.18 measured at 120 deg as well.
+#: uncommitted one takes a side that clears ARC_SWITCH more than the other (docs/CONTROLLER.md
+#: §6.14). ARC_SHORT is OA's ``arc_short`` (the controllers' ``oa_arc_short``, in degrees):
+#: 90 deg until 2026-12-22, 100 deg since (§6.18-6.19: arcs come in ARC_STEPs, and a side
+#: whose arc is 90 deg is then short, where at 90 deg OA went the long way round; 120 deg lets
+#: frozen modules circle in pockets). ARC_SWITCH is a first value, not tuned.
 ARC_STEP = math.radians(10.0)
 ARC_LIMIT = math.pi
-ARC_SHORT_DEG = 90.0
+ARC_SHORT_DEG = 100.0
 ARC_SHORT = math.radians(ARC_SHORT_DEG)
 ARC_SWITCH = math.radians(40.0)
 

@@ -127,11 +127,13 @@ def test_the_harness_is_the_client_over_zenoh_number_for_number() -> None:
     port = free_port()
     args = ("--world", world, "--ranger", ranger, "--model", model, "--clock", "lockstep")
     proc = start_server(port, *args)
+    # seed 1: its noise gives near misses in the first 1500 steps (seed 0's has none since OA's
+    # arc_short became 100 deg); the world's own start pose, as the client's SIM_RESET keeps it
     try:
-        b = run_client(port, "--controller", "cm", "--steps", str(steps), "--seed", "0")
+        b = run_client(port, "--controller", "cm", "--steps", str(steps), "--seed", "1")
     finally:
         stop(proc)
-    a = ex.run_episode(world, ranger, model, "cm", 0, steps_budget=steps)
+    a = ex.run_episode(world, ranger, model, "cm", 1, steps_budget=steps, start_jitter=None)
     keys = ("captures", "collisions", "steps", "targets_total")
     assert {k: a[k] for k in keys} == {k: b[k] for k in keys}
     # it learned something on the way: captures, and collisions or near misses

@@ -460,8 +460,9 @@ def test_the_arc_rule_reaches_oa_through_every_controller_built_on_it() -> None:
     for make in (FixedBlend, PriorityArbitration, CoordinationModule):
         assert make().oa.arc_sides
         assert not make(oa_arc_sides=False).oa.arc_sides
-        assert make().oa.arc_short == pytest.approx(math.radians(90.0))
-        assert make(oa_arc_short=120.0).oa.arc_short == pytest.approx(math.radians(120.0))
+        assert make().oa.arc_short == pytest.approx(ObstacleAvoidance().arc_short)
+        assert make().oa.arc_short == pytest.approx(math.radians(100.0))  # since 2026-12-22
+        assert make(oa_arc_short=90.0).oa.arc_short == pytest.approx(math.radians(90.0))
     with pytest.raises(ValueError, match="oa_arc_short"):
         CoordinationModule(oa_arc_short=200.0)
 
