@@ -238,10 +238,10 @@ def test_a_signal_landing_in_the_idle_poll_does_not_hang_the_lockstep_loop(
     """CPython's SimpleQueue.get(timeout) waits for the next put when a signal's handling
     outlasts its deadline: a SIGTERM in a lockstep server's idle poll hung it for good."""
     server = RobotServer(session, "r1", SimBackend(Simulator(load_world("open"))), clock="lockstep")
+    server.open()  # before the signal is scheduled: it must land in the poll
     old = signal.getsignal(signal.SIGUSR2)
     late, timers = _signal_outlasting(0.05, lambda: server._inbox.put(("control", ("a/b", True))))
     try:
-        server.open()
         assert server.poll(block=0.05) == 0
         assert not late.is_set(), "the poll waited past its deadline for the next command"
     finally:
