@@ -6,6 +6,7 @@ cannot be had any other way.
 
 from __future__ import annotations
 
+import contextlib
 import signal
 import threading
 import time
@@ -208,13 +209,12 @@ def test_stats_report_how_late_realtime_cycles_start(session: zenoh.Session) -> 
     assert quick["cycle_late_p50_ms"] < slow["cycle_late_p50_ms"]
 
 
-def _signal_outlasting(
-    wait: float, put: Callable[[], None]
-) -> tuple[threading.Event, list[threading.Timer]]:
+@contextlib.contextmanager
+def _signal_outlasting(wait: float, put: Callable[[], None]) -> Iterator[threading.Event]:
     """Send this (main) thread a signal 10 ms into a ``wait`` s wait whose handler runs past the
-    wait's deadline, and ``put`` something 3 s later: the returned event is set just before that
+    wait's deadline, and ``put`` something 3 s later: the event yielded is set just before that
     late put. A wait that is not stuck has returned long before."""
-    signal.signal(signal.SIGUSR2, lambda *_: time.sleep(2 * wait))
+    old = signal.signal(signal.SIGUSR2, lambda *_: time.sleep(2 * wait))
     late = threading.Event()
     main = threading.main_thread().ident
     assert main is not None
@@ -229,7 +229,12 @@ def _signal_outlasting(
     ]
     for t in timers:
         t.start()
-    return late, timers
+    try:
+        yield late
+    finally:
+        for t in timers:
+            t.cancel()
+        signal.signal(signal.SIGUSR2, old)
 
 
 def test_a_signal_landing_in_the_idle_poll_does_not_hang_the_lockstep_loop(
@@ -239,15 +244,12 @@ def test_a_signal_landing_in_the_idle_poll_does_not_hang_the_lockstep_loop(
     outlasts its deadline: a SIGTERM in a lockstep server's idle poll hung it for good."""
     server = RobotServer(session, "r1", SimBackend(Simulator(load_world("open"))), clock="lockstep")
     server.open()  # before the signal is scheduled: it must land in the poll
-    old = signal.getsignal(signal.SIGUSR2)
-    late, timers = _signal_outlasting(0.05, lambda: server._inbox.put(("control", ("a/b", True))))
+    late_command = ("control", ("a/b", True))
     try:
-        assert server.poll(block=0.05) == 0
-        assert not late.is_set(), "the poll waited past its deadline for the next command"
+        with _signal_outlasting(0.05, lambda: server._inbox.put(late_command)) as late:
+            assert server.poll(block=0.05) == 0
+            assert not late.is_set(), "the poll waited past its deadline for the next command"
     finally:
-        for t in timers:
-            t.cancel()
-        signal.signal(signal.SIGUSR2, old)
         server.close()
 
 
@@ -256,13 +258,9 @@ def test_a_signal_landing_in_the_clients_wait_for_a_sip_does_not_hang_it(
 ) -> None:
     """The same fault in the client: ``_take`` waits for the next SIP with a timeout."""
     client = RobotClient(session, "nobody-here")
-    old = signal.getsignal(signal.SIGUSR2)
-    late, timers = _signal_outlasting(0.05, lambda: client._q.put(("alive", True)))
     try:
-        assert client._take(0.05) is None
-        assert not late.is_set(), "the wait for a SIP went past its deadline"
+        with _signal_outlasting(0.05, lambda: client._q.put(("alive", True))) as late:
+            assert client._take(0.05) is None
+            assert not late.is_set(), "the wait for a SIP went past its deadline"
     finally:
-        for t in timers:
-            t.cancel()
-        signal.signal(signal.SIGUSR2, old)
         client.close()
