@@ -84,12 +84,17 @@ class PriorityArbitration:
         oa_arc_sides: bool = True,
         oa_memory: int = MEMORY_CYCLES,
         oa_arc_short: float = ARC_SHORT_DEG,
+        oa_reversal: bool = True,
     ) -> None:
         if threshold <= 0.0:
             raise ValueError(f"threshold must be > 0, got {threshold!r}")
         self.threshold = threshold
         self.speed = speed
-        self.oa = oa if oa is not None else innate_oa(speed, oa_arc_sides, oa_memory, oa_arc_short)
+        self.oa = (
+            oa
+            if oa is not None
+            else innate_oa(speed, oa_arc_sides, oa_memory, oa_arc_short, reversal=oa_reversal)
+        )
         self.ts = ts if ts is not None else TargetSeeking(speed=speed)
         self._last: dict[str, float] = {}
         self.reset()

@@ -202,6 +202,11 @@ class CoordinationModule:
     - ``oa_arc_short`` (degrees, 0-180): a committed OA leaves a side whose arc touches a
       reading before this much turn for one that clears ARC_SWITCH (40 deg) more -- OA's
       ``arc_short`` (:data:`~controller.innate.ARC_SHORT_DEG`); 0: never;
+    - ``oa_reversal``: a committed OA keeps a short side rather than leave it for one whose
+      arc, followed from the reversal the robot must first make, clears less than its own
+      followed from the turn it is making -- OA's ``reversal`` (step 6 of
+      :class:`~controller.innate.ObstacleAvoidance`); False: the arc test alone (versions
+      1-10);
     - ``oa_reflex`` (m): while OD is silent (``y_OD`` below REFLEX_SILENT: nothing it has
       learned matches the landscape) and OA's corridor is blocked nearer than this, OA alone
       steers -- a module that has learned no danger here defers to the innate reflex rather
@@ -266,6 +271,7 @@ class CoordinationModule:
         turn_guard_gap: float = 5.0,
         oa_arc_sides: bool = True,
         oa_arc_short: float = ARC_SHORT_DEG,
+        oa_reversal: bool = True,
         oa_memory: int = MEMORY_CYCLES,
         oa_reflex: float = 0.75,
         output: str = "gated_ts",
@@ -359,6 +365,7 @@ class CoordinationModule:
         if not 0.0 <= oa_arc_short <= 180.0:
             raise ValueError(f"oa_arc_short must be in [0, 180] deg, got {oa_arc_short!r}")
         self.oa_arc_short = float(oa_arc_short)
+        self.oa_reversal = bool(oa_reversal)
         if oa_memory < 0:
             raise ValueError(f"oa_memory must be >= 0 cycles, got {oa_memory!r}")
         self.oa_memory = int(oa_memory)
@@ -416,7 +423,12 @@ class CoordinationModule:
             **common,
         )
         self.oa = innate_oa(
-            speed, self.oa_arc_sides, self.oa_memory, self.oa_arc_short, reach=reach
+            speed,
+            self.oa_arc_sides,
+            self.oa_memory,
+            self.oa_arc_short,
+            reach=reach,
+            reversal=self.oa_reversal,
         )
         self.ts = TargetSeeking(speed=speed, n_direction=n_direction)
         self._credits = [self.credit_decay**h for h in range(self.history)]
@@ -826,6 +838,7 @@ PARAM_NAMES = (
     "turn_guard_gap",
     "oa_arc_sides",
     "oa_arc_short",
+    "oa_reversal",
     "oa_memory",
     "oa_reflex",
     "output",

@@ -84,6 +84,26 @@ ARC_SHORT_DEG = 100.0
 ARC_SHORT = math.radians(ARC_SHORT_DEG)
 ARC_SWITCH = math.radians(40.0)
 
+#: The reversal test (``reversal``, on by default since 2026-12-22; docs/CONTROLLER.md §6.20): a
+#: robot that turns one way cannot turn the other way at once. A Pioneer's heading loop, asked for
+#: 15 deg, turns about 6 deg a cycle and changes its rate by at most 2 deg a cycle per cycle
+#: (200 deg/s^2), so a reversal first goes on turning and driving toward the side it leaves for
+#: about six cycles. OA measures the last cycle's turn and step and the largest change of turn
+#: it has seen from the SIP's poses, and a committed OA then leaves a short side (for the arc
+#: test's reasons) only if the other side's arc, followed from the reversal the motion implies
+#: (:func:`reversal_path`), clears at least as much as its own side's arc followed from the
+#: turn it is making. Without a pose, before a robot has been seen to change its turn, or
+#: after a pose jump (MEMORY_JUMP) it is the arc test alone, as before 2026-12-22; and for
+#: rangers whose beams ahead are more than REVERSAL_GAP apart (the sonars): a reading of a
+#: sparse ranger stands for its whole sector at its most dangerous, and a reversal's path,
+#: which runs farther ahead than the arc, meets those sectors where nothing is -- measured,
+#: the test took table III's realistic-sonar collisions from 1 to 14 (the CM) and 26
+#: (priority) in 100 seeds, docs/CONTROLLER.md §6.20.
+REVERSAL_GAP = math.radians(5.0)
+#: Most a reversal path is followed (cycles): a robot that cannot turn half round in this many
+#: is not turning.
+REVERSAL_CYCLES = 400
+
 #: The scan memory (``memory_cycles``, on by default; docs/CONTROLLER.md §6.15): a sparse
 #: ranger's thin rays can miss a post or a bar one cycle and see it the next, as the robot's
 #: turn swings them across it. What blocked or nearly blocked the path (within OA's corridor
@@ -277,6 +297,32 @@ def arc_touches(
     return np.where(inside, np.abs(rho - d) < touch, end2 < touch * touch)
 
 
+def reversal_path(
+    rate: float, step: float, accel: float, side: int, turn_rate: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where the body's centre goes (``x``, ``y``, (K,), in the robot's frame: x ahead, y left)
+    and how far it has turned toward ``side`` (+1 left, -1 right) by then (``turned``, (K,),
+    negative while it still turns the other way), cycle by cycle, when a robot turning ``rate``
+    (rad/cycle, + left) and moving ``step`` (m/cycle) is asked to turn toward ``side`` at
+    ``turn_rate`` (rad/cycle) and its rate changes by at most ``accel`` (rad/cycle^2) a cycle,
+    until it has turned ARC_LIMIT that way. Each cycle's motion is the PioneerDrive's: the rate
+    ramps first, then the robot turns and moves along the mean heading of the cycle."""
+    goal = side * turn_rate
+    w, th, x, y = rate, 0.0, 0.0, 0.0
+    xs, ys, turned = [], [], []
+    for _ in range(REVERSAL_CYCLES):
+        w += min(accel, max(-accel, goal - w))
+        x += step * math.cos(th + 0.5 * w)
+        y += step * math.sin(th + 0.5 * w)
+        th += w
+        xs.append(x)
+        ys.append(y)
+        turned.append(side * th)
+        if side * th >= ARC_LIMIT:
+            break
+    return np.array(xs), np.array(ys), np.array(turned)
+
+
 class _ArcTable:
     """The arc test of one beam geometry, tabulated once so that a scan costs a lookup.
 
@@ -452,13 +498,21 @@ class ObstacleAvoidance:
        the margin) is empty clears its whole arc. ``arc_sides=False``: steps 3-4 alone, as
        before 2026-12-18. ``arc_short`` (rad, 0 to ARC_LIMIT) is ARC_SHORT: 0, a committed side
        is never left for its arc.
+    6. a committed OA whose side's arc is short (under ``arc_short``) does not leave it when,
+       followed from the robot's measured motion (:meth:`reversal_arc`: a reversal first goes
+       on turning and driving toward the side it leaves while the rate of turn changes), the
+       other side's arc clears less than its own (``reversal``): the late reversals that swung
+       the body into the corner it was leaving; only for rangers whose beams are at most
+       REVERSAL_GAP apart (the laser). ``reversal=False``: steps 3-5 alone, as before
+       2026-12-22.
 
     With nothing within reach it goes straight (strength 0: no opinion), so alone it explores and
     never seeks targets. In contact (``obs.stall``) the path counts as blocked at distance 0,
     whatever the ranger sees: sparse sonars can miss the corner the robot is pressed against.
-    Its only state is the committed side, which ``reset`` forgets. Sparse rangers (7 sonars)
-    are handled by letting each beam stand for its sector (``MAX_SECTOR_HALF``) at its most
-    dangerous; beams behind the robot are ignored.
+    Its only state is the committed side and the motion measured from the SIP's poses (the
+    last pose, turn and step, the largest change of turn seen), which ``reset`` forgets.
+    Sparse rangers (7 sonars) are handled by letting each beam stand for its sector
+    (``MAX_SECTOR_HALF``) at its most dangerous; beams behind the robot are ignored.
     """
 
     name = "OA"
@@ -474,6 +528,7 @@ class ObstacleAvoidance:
         arc_sides: bool = True,
         memory_cycles: int = MEMORY_CYCLES,
         arc_short: float = ARC_SHORT,
+        reversal: bool = True,
     ) -> None:
         if not 0.0 <= full_turn_distance < reach:
             raise ValueError("need 0 <= full_turn_distance < reach")
@@ -494,6 +549,9 @@ class ObstacleAvoidance:
         if not 0.0 <= arc_short <= ARC_LIMIT:
             raise ValueError(f"need 0 <= arc_short <= pi rad, got {arc_short!r}")
         self.arc_short = float(arc_short)
+        self.reversal = bool(reversal)
+        #: committed sides kept because the reversal test found the other side's arc short
+        self.reversals_kept = 0
         self._arc_touch = robot_radius + TURN_MARGIN
         self._arc_table: tuple[_BeamGeometry, _ArcTable] | None = None
         self.memory = ScanMemory(memory_cycles, self._half_width)
@@ -508,6 +566,10 @@ class ObstacleAvoidance:
         self.last_dhead = 0.0
         self.last_in_reach = False
         self._last: tuple[np.ndarray, _BeamGeometry] | None = None  # last scan, if in reach
+        # the reversal test's view of the robot's motion, from the SIP's poses: the last pose,
+        # the last cycle's turn (rad, + left) and step (m), the largest change of turn seen
+        self._pose: tuple[float, float, float] | None = None
+        self._rate = self._step = self._accel = 0.0
 
     @property
     def beam_gap(self) -> float:
@@ -552,6 +614,8 @@ class ObstacleAvoidance:
 
     def propose(self, obs: Observation) -> Proposal:
         """OA's heading change (rad, in +-MAX_TURN); strength 1 iff an obstacle is within reach."""
+        if self.reversal:
+            self._observe(obs.pose)
         g = self._geometry(obs.angles)
         d = g.readings(obs)
         # 1. the free distance along the body's corridor; what is only beside it pushes (each
@@ -597,8 +661,69 @@ class ObstacleAvoidance:
         self.last_dhead = dhead
         return Proposal(dhead, 1.0)
 
+    def _observe(self, pose: tuple[float, float, float] | None) -> None:
+        """Take the last cycle's turn and step from the SIP's pose (the reversal test)."""
+        last, self._pose = self._pose, pose
+        if pose is None or last is None:
+            self._rate = self._step = 0.0
+            return
+        rate = math.remainder(pose[2] - last[2], 2.0 * math.pi)
+        step = math.hypot(pose[0] - last[0], pose[1] - last[1])
+        if step > MEMORY_JUMP[0] or abs(rate) > MEMORY_JUMP[1]:  # a new odometry frame
+            self._rate = self._step = 0.0
+            return
+        self._accel = max(self._accel, abs(rate - self._rate))
+        self._rate, self._step = rate, step
+
+    def reversal_arc(self, side: int) -> float | None:
+        """How far (rad, in ARC_STEPs) the body could turn toward ``side`` (+1 left, -1 right)
+        before it touched a reading of the last scan (within TURN_MARGIN), followed from the
+        reversal the measured motion implies (:func:`reversal_path`; the turn it asks for is
+        the measured rate or ``speed / turn_radius``, whichever is faster); None when the
+        motion is not known (no pose, no step, no change of turn seen yet) or nothing was in
+        reach."""
+        if self._last is None or self._step <= 0.0 or self._accel <= 0.0:
+            return None
+        d, g = self._last
+        turn_rate = max(self._step / self.turn_radius, abs(self._rate))
+        x, y, turned = reversal_path(self._rate, self._step, self._accel, side, turn_rate)
+        near = d < float(np.hypot(x, y).max()) + self._arc_touch
+        if not near.any():
+            return ARC_LIMIT
+        hit = arc_touches(
+            x[:, None], y[:, None], g.lo[near], g.hi[near], d[near], self._arc_touch
+        ).any(axis=1)
+        if not hit.any():
+            return ARC_LIMIT
+        k = int(hit.argmax())
+        best = max(0.0, float(turned[:k].max())) if k else 0.0
+        return math.floor(best / ARC_STEP + 1e-9) * ARC_STEP
+
     def _choose_side(self, d: np.ndarray, g: _BeamGeometry, free: float) -> int:
-        """+1 (left) or -1 (right): steps 3 and 4 of the class docstring (and 5, the arc)."""
+        """+1 (left) or -1 (right): steps 3-6 of the class docstring."""
+        side = self._side
+        new = self._side_by_rules(d, g, free)
+        if (
+            side != 0
+            and new == -side
+            and self.reversal
+            and self.arc_sides
+            and g.widest_gap <= REVERSAL_GAP
+        ):
+            arc_left, arc_right = self._arcs(d, g)
+            here = arc_left if side > 0 else arc_right
+            if here < self.arc_short:
+                there = self.reversal_arc(-side)
+                if there is not None:
+                    kept = self.reversal_arc(side)
+                    assert kept is not None
+                    if there < kept:
+                        self.reversals_kept += 1
+                        return side
+        return new
+
+    def _side_by_rules(self, d: np.ndarray, g: _BeamGeometry, free: float) -> int:
+        """+1 (left) or -1 (right): steps 3-5 of the class docstring."""
         room_left, room_right = self._rooms(d, g)
         ok_left, ok_right = room_left > self._disk2, room_right > self._disk2
         side = self._side
@@ -703,7 +828,12 @@ class TargetSeeking:
 
 
 def innate_oa(
-    speed: float, arc_sides: bool, memory: int, arc_short_deg: float, reach: float = DEFAULT_REACH
+    speed: float,
+    arc_sides: bool,
+    memory: int,
+    arc_short_deg: float,
+    reach: float = DEFAULT_REACH,
+    reversal: bool = True,
 ) -> ObstacleAvoidance:
     """The OA a controller built on it makes from its ``oa_*`` parameters (``arc_short`` in
     degrees there, as every angle a controller's parameters hold)."""
@@ -713,6 +843,7 @@ def innate_oa(
         arc_sides=arc_sides,
         memory_cycles=memory,
         arc_short=math.radians(arc_short_deg),
+        reversal=reversal,
     )
 
 
@@ -737,6 +868,7 @@ class FixedBlend:
         oa_arc_sides: bool = True,
         oa_memory: int = MEMORY_CYCLES,
         oa_arc_short: float = ARC_SHORT_DEG,
+        oa_reversal: bool = True,
     ) -> None:
         if not 0.0 <= w_oa <= 1.0:
             raise ValueError(f"w_oa must be in [0, 1], got {w_oa!r}")
@@ -745,7 +877,11 @@ class FixedBlend:
         self.w_oa = w_oa
         self.tie_break = tie_break
         self.speed = speed
-        self.oa = oa if oa is not None else innate_oa(speed, oa_arc_sides, oa_memory, oa_arc_short)
+        self.oa = (
+            oa
+            if oa is not None
+            else innate_oa(speed, oa_arc_sides, oa_memory, oa_arc_short, reversal=oa_reversal)
+        )
         self.ts = ts if ts is not None else TargetSeeking(speed=speed)
         self._last: dict[str, float] = {}
         self.reset()

@@ -752,13 +752,15 @@ def write_plots(doc: Mapping[str, Any], out_dir: str) -> list[str] | str:
 # ---------------------------------------------------------------- ablation
 
 
-#: What version 10 changed from version 9's defaults (OA's arc_short 100 deg, not 90, since
+#: What version 11 changed from version 10's defaults (OA's reversal test, on since
+#: 2026-12-22), version 10 from version 9's (OA's arc_short 100 deg, not 90, since
 #: 2026-12-22), version 9 from version 8's (OA's reflex where OD is silent, on since
 #: 2026-12-18), version 8 from version 7's (OA's scan memory, on since 2026-12-18), version 7
 #: from version 6's (OA's arc test, on since 2026-12-18), version 6 from version 5's, version
 #: 5 from version 4's, and version 4 from version 3's (docs/CONTROLLER.md §6.7, §6.8, §6.13,
-#: §6.14, §6.15, §6.16, §6.19).
-V9: dict[str, object] = {"oa_arc_short": 90.0}
+#: §6.14, §6.15, §6.16, §6.19, §6.20).
+V10: dict[str, object] = {"oa_reversal": False}
+V9: dict[str, object] = {**V10, "oa_arc_short": 90.0}
 V8: dict[str, object] = {**V9, "oa_reflex": 0.0}
 V7: dict[str, object] = {**V8, "oa_memory": 0}
 V6: dict[str, object] = {**V7, "oa_arc_sides": False}
@@ -776,10 +778,11 @@ V3: dict[str, object] = {
 #: has the wider sweep of ``python -m hsoc.experiments ablation``). Groups: vigilance, learning
 #: rate, credit history, output-neuron form (with the tie-break and TS's yield), the turn
 #: guard, OA's hold, monotony, the bias, the near miss, OD's mirrored learning, the modules of
-#: versions 1-9 (version 9: OA's arc_short at 90 deg; version 8: nor the reflex; version 7:
-#: nor OA's scan memory; version 6: nor the arc test), the scan memory's length, the reflex's
-#: distance, how short a committed side's arc must be to be left, and the fixed blend
-#: given the CM's tie-break (how much of the CM's lead is that rule alone).
+#: versions 1-10 (version 10: no reversal test; version 9: nor OA's arc_short at 100 deg;
+#: version 8: nor the reflex; version 7: nor OA's scan memory; version 6: nor the arc test),
+#: the scan memory's length, the reflex's distance, how short a committed side's arc must be
+#: to be left, and the fixed blend given the CM's tie-break (how much of the CM's lead is
+#: that rule alone).
 ABLATE: tuple[tuple[str, ex.ControllerSpec], ...] = (
     ("defaults", "cm"),
     ("vigilance", ("cm", {"vigilance": 0.7})),
@@ -822,6 +825,7 @@ ABLATE: tuple[tuple[str, ex.ControllerSpec], ...] = (
     ("reflex", ("cm", {"oa_reflex": 0.5})),
     ("reflex", ("cm", {"oa_reflex": 1.0})),
     ("arc short", ("cm", {"oa_arc_short": 120.0})),
+    ("version 10", ("cm", V10)),
     ("version 9", ("cm", V9)),
     ("version 8", ("cm", V8)),
     ("version 7", ("cm", V7)),

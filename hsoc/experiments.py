@@ -461,18 +461,21 @@ def bench_cm_decision(
     """Time one CM decision (OA + TS + OD/TA/TD + output neuron) on a laser field.
 
     Builds a CM whose three networks hold ``neurons`` neurons each (random prototypes from a
-    seeded generator), then times ``step`` on 64 random ``beams``-beam observations, in
-    ``rounds`` rounds of ``decisions``, with learning frozen (the networks keep exactly
-    ``neurons`` neurons; ``neurons_timed`` reports them). Returns the median microseconds
-    per decision of the quietest round (on a shared machine another process only ever adds
-    time), the slowest round's median, the 90th percentile over all decisions, and the median
-    of ``learn`` at a collision (10 inputs of credit). ``params``: the CM's parameters other
+    seeded generator), then times ``step`` on 64 random ``beams``-beam observations, each
+    with a pose along a weaving path (OA's reversal test reads the motion), in ``rounds``
+    rounds of ``decisions``, with learning frozen (the networks keep exactly ``neurons``
+    neurons; ``neurons_timed`` reports them). Returns the median microseconds per decision
+    of the quietest round (on a shared machine another process only ever adds time), the
+    slowest round's median, the 90th percentile over all decisions, and the median of
+    ``learn`` at a collision (10 inputs of credit). ``params``: the CM's parameters other
     than its defaults (``{"oa_arc_sides": True}``, say). Not a test: a figure for the docs.
     """
     from controller.cm import CoordinationModule
 
     rng = np.random.default_rng(seed)
     angles = np.radians(np.linspace(-90.0, 90.0, beams)).astype(np.float32)
+    # each with the pose of a robot driving 3 cm a cycle and weaving, so that OA's reversal
+    # test measures a turn as in a run (the 64th to the 1st is a pose jump: motion unknown)
     obs = [
         Observation(
             ranges=rng.uniform(0.3, 8.0, beams).astype(np.float32),
@@ -480,8 +483,9 @@ def bench_cm_decision(
             max_range=50.0,
             target_bearing=float(rng.uniform(-np.pi, np.pi)),
             target_distance=float(rng.uniform(0.0, 10.0)),
+            pose=(0.03 * i, 0.0, 0.3 * math.sin(i / 4.0)),
         )
-        for _ in range(64)
+        for i in range(64)
     ]
     cm = CoordinationModule(**dict(params or {}))
     cm.step(obs[0])  # fixes the obstacle field's width

@@ -25,7 +25,13 @@ from controller.base import SameAngles
 from controller.baselines import PriorityArbitration
 from controller.cm import CoordinationModule
 from controller.fields import target_direction_field
-from controller.innate import ARC_LIMIT, TURN_MARGIN, arc_points, arc_touches
+from controller.innate import (
+    ARC_LIMIT,
+    TURN_MARGIN,
+    arc_points,
+    arc_touches,
+    reversal_path,
+)
 
 MAX_RANGE = 5.0
 LASER = np.linspace(-math.pi / 2, math.pi / 2, 361).astype(np.float32)
@@ -394,6 +400,102 @@ def test_arc_short_sets_how_short_a_committed_sides_arc_must_be_to_be_left(geom:
         ObstacleAvoidance(arc_short=4.0)
 
 
+def test_a_reversal_path_first_goes_on_turning_the_way_it_leaves() -> None:
+    """A Pioneer turning right at 6 deg a cycle, whose rate changes by 2 deg a cycle per cycle,
+    asked to turn left: the rate ramps -4, -2, 0, +2, ... so the body turns 6 deg further
+    right first, then comes back and turns half round to the left, driving 3 cm a cycle all
+    along. With a rate that changes at once it is the plain arc: a circle through the robot,
+    tangent to its heading, of radius step / (2 sin(turn / 2))."""
+    six, two = math.radians(6.0), math.radians(2.0)
+    x, y, turned = reversal_path(-six, 0.03, two, +1, six)
+    assert math.degrees(turned.min()) == pytest.approx(-6.0)
+    assert list(np.round(np.degrees(turned[:5]), 6)) == [-4.0, -6.0, -6.0, -4.0, 0.0]
+    assert turned[-1] >= ARC_LIMIT > turned[-2]
+    assert np.allclose(np.hypot(np.diff(x), np.diff(y)), 0.03)
+    assert y[3] < 0.0 < x[3]  # still to the right of where it started, and ahead
+    xr, yr, tr = reversal_path(-six, 0.03, math.pi, +1, six)  # reverses at once
+    assert np.allclose(np.degrees(tr), 6.0 * np.arange(1, tr.size + 1))
+    radius = 0.03 / (2.0 * math.sin(six / 2.0))
+    assert np.allclose(np.hypot(xr, yr - radius), radius)
+    # the right way round is the mirror image
+    xm, ym, tm = reversal_path(six, 0.03, two, -1, six)
+    assert np.allclose(xm, x) and np.allclose(ym, -y) and np.allclose(tm, turned)
+
+
+def turning(
+    angles: np.ndarray, rates_deg: list[float], **kw: object
+) -> tuple[ObstacleAvoidance, tuple[float, float, float]]:
+    """An OA fed one scan that commits it to the right (a wall 1.2 m ahead, another 0.8 m to
+    the left) on each pose of a robot driving 3 cm a cycle and turning ``rates_deg`` a cycle;
+    returns it and the pose it has reached."""
+    oa = ObstacleAvoidance(memory_cycles=0, **kw)  # type: ignore[arg-type]
+    commit = [wall_ahead(1.2), wall_left(0.8)]
+    x = y = th = 0.0
+    for rate in rates_deg:
+        assert oa.propose(replace(obs_of(angles, commit), pose=(x, y, th))).dhead < 0.0
+        th += math.radians(rate)
+        x, y = x + 0.03 * math.cos(th), y + 0.03 * math.sin(th)
+    return oa, (x, y, th)
+
+
+PIONEER_TURN = [0.0, -2.0, -4.0, -6.0, -6.0, -6.0]  # spinning up to the right, 2 deg/cycle^2
+IDEAL_TURN = [0.0, -15.0, -15.0, -15.0, -15.0]  # the paper's robot: 15 deg at once
+
+
+@pytest.mark.parametrize("geom", GEOMETRIES)
+def test_the_reversal_test_keeps_a_turn_the_robot_could_not_reverse_in_time(geom: str) -> None:
+    """Committed to the right and turning that way at 6 deg a cycle, a wall 0.7 m ahead and
+    another 0.5 m to the right: the right arc touches after 60-90 deg (short), the left one
+    from a standstill clears the half turn, so the arc test alone turns left. Followed from
+    the reversal the turning robot must make first, the left arc touches after 60 deg or
+    less, sooner than the right one followed from the turn it is making: OA keeps turning
+    right (``reversals_kept``). With ``reversal=False``, or a robot seen to change its turn at
+    once (the ideal model), OA turns left as before; without a pose it cannot measure the
+    motion and turns left too. The sonars' beams are too far apart for the test
+    (REVERSAL_GAP): with them OA turns left, as the arc test alone does."""
+    angles = GEOMETRIES[geom]
+    dense = geom != "sonar"
+    scene = [wall_ahead(0.7), wall_right(0.5)]
+    turns = {}
+    for name, rates, kw in (
+        ("reversal", PIONEER_TURN, {}),
+        ("off", PIONEER_TURN, {"reversal": False}),
+        ("ideal", IDEAL_TURN, {}),
+    ):
+        oa, pose = turning(angles, rates, **kw)
+        turns[name] = oa.propose(replace(obs_of(angles, scene), pose=pose)).dhead
+        left, right = (math.degrees(a) for a in oa.arc_clearance())
+        assert left == 180.0 and 60.0 <= right <= 90.0
+        if name == "reversal" and dense:
+            assert oa.reversals_kept == 1
+            there, kept = oa.reversal_arc(+1), oa.reversal_arc(-1)
+            assert there is not None and kept is not None
+            assert math.degrees(there) <= 60.0 and there < kept
+        else:
+            assert oa.reversals_kept == 0
+    assert turns == {
+        "reversal": pytest.approx(-MAX_TURN if dense else MAX_TURN),
+        "off": pytest.approx(MAX_TURN),
+        "ideal": pytest.approx(MAX_TURN),
+    }
+    poseless, _ = turning(angles, PIONEER_TURN)
+    assert poseless.propose(obs_of(angles, scene)).dhead == pytest.approx(MAX_TURN)
+    assert poseless.reversal_arc(+1) is None and poseless.reversals_kept == 0
+
+
+def test_the_reversal_test_forgets_the_motion_at_a_pose_jump_and_on_reset() -> None:
+    """A pose that jumps (a SETO, a reconnected robot) is a new odometry frame, not a turn:
+    the motion is unknown again, and so is it after ``reset``."""
+    oa, (x, y, th) = turning(LASER, PIONEER_TURN)
+    scene = [wall_ahead(0.7), wall_right(0.5)]
+    oa.propose(replace(obs_of(LASER, scene), pose=(x + 2.0, y, th)))
+    assert oa.reversal_arc(+1) is None
+    oa, _ = turning(LASER, PIONEER_TURN)
+    oa.reset()
+    oa.propose(obs_of(LASER, scene))
+    assert oa.reversal_arc(+1) is None
+
+
 def random_scans(angles: np.ndarray, n: int, seed: int) -> list[np.ndarray]:
     """``n`` scans of ``angles``: nothing within ``MAX_RANGE`` but up to three objects at random,
     each a run of neighbouring beams at one distance (0.1 to 1.5 m, up to a little beyond the
@@ -454,7 +556,8 @@ def test_a_side_whose_turning_disk_is_empty_clears_its_whole_arc(geom: str) -> N
 
 def test_the_arc_rule_reaches_oa_through_every_controller_built_on_it() -> None:
     """On by default in OA and in every controller built on it, so the baselines and the CM
-    share one innate OA; each can turn it off, or set its ``arc_short`` (in degrees)."""
+    share one innate OA; each can turn it off, set its ``arc_short`` (in degrees) or turn its
+    reversal test off."""
     assert ObstacleAvoidance().arc_sides
     assert not ObstacleAvoidance(arc_sides=False).arc_sides
     for make in (FixedBlend, PriorityArbitration, CoordinationModule):
@@ -463,6 +566,7 @@ def test_the_arc_rule_reaches_oa_through_every_controller_built_on_it() -> None:
         assert make().oa.arc_short == pytest.approx(ObstacleAvoidance().arc_short)
         assert make().oa.arc_short == pytest.approx(math.radians(100.0))  # since 2026-12-22
         assert make(oa_arc_short=90.0).oa.arc_short == pytest.approx(math.radians(90.0))
+        assert make().oa.reversal and not make(oa_reversal=False).oa.reversal
     with pytest.raises(ValueError, match="oa_arc_short"):
         CoordinationModule(oa_arc_short=200.0)
 
