@@ -97,8 +97,8 @@ ARC_SWITCH = math.radians(40.0)
 #: rangers whose beams ahead are more than REVERSAL_GAP apart (the sonars): a reading of a
 #: sparse ranger stands for its whole sector at its most dangerous, and a reversal's path,
 #: which runs farther ahead than the arc, meets those sectors where nothing is -- measured,
-#: the test took table III's realistic-sonar collisions from 1 to 14 (the CM) and 26
-#: (priority) in 100 seeds, docs/CONTROLLER.md §6.20.
+#: the test took table III's realistic-sonar collisions from 1 to 14 (the CM) and from 0 to
+#: 26 (priority) in 100 seeds, docs/CONTROLLER.md §6.20.
 REVERSAL_GAP = math.radians(5.0)
 #: Most a reversal path is followed (cycles): a robot that cannot turn half round in this many
 #: is not turning.
@@ -550,7 +550,8 @@ class ObstacleAvoidance:
             raise ValueError(f"need 0 <= arc_short <= pi rad, got {arc_short!r}")
         self.arc_short = float(arc_short)
         self.reversal = bool(reversal)
-        #: committed sides kept because the reversal test found the other side's arc short
+        #: committed sides kept because the reversal test found the other side's arc shorter
+        #: (since construction; ``reset`` keeps the count)
         self.reversals_kept = 0
         self._arc_touch = robot_radius + TURN_MARGIN
         self._arc_table: tuple[_BeamGeometry, _ArcTable] | None = None
@@ -713,13 +714,10 @@ class ObstacleAvoidance:
             arc_left, arc_right = self._arcs(d, g)
             here = arc_left if side > 0 else arc_right
             if here < self.arc_short:
-                there = self.reversal_arc(-side)
-                if there is not None:
-                    kept = self.reversal_arc(side)
-                    assert kept is not None
-                    if there < kept:
-                        self.reversals_kept += 1
-                        return side
+                there, kept = self.reversal_arc(-side), self.reversal_arc(side)
+                if there is not None and kept is not None and there < kept:
+                    self.reversals_kept += 1
+                    return side
         return new
 
     def _side_by_rules(self, d: np.ndarray, g: _BeamGeometry, free: float) -> int:
