@@ -16,7 +16,16 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
-from client.robot import Back, ClientError, Lost, NoServerError, RobotClient, Update
+from client.robot import (
+    COMPLETE_WAIT_S,
+    LOCKSTEP_COMPLETE_WAIT_S,
+    Back,
+    ClientError,
+    Lost,
+    NoServerError,
+    RobotClient,
+    Update,
+)
 from controller.base import Controller, observation_from
 from protocol import Cmd, Event, EventKind, RangeScan, RobotInfo
 
@@ -89,7 +98,12 @@ def _scan_for(update: Update, device: str | None) -> RangeScan | None:
     return next(iter(update.scans.values()), None)
 
 
-def _start(robot: RobotClient, seed: int | None, timeout: float = 5.0) -> Update | Lost | None:
+def _start(
+    robot: RobotClient,
+    seed: int | None,
+    timeout: float = 5.0,
+    complete_wait: float = COMPLETE_WAIT_S,
+) -> Update | Lost | None:
     """Take control (and reset a simulator with ``seed``); return the update to decide on first.
 
     Waiting for that update keeps exactly one lockstep step in flight from the start, so a run
@@ -110,7 +124,9 @@ def _start(robot: RobotClient, seed: int | None, timeout: float = 5.0) -> Update
     robot.send(Cmd.ENABLE, 1)
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
-        u = robot.next_update(timeout=deadline - time.monotonic())
+        u = robot.next_update(
+            timeout=max(deadline - time.monotonic(), 0.0), complete_wait=complete_wait
+        )
         if isinstance(u, Lost):
             return u
         if isinstance(u, Update) and (
@@ -147,7 +163,9 @@ def run_controller(
     started = time.monotonic()
     controller.reset()
     reset = config.seed is not None and info.kind == "sim"
-    pending: Update | Lost | None = _start(robot, config.seed if reset else None)
+    complete_wait = LOCKSTEP_COMPLETE_WAIT_S if lockstep else COMPLETE_WAIT_S
+    seed = config.seed if reset else None
+    pending: Update | Lost | None = _start(robot, seed, complete_wait=complete_wait)
     if info.kind == "sim":
         try:
             result.targets_total = len(robot.world().targets)
@@ -164,7 +182,11 @@ def run_controller(
             if pending is not None:
                 u, pending = pending, None
             else:
-                u = robot.next_update(timeout=SIP_TIMEOUT_S, latest=not lockstep)
+                u = robot.next_update(
+                    timeout=SIP_TIMEOUT_S,
+                    latest=not lockstep,
+                    complete_wait=complete_wait,
+                )
             if isinstance(u, Lost):
                 result.server_losses += 1
                 if on_event is not None:
@@ -181,7 +203,7 @@ def run_controller(
                 info = robot.wait_info()
                 if on_resume is not None:
                     info = on_resume(info)
-                pending = _start(robot, None)
+                pending = _start(robot, None, complete_wait=complete_wait)
                 last_vel = None
                 last_seq = -1
                 continue

@@ -48,6 +48,10 @@ log = logging.getLogger(__name__)
 
 #: How long a SIP waits for the scan and events of its own cycle that are still in flight.
 COMPLETE_WAIT_S = 0.2
+#: The same wait in lockstep, where a decision on the last cycle's scan would make the run
+#: another run (the server does not step until the client does, so there is no hurry): on a
+#: loaded 2-core machine a scan once came more than COMPLETE_WAIT_S after its SIP.
+LOCKSTEP_COMPLETE_WAIT_S = 5.0
 #: Poll period while waiting on the channels (control grant, a late scan): rare paths only.
 POLL_S = 0.002
 #: How often take_control repeats an unanswered OPEN (s).
@@ -106,6 +110,8 @@ class RobotClient:
         self.info: RobotInfo | None = None
         self.alive = False
         self.bad_packets = 0
+        #: SIPs handed on without their cycle's scan or events (``next_update``'s wait ran out)
+        self.incomplete = 0
         self.in_control = False
         self._lost = False
         self._n = 0
@@ -345,14 +351,16 @@ class RobotClient:
         return None
 
     def next_update(
-        self, timeout: float = 1.0, latest: bool = False
+        self, timeout: float = 1.0, latest: bool = False, complete_wait: float = COMPLETE_WAIT_S
     ) -> Update | Lost | Back | None:
         """The next SIP with its cycle's scans and events; a Lost/Back marker; or None on timeout.
 
         SIPs, scans and events arrive on different keys (and zenoh threads), so a SIP can overtake
         its cycle's scan or events; the SIP says how many events precede it (``nev``) and the scan
-        carries the SIP's ``seq``, and this waits (briefly) until both are in. With ``latest``,
-        older SIPs already queued are skipped (realtime: decide on fresh data).
+        carries the SIP's ``seq``, and this waits up to ``complete_wait`` (s) until both are in;
+        past it the update carries the scans it has (an older cycle's), and ``incomplete``
+        counts it. With ``latest``, older SIPs already queued are skipped (realtime: decide on
+        fresh data).
         """
         deadline = time.monotonic() + max(0.0, timeout)
         while not self._stash:
@@ -370,9 +378,10 @@ class RobotClient:
         if not isinstance(first, Sip):
             return first
         sip = first
-        complete_by = time.monotonic() + COMPLETE_WAIT_S
+        complete_by = time.monotonic() + complete_wait
         while not self._complete(sip):
             if time.monotonic() >= complete_by:
+                self.incomplete += 1
                 log.debug("robot %s: SIP %d incomplete after wait", self.robot_id, sip.seq)
                 break
             self._take(POLL_S)
