@@ -55,6 +55,7 @@ class RunResult:
     server_losses: int = 0
     refused: int = 0
     watchdog_stops: int = 0
+    incomplete: int = 0  # states decided on without their own cycle's scan (a late scan)
     elapsed_s: float = 0.0
     controller: str = ""
     robot: str = ""
@@ -107,7 +108,11 @@ def _start(
     """Take control (and reset a simulator with ``seed``); return the update to decide on first.
 
     Waiting for that update keeps exactly one lockstep step in flight from the start, so a run
-    is the same sequence of states and decisions in one process and across processes.
+    is the same sequence of states and decisions in one process and across processes. With a
+    seed, that is the state published after *our* reset: a RESET event numbered after our
+    control grant, and the first SIP that counts it among the events before it. A RESET seen
+    before (a server's own reset at start-up, reaching a client subscribed first) is not ours:
+    deciding on it decided on the server's seed's noise, and the run was another run.
 
     A server lost on the way is waited for as it is mid-run, instead of failing the run: lost
     before that update, this returns the Lost marker; lost before it answered OPEN, None (the
@@ -122,17 +127,26 @@ def _start(
     if seed is not None:
         robot.send(Cmd.SIM_RESET, seed)
     robot.send(Cmd.ENABLE, 1)
+    granted = robot.granted_n
+    reset_n: int | None = None
+    ours: list[Event] = []  # our events handed on with a SIP before the reset's: kept for the run
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
-        u = robot.next_update(
-            timeout=max(deadline - time.monotonic(), 0.0), complete_wait=complete_wait
-        )
+        u = robot.next_update(timeout=deadline - time.monotonic(), complete_wait=complete_wait)
         if isinstance(u, Lost):
             return u
-        if isinstance(u, Update) and (
-            seed is None or any(e.kind == EventKind.RESET for e in u.events)
-        ):
+        if not isinstance(u, Update):
+            continue
+        if seed is None:
             return u
+        if reset_n is None:
+            reset_n = next(
+                (e.n for e in u.events if e.kind == EventKind.RESET and e.n > granted), None
+            )
+        if reset_n is not None and u.sip.nev >= reset_n:
+            u.events[:0] = ours
+            return u
+        ours += [e for e in u.events if e.n > granted]
     raise ClientError(f"robot {robot.robot_id!r}: no state after taking control")
 
 
@@ -161,6 +175,7 @@ def run_controller(
     result = RunResult(controller=controller.name, robot=robot.robot_id, seed=config.seed)
     collisions, captures = _Counter(), _Counter()
     started = time.monotonic()
+    incomplete0 = robot.incomplete
     controller.reset()
     reset = config.seed is not None and info.kind == "sim"
     complete_wait = LOCKSTEP_COMPLETE_WAIT_S if lockstep else COMPLETE_WAIT_S
@@ -274,6 +289,7 @@ def run_controller(
         result.interrupted = True
     finally:
         result.elapsed_s = time.monotonic() - started
+        result.incomplete = robot.incomplete - incomplete0
         if checkpoint is not None:
             checkpoint()
         try:

@@ -113,6 +113,8 @@ class RobotClient:
         #: SIPs handed on without their cycle's scan or events (``next_update``'s wait ran out)
         self.incomplete = 0
         self.in_control = False
+        #: ``Event.n`` of the last control grant: events after it answer our commands since
+        self.granted_n = 0
         self._lost = False
         self._n = 0
         # queue.Queue, not SimpleQueue, whose get(timeout=...) can block past its deadline when
@@ -231,6 +233,7 @@ class RobotClient:
                 mine = ev.data.get("client") == self.name
                 if ev.kind == EventKind.CONTROL and mine and ev.data.get("granted"):
                     self.in_control = True
+                    self.granted_n = ev.n
                     if self._control_token is None:
                         self._control_token = self.session.liveliness().declare_token(
                             keys.control(self.robot_id, self.name)

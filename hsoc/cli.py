@@ -62,7 +62,9 @@ def _add_sim_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--speedup", type=float, default=1.0, help="realtime speed-up factor")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--cycle", type=float, default=0.1, help="seconds per SIP cycle")
-    p.add_argument("--watchdog", type=float, default=2.0, help="seconds; 0 disables")
+    p.add_argument(
+        "--watchdog", type=float, default=2.0, help="seconds; 0 disables (lockstep has none)"
+    )
     p.add_argument("--step-budget", type=int, default=None, help="steps before DONE")
     tcp = p.add_argument_group("MobileSim-compatible TCP endpoint (docs/MOBILESIM.md)")
     tcp.add_argument(

@@ -5,8 +5,8 @@ the cycle, so a client that has a SIP already has that cycle's scan and events).
 from the one client holding control, answers the ``info`` and ``world`` queryables, declares the
 robot's liveliness token, and runs the watchdog: with no valid command from the controlling client
 for ``watchdog`` seconds, the robot stops and a WATCHDOG event is published; the next command
-resumes. Bad payloads are counted, logged and refused with an event; nothing a client sends can
-stop the loop. ::
+resumes. In lockstep there is no watchdog: the robot moves only when its holder steps it. Bad
+payloads are counted, logged and refused with an event; nothing a client sends can stop the loop. ::
 
     server = RobotServer(session, "r1", SimBackend(sim), clock="lockstep")
     server.run(stop_event)      # until stop_event is set; close the session afterwards
@@ -447,7 +447,10 @@ class RobotServer:
                 return steps
 
     def _check_watchdog(self) -> None:
-        if self._tripped or self.watchdog <= 0:
+        # in lockstep the robot moves only when its holder steps it: a silent client leaves it
+        # standing, and a stop timed by the wall clock (a slow decision, a slow fsync) would
+        # turn the run into another run (tests/integration/test_server_faults.py)
+        if self._tripped or self.watchdog <= 0 or self.clock == "lockstep":
             return
         if time.monotonic() - self._last_cmd > self.watchdog:
             sip = self._last_sip

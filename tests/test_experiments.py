@@ -129,13 +129,17 @@ def test_the_harness_is_the_client_over_zenoh_number_for_number() -> None:
     proc = start_server(port, *args)
     # seed 1: its noise gives near misses in the first 1500 steps (seed 0's has none since OA's
     # arc_short became 100 deg); the world's own start pose, as the client's SIM_RESET keeps it
+    err = ""
     try:
         b = run_client(port, "--controller", "cm", "--steps", str(steps), "--seed", "1")
     finally:
-        stop(proc)
+        _, err = stop(proc)
     a = ex.run_episode(world, ranger, model, "cm", 1, steps_budget=steps, start_jitter=None)
     keys = ("captures", "collisions", "steps", "targets_total")
-    assert {k: a[k] for k in keys} == {k: b[k] for k in keys}
+    # the whole client record and the server's log, should they ever differ
+    assert {k: a[k] for k in keys} == {k: b[k] for k in keys}, (b, err[-3000:])
+    # every decision on its own cycle's scan, and no stop timed by the wall clock
+    assert b["incomplete"] == 0 and b["watchdog_stops"] == 0, b
     # it learned something on the way: captures, and collisions or near misses
     assert a["captures"] >= 1 and a["collisions"] + a["near_misses"] >= 1
 

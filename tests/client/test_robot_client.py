@@ -12,7 +12,7 @@ import zenoh
 
 from client.robot import COMPLETE_WAIT_S, LOCKSTEP_COMPLETE_WAIT_S, RobotClient, Update
 from hsoc.zconf import ZenohOptions, open_session
-from protocol import RangeScan, Sip, encode, keys
+from protocol import EventKind, RangeScan, Sip, encode, keys
 
 RID = "r1"
 
@@ -70,3 +70,43 @@ def test_a_sip_waits_for_its_cycles_scan_as_long_as_the_clock_allows(
         client.close()
         sip_pub.undeclare()
         scan_pub.undeclare()
+
+
+def test_a_run_starts_on_its_own_reset_not_on_a_reset_the_server_published_before(
+    session: zenoh.Session,
+) -> None:
+    """A client subscribed before a lockstep server starts receives the server's own start-up
+    state, whose events hold a RESET too (the server's seed). ``_start`` must hand on the state
+    after the reset it asked for: deciding on the start-up state (another seed's sonar noise)
+    made ``hsoc client`` another run than the in-process one, 4 captures against 2, in about
+    half of the runs where the client's subscription came first."""
+    from client.daemon import LOCKSTEP_COMPLETE_WAIT_S as WAIT
+    from client.daemon import _start
+    from server.core import RobotServer
+    from server.sim import Simulator
+    from server.simbackend import SimBackend
+
+    client = RobotClient(session, RID, name="first")
+    sim = Simulator("table3", ranger="sonar", model="realistic", seed=0)
+    server = RobotServer(session, RID, SimBackend(sim), clock="lockstep")
+    stop = threading.Event()
+    loop = threading.Thread(target=server.run, args=(stop,), daemon=True)
+    loop.start()
+    try:
+        client.wait_info(10.0)
+        # the start-up state (and its RESET) is in before the run takes control
+        deadline = time.monotonic() + 5.0
+        while client._q.empty() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert not client._q.empty(), "the server's start-up state never came"
+        u = _start(client, 1, complete_wait=WAIT)
+        assert isinstance(u, Update)
+        resets = [e.data.get("seed") for e in u.events if e.kind == EventKind.RESET]
+        assert resets == [1], [(e.kind, e.n, e.data) for e in u.events]
+        ref = Simulator("table3", ranger="sonar", model="realistic", seed=0).reset(seed=1)
+        assert np.array_equal(u.scans["sonar"].ranges, ref.scans[0].ranges)
+        assert u.sip.nev >= max(e.n for e in u.events)
+    finally:
+        client.close()
+        stop.set()
+        loop.join(10)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import threading
@@ -24,7 +25,7 @@ from zenoh_helpers import (
     wait_until,
 )
 
-from client.robot import ControlRefused, RobotClient
+from client.robot import ControlRefused, RobotClient, Update
 from protocol import Cmd, Command, Event, EventKind, Sip, decode, encode, keys
 
 
@@ -281,4 +282,48 @@ def test_a_server_killed_as_it_grants_control_is_waited_for_not_a_failed_run(
     finally:
         if client is not None and client.poll() is None:
             kill9(client)
+        stop(server)
+
+
+def test_a_lockstep_robot_waits_for_a_slow_client_without_a_watchdog_stop() -> None:
+    """In lockstep the robot moves only when its holder steps it, so the watchdog does not stop
+    it: a client that takes longer than the watchdog period over one decision (a state saved
+    with fsync on a slow disk) gets the run it would have had without the pause. A wall-clock
+    stop there zeroed the heading setpoint mid-turn and made a run over zenoh another run."""
+    port = free_port()
+    server = start_server(port, "--world", "open", "--clock", "lockstep", "--watchdog", "0.3")
+    try:
+        with session_to(port) as s:
+            w = Watcher(s)
+            robot = RobotClient(s, "r1", name="slow")
+            robot.wait_info(10.0)
+            robot.take_control()
+
+            def drive(pause_at: int | None) -> list[tuple[float, float, float]]:
+                robot.send(Cmd.SIM_RESET, 0)
+                robot.send(Cmd.ENABLE, 1)
+                robot.send_many([(Cmd.VEL, 0.3), (Cmd.DHEAD, math.radians(90))])
+                while True:  # the states published before the reset's (OPEN's) are passed over
+                    u = robot.next_update(timeout=10.0, complete_wait=5.0)
+                    assert isinstance(u, Update), u
+                    if any(e.kind == EventKind.RESET for e in u.events):
+                        break
+                poses = []
+                for i in range(12):
+                    if i == pause_at:
+                        time.sleep(1.0)  # more than three watchdog periods between commands
+                    robot.send(Cmd.SIM_STEP)
+                    u = robot.next_update(timeout=10.0, complete_wait=5.0)
+                    assert isinstance(u, Update), u
+                    poses.append((u.sip.x, u.sip.y, u.sip.th))
+                return poses
+
+            straight = drive(None)
+            paused = drive(4)
+            assert paused == straight
+            assert "watchdog" not in w.kinds(), w.kinds()
+            assert robot.stats()["watchdog_stops"] == 0
+            robot.close()
+            w.close()
+    finally:
         stop(server)
