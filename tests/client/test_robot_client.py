@@ -78,8 +78,8 @@ def test_a_run_starts_on_its_own_reset_not_on_a_reset_the_server_published_befor
     """A client subscribed before a lockstep server starts receives the server's own start-up
     state, whose events hold a RESET too (the server's seed). ``_start`` must hand on the state
     after the reset it asked for: deciding on the start-up state (another seed's sonar noise)
-    made ``hsoc client`` another run than the in-process one, 4 captures against 2, in about
-    half of the runs where the client's subscription came first."""
+    made ``hsoc client`` another run than the in-process one (the harness test's 4 captures
+    against 2, in 13 of 19 runs of its client here)."""
     from client.daemon import LOCKSTEP_COMPLETE_WAIT_S as WAIT
     from client.daemon import _start
     from server.core import RobotServer

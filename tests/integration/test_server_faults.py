@@ -290,6 +290,8 @@ def test_a_lockstep_robot_waits_for_a_slow_client_without_a_watchdog_stop() -> N
     it: a client that takes longer than the watchdog period over one decision (a state saved
     with fsync on a slow disk) gets the run it would have had without the pause. A wall-clock
     stop there zeroed the heading setpoint mid-turn and made a run over zenoh another run."""
+    from client.daemon import _start
+
     port = free_port()
     server = start_server(port, "--world", "open", "--clock", "lockstep", "--watchdog", "0.3")
     try:
@@ -297,17 +299,12 @@ def test_a_lockstep_robot_waits_for_a_slow_client_without_a_watchdog_stop() -> N
             w = Watcher(s)
             robot = RobotClient(s, "r1", name="slow")
             robot.wait_info(10.0)
-            robot.take_control()
+            robot.take_control(timeout=10.0)
 
             def drive(pause_at: int | None) -> list[tuple[float, float, float]]:
-                robot.send(Cmd.SIM_RESET, 0)
-                robot.send(Cmd.ENABLE, 1)
+                # control, SIM_RESET and the state after that reset, as a run starts
+                assert isinstance(_start(robot, 0, timeout=10.0, complete_wait=5.0), Update)
                 robot.send_many([(Cmd.VEL, 0.3), (Cmd.DHEAD, math.radians(90))])
-                while True:  # the states published before the reset's (OPEN's) are passed over
-                    u = robot.next_update(timeout=10.0, complete_wait=5.0)
-                    assert isinstance(u, Update), u
-                    if any(e.kind == EventKind.RESET for e in u.events):
-                        break
                 poses = []
                 for i in range(12):
                     if i == pause_at:
