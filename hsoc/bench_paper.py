@@ -15,6 +15,11 @@ same target sequences (the world files') for every controller:
 - **transfer**: that module, saved to a file after ``table3`` + ``table4``, loaded and run
   frozen (no learning at all) in ``transfer``, a world it has never seen; priority and VFH in
   the same world for comparison;
+- **clutter** (``cluttered``, 15 targets among many obstacles, learning from the start): the CM
+  and the baselines where collisions are not rare. In Tables III and IV the CM and priority
+  arbitration both sit at the floor (15 captures, no collision, on nearly every seed), where no
+  controller can beat another; this is where "fewer collisions at equal or more captures" can
+  be measured;
 - the CM decision benchmark (:func:`hsoc.experiments.bench_cm_decision`), after the runs.
 
 It prints each table with the paper's numbers in the first line (median [min-max] over seeds),
@@ -72,7 +77,14 @@ PAPER: dict[str, dict[str, dict[str, int]]] = {
 }
 
 #: The worlds of each table.
-WORLDS = {"I": "table1", "II": "table2", "III": "table3", "IV": "table4", "transfer": "transfer"}
+WORLDS = {
+    "I": "table1",
+    "II": "table2",
+    "III": "table3",
+    "IV": "table4",
+    "transfer": "transfer",
+    "clutter": "cluttered",
+}
 
 #: Controllers of each table (the row order of the printed tables). "cm after table3" is the
 #: module of the chain (table3 -> table4 -> frozen transfer), "cm frozen" its frozen run.
@@ -84,7 +96,10 @@ TABLE_ROWS: dict[str, tuple[str, ...]] = {
     "III": ("cm", "priority", "blend", "vfh"),
     "IV": ("cm", CM_AFTER, "priority", "blend", "vfh"),
     "transfer": (CM_FROZEN, "priority", "vfh"),
+    "clutter": ("cm", "priority", "blend", "vfh"),
 }
+#: The 15-target tables where the learning CM meets the baselines from scratch.
+VERSUS = ("III", "IV", "clutter")
 #: The baselines the learning CM is compared with in Tables III/IV.
 BASELINES = ("blend", "priority", "vfh")
 #: Controllers drawn in the learning-curve plots.
@@ -207,8 +222,8 @@ def _cells(plan: Plan) -> list[tuple[Callable[[Any], list[dict[str, Any]]], tupl
                     ("IV", WORLDS["IV"], ranger, model, "cm", seed, plan.table34_steps, stuck),
                 )
             )
-            for table in ("III", "IV"):
-                for ctl in BASELINES:
+            for table in VERSUS:
+                for ctl in BASELINES + (("cm",) if table == "clutter" else ()):
                     budget = plan.table34_steps
                     args = (table, WORLDS[table], ranger, model, ctl, seed, budget, stuck)
                     long.append((_episode_cell, args))
@@ -374,11 +389,26 @@ def checks(summary: Mapping[str, Any], decision: Mapping[str, Any]) -> list[dict
             all(b < a for a, b in events.values()),
         )
         for base in ("blend", "priority"):
-            value, met = beats(cm, summary[table][base])
+            value, met = beats(cm, summary[table][base], strict=False)
+            value["verdict"] = (
+                "beats" if beats(cm, summary[table][base])[1] else "level" if met else "behind"
+            )
             add(
-                f"table{table}_cm_beats_{base}",
-                f"CM beats {base}: no configuration worse (medians), and over the four fewer "
-                "collisions at equal or more captures (sums over seeds)",
+                f"table{table}_cm_vs_{base}",
+                f"CM beats {base} or, both at the floor, is level: no configuration worse "
+                "(medians), and over the four no more collisions at equal or more captures "
+                "(sums over seeds)",
+                value,
+                met,
+            )
+    if "clutter" in summary:  # result files before 2026-12-23 have no clutter table
+        for base in ("blend", "priority"):
+            value, met = beats(summary["clutter"]["cm"], summary["clutter"][base])
+            add(
+                f"clutter_cm_beats_{base}",
+                f"CM beats {base} where collisions are not rare ({WORLDS['clutter']}): no "
+                "configuration worse (medians), and over the four fewer collisions at equal "
+                "or more captures (sums over seeds)",
                 value,
                 met,
             )
@@ -401,15 +431,19 @@ def checks(summary: Mapping[str, Any], decision: Mapping[str, Any]) -> list[dict
 
 
 def beats(
-    cm: Mapping[str, Mapping[str, Any]], base: Mapping[str, Mapping[str, Any]]
+    cm: Mapping[str, Mapping[str, Any]],
+    base: Mapping[str, Mapping[str, Any]],
+    strict: bool = True,
 ) -> tuple[dict[str, Any], bool]:
     """Whether the CM beats a baseline over one table's configurations, and the evidence.
 
     Per configuration the medians (:func:`compare`) must not favour the baseline ("baseline
     better" or "mixed"); where both are at the floor (15 captures, 0 collisions: "equal") no
     controller can do better, so the table is decided on the sums over every seed and
-    configuration: fewer collisions at equal or more captures. Returns ``({"cells": verdicts,
-    "sums": {"cm": [captures, collisions], "baseline": [...]}}, met)``.
+    configuration: fewer collisions at equal or more captures. With ``strict=False`` the
+    question is "not worse": no more collisions at equal or more captures (a table where both
+    sit at the floor passes). Returns ``({"cells": verdicts, "sums": {"cm": [captures,
+    collisions], "baseline": [...]}}, met)``.
     """
     verdicts = {c: compare(cm[c], base[c]) for c in cm}
     cm_sums = [sum(cm[c]["captures_sum"] for c in cm), sum(cm[c]["collisions_sum"] for c in cm)]
@@ -418,7 +452,8 @@ def beats(
         sum(base[c]["collisions_sum"] for c in cm),
     ]
     never_worse = all(v in ("cm better", "equal") for v in verdicts.values())
-    pooled = cm_sums[0] >= b_sums[0] and cm_sums[1] < b_sums[1]
+    fewer = cm_sums[1] < b_sums[1] if strict else cm_sums[1] <= b_sums[1]
+    pooled = cm_sums[0] >= b_sums[0] and fewer
     value: dict[str, Any] = {"cells": verdicts, "sums": {"cm": cm_sums, "baseline": b_sums}}
     runs = paired(cm, base)
     if runs is not None:
@@ -568,9 +603,18 @@ def format_tables(doc: Mapping[str, Any]) -> str:
             ("captures", "collisions"),
             None,
         ),
+        "clutter": (
+            f"Clutter - where collisions are not rare ({WORLDS['clutter']}, 15 targets, "
+            f"learning from the start, {plan['table34_steps']} steps): captures / collisions",
+            ("captures", "collisions"),
+            None,
+        ),
     }
     w0, w = 22, 26
+    versus = [t for t in VERSUS if t in summary]
     for table, (title, metrics, paper_metric) in heads.items():
+        if table not in summary:
+            continue
         lines.append(f"{title}; median [min-max] over {n} seeds")
         lines.append(f"{'':{w0}}" + "".join(f"{c:{w}}" for c in cfgs))
         if table in PAPER:
@@ -590,20 +634,20 @@ def format_tables(doc: Mapping[str, Any]) -> str:
             lines.append(
                 f"{ctl:{w0}}" + "".join(f"{_cell(rows.get(c), metrics):{w}}" for c in cfgs)
             )
-            if table in ("III", "IV") and ctl.startswith("cm"):
+            if table in VERSUS and ctl.startswith("cm"):
                 halves, near = _halves(rows, cfgs, "->")
                 lines.append(f"{'  1st->2nd half':{w0}}" + "".join(f"{x:{w}}" for x in halves))
                 if near:
                     lines.append(f"{'  near misses':{w0}}" + "".join(f"{x:{w}}" for x in near))
         lines.append("")
     lines.append("CM (learning from scratch) vs baselines, medians (captures up, collisions down):")
-    for table in ("III", "IV"):
+    for table in versus:
         for base in BASELINES:
             v = [compare(summary[table]["cm"][c], summary[table][base][c]) for c in cfgs]
-            lines.append(f"  {table:4} vs {base:9}" + "".join(f"{x:{w - 2}}" for x in v))
+            lines.append(f"  {table:7} vs {base:9}" + "".join(f"{x:{w - 2}}" for x in v))
     pairs = [
         (table, base, paired(summary[table]["cm"], summary[table][base]))
-        for table in ("III", "IV")
+        for table in versus
         for base in BASELINES
     ]
     if all(r is not None for _, _, r in pairs):
@@ -614,7 +658,7 @@ def format_tables(doc: Mapping[str, Any]) -> str:
         for table, base, r in pairs:
             assert r is not None
             lines.append(
-                f"  {table:4} vs {base:9}  {r['cm_better']:3d} / {r['baseline_better']:3d} / "
+                f"  {table:7} vs {base:9}  {r['cm_better']:3d} / {r['baseline_better']:3d} / "
                 f"{r['neither']:3d}   p = {r['p_sign']:g}"
             )
     lines.append("")
@@ -646,8 +690,11 @@ def format_markdown(doc: Mapping[str, Any]) -> str:
     summary, plan = doc["summary"], doc["meta"]["plan"]
     cfgs = list(CONFIG_LABELS.values())
     out: list[str] = []
-    for table in ("I", "II", "III", "IV", "transfer"):
-        title = {"transfer": "Transfer (frozen, unseen world)"}.get(table, f"Table {table}")
+    for table in ("I", "II", "III", "IV", "transfer", "clutter"):
+        if table not in summary:
+            continue
+        titles = {"transfer": "Transfer (frozen, unseen world)", "clutter": "Clutter"}
+        title = titles.get(table, f"Table {table}")
         budget = {
             "I": plan["table1_steps"],
             "II": plan["table2_steps"],
@@ -677,7 +724,7 @@ def format_markdown(doc: Mapping[str, Any]) -> str:
             cells = [_cell(rows.get(c), ("captures", "collisions")) for c in cfgs]
             name = f"**{ctl}**" if ctl == "cm" else ctl
             out.append(f"| {name} | " + " | ".join(cells) + " |")
-            if table in ("III", "IV") and ctl.startswith("cm"):
+            if table in VERSUS and ctl.startswith("cm"):
                 halves, near = _halves(rows, cfgs, " → ")
                 out.append(f"| ↳ {ctl}: 1st → 2nd half | " + " | ".join(halves) + " |")
                 if near:
@@ -690,7 +737,7 @@ def format_markdown(doc: Mapping[str, Any]) -> str:
 
 
 def write_plots(doc: Mapping[str, Any], out_dir: str) -> list[str] | str:
-    """``curves_<config>.png`` per configuration (Tables III and IV side by side): the
+    """``curves_<config>.png`` per configuration (Tables III, IV and clutter side by side): the
     cumulative collisions against captures of each controller, median line and min-max band
     over seeds, the paper's final count as a star. Returns the files written, or the reason
     none were (matplotlib missing)."""
@@ -706,9 +753,10 @@ def write_plots(doc: Mapping[str, Any], out_dir: str) -> list[str] | str:
     # dashed and dotted, so the baselines stay visible where they lie on top of each other
     styles = {"priority": "--", "vfh": ":", "blend": "-."}
     written = []
+    panels = [t for t in VERSUS if t in summary]
     for cfg in CONFIG_LABELS.values():
-        fig, axes = plt.subplots(1, 2, figsize=(9.0, 3.4), sharey=True)
-        for ax, table in zip(axes, ("III", "IV"), strict=True):
+        fig, axes = plt.subplots(1, len(panels), figsize=(4.5 * len(panels), 3.4), sharey=True)
+        for ax, table in zip(axes, panels, strict=True):
             for ctl in CURVE_CONTROLLERS:
                 s = summary.get(table, {}).get(ctl, {}).get(cfg)
                 if s is None:
@@ -726,9 +774,11 @@ def write_plots(doc: Mapping[str, Any], out_dir: str) -> list[str] | str:
                 ax.step(k, med, where="post", color=col, label=ctl, lw=1.6, ls=ls)
                 ax.fill_between(k, lo, hi, step="post", color=col, alpha=0.15, lw=0)
                 ax.plot([k[-2]], [med[-1]], "o", color=col, ms=3)
-            p = PAPER[table][cfg]
-            ax.plot([p["captures"]], [p["collisions"]], "k*", ms=9, label="paper (end)")
-            ax.set_title(f"Table {table} ({WORLDS[table]}), {cfg}", fontsize=9)
+            if table in PAPER:
+                p = PAPER[table][cfg]
+                ax.plot([p["captures"]], [p["collisions"]], "k*", ms=9, label="paper (end)")
+            name = f"Table {table}" if table in PAPER else table.capitalize()
+            ax.set_title(f"{name} ({WORLDS[table]}), {cfg}", fontsize=9)
             ax.set_xlabel("captures", fontsize=8)
             ax.set_xlim(-0.3, 15.3)
             ax.tick_params(labelsize=7)

@@ -74,13 +74,36 @@ def test_the_json_document_has_every_table_and_the_checks(
     for s in doc["summary"]["III"]["cm"].values():
         assert [r[0] for r in s["per_run"]] == s["seeds"]
         assert sum(r[2] for r in s["per_run"]) == s["collisions_sum"]
-    for c in doc["checks"]:
-        if "_cm_beats_" in c["name"]:
-            r = c["value"]["runs"]
-            n = len(bp.QUICK.seeds) * len(configs)
-            assert r["cm_better"] + r["baseline_better"] + r["neither"] == n
-            assert 0.0 < r["p_sign"] <= 1.0
+    versus = [c for c in doc["checks"] if "_cm_beats_" in c["name"] or "_cm_vs_" in c["name"]]
+    assert {c["name"] for c in versus} == {
+        f"{t}_cm_{how}_{base}"
+        for t, how in (("tableIII", "vs"), ("tableIV", "vs"), ("clutter", "beats"))
+        for base in ("blend", "priority")
+    }
+    for c in versus:
+        r = c["value"]["runs"]
+        n = len(bp.QUICK.seeds) * len(configs)
+        assert r["cm_better"] + r["baseline_better"] + r["neither"] == n
+        assert 0.0 < r["p_sign"] <= 1.0
+        if "_cm_vs_" in c["name"]:  # beats, level at the floor, or behind, and met unless behind
+            assert (c["value"]["verdict"] != "behind") == c["met"]
     assert "Run against run (same seed)" in bp.format_tables(doc)
+    assert {r["world"] for r in doc["runs"] if r["table"] == "clutter"} == {bp.WORLDS["clutter"]}
+
+
+def test_a_result_file_from_before_the_clutter_table_still_reads(
+    quick: tuple[dict[str, Any], Path, str],
+) -> None:
+    """``--load`` of a results.json written before the clutter table: its checks recompute
+    without the clutter ones, and the text and Markdown print the tables it has."""
+    doc, _, _ = quick
+    old = {**doc, "summary": {k: v for k, v in doc["summary"].items() if k != "clutter"}}
+    names = {c["name"] for c in bp.checks(old["summary"], old["decision_bench"])}
+    assert "tableIII_cm_vs_priority" in names and not any(n.startswith("clutter") for n in names)
+    text, md = bp.format_tables(old), bp.format_markdown(old)
+    assert "Table IV" in text and "Clutter" not in text
+    assert "**Table IV**" in md and "Clutter" not in md
+    assert "Clutter" in bp.format_tables(doc) and "**Clutter**" in bp.format_markdown(doc)
 
 
 def test_same_targets_for_every_controller_and_the_innate_modules_behave(
@@ -238,3 +261,17 @@ def test_beating_a_baseline_needs_no_worse_cell_and_fewer_collisions_in_sum() ->
     # fewer collisions, but fewer captures too
     _, met = bp.beats(cm, {"a": _cell(15, 0, 151, 9), "b": _cell(15, 0, 150, 9)})
     assert not met
+
+
+def test_not_worse_passes_at_the_floor_where_beating_cannot() -> None:
+    """``strict=False``: no worse cell and no more collisions at equal or more captures. Both
+    at the floor everywhere is level, not beaten; one collision more in sum is behind."""
+    floor = {"a": _cell(15, 0, 150, 0), "b": _cell(15, 0, 150, 0)}
+    assert not bp.beats(floor, floor)[1]
+    assert bp.beats(floor, floor, strict=False)[1]
+    one = {"a": _cell(15, 0, 150, 1), "b": _cell(15, 0, 150, 0)}
+    assert not bp.beats(one, floor, strict=False)[1]
+    assert bp.beats(floor, one, strict=False)[1] and bp.beats(floor, one)[1]
+    # more captures at no more collisions is not worse either; fewer captures is
+    assert bp.beats({"a": _cell(15, 0, 151, 0)}, {"a": _cell(15, 0, 150, 0)}, strict=False)[1]
+    assert not bp.beats({"a": _cell(15, 0, 149, 0)}, {"a": _cell(15, 0, 150, 0)}, strict=False)[1]
