@@ -7,34 +7,91 @@ output neuron (:func:`resolve`), which *resolves*; ``controller.cm`` is the lear
 module (its networks in ``controller.networks``, its persistence in ``controller.state``) that
 *weighs* them; ``controller.baselines`` has priority arbitration and VFH; ``controller.registry``
 builds any of them by name.
+
+The names below load on first use (PEP 562), so a process that only needs
+``controller.registry``'s names -- the simulator, the router, the dashboard, every ``hsoc``
+command line -- does not import numba (``controller.kernels``: about 60 MiB and 0.3 s).
 """
 
-from .base import MAX_TURN, Action, Controller, Observation, observation_from
-from .baselines import VFH, PriorityArbitration
-from .cm import CoordinationModule
-from .fields import (
-    DEFAULT_D_MAX,
-    DEFAULT_REACH,
-    N_SENSORS,
-    decode_bearing,
-    decode_distance,
-    direction_centres,
-    distance_centres,
-    obstacle_field,
-    target_direction_field,
-    target_distance_field,
-    wrap_angle,
-)
-from .innate import (
-    DEFAULT_SPEED,
-    FixedBlend,
-    ObstacleAvoidance,
-    Proposal,
-    TargetSeeking,
-    resolve,
-)
-from .networks import FuzzyNetwork
-from .state import StateError, load_controller
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from .base import MAX_TURN, Action, Controller, Observation, observation_from
+    from .baselines import VFH, PriorityArbitration
+    from .cm import CoordinationModule
+    from .fields import (
+        DEFAULT_D_MAX,
+        DEFAULT_REACH,
+        N_SENSORS,
+        decode_bearing,
+        decode_distance,
+        direction_centres,
+        distance_centres,
+        obstacle_field,
+        target_direction_field,
+        target_distance_field,
+        wrap_angle,
+    )
+    from .innate import (
+        DEFAULT_SPEED,
+        FixedBlend,
+        ObstacleAvoidance,
+        Proposal,
+        TargetSeeking,
+        resolve,
+    )
+    from .networks import FuzzyNetwork
+    from .state import StateError, load_controller
+
+#: Each public name and the submodule it comes from.
+_LAZY: dict[str, str] = {
+    "MAX_TURN": "base",
+    "Action": "base",
+    "Controller": "base",
+    "Observation": "base",
+    "observation_from": "base",
+    "VFH": "baselines",
+    "PriorityArbitration": "baselines",
+    "CoordinationModule": "cm",
+    "DEFAULT_D_MAX": "fields",
+    "DEFAULT_REACH": "fields",
+    "N_SENSORS": "fields",
+    "decode_bearing": "fields",
+    "decode_distance": "fields",
+    "direction_centres": "fields",
+    "distance_centres": "fields",
+    "obstacle_field": "fields",
+    "target_direction_field": "fields",
+    "target_distance_field": "fields",
+    "wrap_angle": "fields",
+    "DEFAULT_SPEED": "innate",
+    "FixedBlend": "innate",
+    "ObstacleAvoidance": "innate",
+    "Proposal": "innate",
+    "TargetSeeking": "innate",
+    "resolve": "innate",
+    "FuzzyNetwork": "networks",
+    "StateError": "state",
+    "load_controller": "state",
+}
+
+
+def __getattr__(name: str) -> Any:
+    try:
+        module = _LAZY[name]
+    except KeyError:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
+
 
 __all__ = [
     "DEFAULT_D_MAX",

@@ -1,22 +1,27 @@
-"""Controllers by name, for the command line and the dashboard."""
+"""Controllers by name, for the command line and the dashboard.
+
+The names are known without importing any controller (:func:`names` is what every ``hsoc``
+command line and the dashboard ask for); a controller's module, and with it numba's compiled
+kernels, loads only when :func:`make` builds one.
+"""
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from .base import Controller
-from .baselines import VFH, PriorityArbitration
-from .cm import CoordinationModule
-from .innate import FixedBlend, ObstacleAvoidance, TargetSeeking
+if TYPE_CHECKING:
+    from .base import Controller
 
-FACTORIES: dict[str, Callable[..., Controller]] = {
-    "oa": ObstacleAvoidance,
-    "ts": TargetSeeking,
-    "blend": FixedBlend,
-    "cm": CoordinationModule,
-    "priority": PriorityArbitration,
-    "vfh": VFH,
+#: name -> (submodule of ``controller``, class).
+FACTORIES: dict[str, tuple[str, str]] = {
+    "oa": ("innate", "ObstacleAvoidance"),
+    "ts": ("innate", "TargetSeeking"),
+    "blend": ("innate", "FixedBlend"),
+    "cm": ("cm", "CoordinationModule"),
+    "priority": ("baselines", "PriorityArbitration"),
+    "vfh": ("baselines", "VFH"),
 }
 
 
@@ -24,10 +29,18 @@ def names() -> list[str]:
     return sorted(FACTORIES)
 
 
-def make(name: str, **params: Any) -> Controller:
-    """A fresh controller called ``name`` built with ``params``; ValueError for an unknown name."""
+def factory(name: str) -> Callable[..., Controller]:
+    """The class called ``name``; ValueError for an unknown name."""
     try:
-        factory = FACTORIES[name]
+        module, cls = FACTORIES[name]
     except KeyError:
         raise ValueError(f"unknown controller {name!r}; known: {', '.join(names())}") from None
-    return factory(**params)
+    built: Callable[..., Controller] = getattr(
+        importlib.import_module(f".{module}", __package__), cls
+    )
+    return built
+
+
+def make(name: str, **params: Any) -> Controller:
+    """A fresh controller called ``name`` built with ``params``; ValueError for an unknown name."""
+    return factory(name)(**params)

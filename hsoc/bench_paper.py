@@ -100,7 +100,7 @@ TABLE_ROWS: dict[str, tuple[str, ...]] = {
 }
 #: The 15-target tables where the learning CM meets the baselines from scratch.
 VERSUS = ("III", "IV", "clutter")
-#: The baselines the learning CM is compared with in Tables III/IV.
+#: The baselines the learning CM is compared with in Tables III, IV and clutter.
 BASELINES = ("blend", "priority", "vfh")
 #: Controllers drawn in the learning-curve plots.
 CURVE_CONTROLLERS = ("cm", CM_AFTER, "priority", "vfh", "blend")
@@ -391,7 +391,11 @@ def checks(summary: Mapping[str, Any], decision: Mapping[str, Any]) -> list[dict
         for base in ("blend", "priority"):
             value, met = beats(cm, summary[table][base], strict=False)
             value["verdict"] = (
-                "beats" if beats(cm, summary[table][base])[1] else "level" if met else "behind"
+                "beats"
+                if beats(cm, summary[table][base])[1]
+                else "level"
+                if met
+                else "behind or mixed"
             )
             add(
                 f"table{table}_cm_vs_{base}",
@@ -982,6 +986,30 @@ def _write_json(path: str, doc: Mapping[str, Any]) -> None:
     os.replace(tmp, path)
 
 
+def load_results(path: str) -> dict[str, Any]:
+    """A ``results.json`` written by ``hsoc bench paper --out``; ``ValueError`` with what is
+    wrong (missing, unreadable, not JSON, not a paper bench document) otherwise."""
+    try:
+        with open(path, encoding="utf-8") as f:
+            doc = json.load(f)
+    except OSError as e:
+        raise ValueError(f"cannot read {path}: {e.strerror or e}") from e
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise ValueError(f"{path} is not JSON: {e}") from e
+    if not isinstance(doc, dict) or doc.get("bench") != "paper":
+        raise ValueError(f'{path} is not an \'hsoc bench paper\' result file (no "bench": "paper")')
+    need = {"meta": dict, "summary": dict, "checks": list, "decision_bench": dict}
+    for key, kind in need.items():
+        if not isinstance(doc.get(key), kind):
+            raise ValueError(f"{path}: '{key}' is missing or not a {kind.__name__}")
+    if not isinstance(doc["meta"].get("plan"), dict):
+        raise ValueError(f"{path}: 'meta.plan' is missing")
+    missing = [t for t in ("I", "II", "III", "IV", "transfer") if t not in doc["summary"]]
+    if missing:
+        raise ValueError(f"{path}: the summary has no table {', '.join(missing)}")
+    return doc
+
+
 def main_paper(
     quick: bool = False,
     as_json: bool = False,
@@ -997,8 +1025,11 @@ def main_paper(
     if seeds is not None:
         plan = replace(plan, seeds=tuple(range(plan.seeds[0], plan.seeds[0] + seeds)))
     if from_file is not None:
-        with open(from_file, encoding="utf-8") as f:
-            doc = json.load(f)
+        try:
+            doc = load_results(from_file)
+        except ValueError as e:
+            print(f"hsoc bench paper: {e}", file=sys.stderr)
+            return 2
     else:
         doc = run_paper(plan, workers=workers, progress=Progress("bench paper", quiet=as_json))
     notes: list[str] = []

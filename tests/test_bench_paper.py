@@ -86,7 +86,7 @@ def test_the_json_document_has_every_table_and_the_checks(
         assert r["cm_better"] + r["baseline_better"] + r["neither"] == n
         assert 0.0 < r["p_sign"] <= 1.0
         if "_cm_vs_" in c["name"]:  # beats, level at the floor, or behind, and met unless behind
-            assert (c["value"]["verdict"] != "behind") == c["met"]
+            assert (c["value"]["verdict"] != "behind or mixed") == c["met"]
     assert "Run against run (same seed)" in bp.format_tables(doc)
     assert {r["world"] for r in doc["runs"] if r["table"] == "clutter"} == {bp.WORLDS["clutter"]}
 
@@ -275,3 +275,33 @@ def test_not_worse_passes_at_the_floor_where_beating_cannot() -> None:
     # more captures at no more collisions is not worse either; fewer captures is
     assert bp.beats({"a": _cell(15, 0, 151, 0)}, {"a": _cell(15, 0, 150, 0)}, strict=False)[1]
     assert not bp.beats({"a": _cell(15, 0, 149, 0)}, {"a": _cell(15, 0, 150, 0)}, strict=False)[1]
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        (None, "cannot read"),
+        ("{bad", "is not JSON"),
+        ('{"bench": "ablate"}', "is not an 'hsoc bench paper' result file"),
+        ('{"bench": "paper", "meta": {"plan": {}}, "summary": {}, "checks": []}', "decision_bench"),
+    ],
+)
+def test_a_bad_result_file_is_refused_with_a_clear_message(
+    tmp_path: Path, content: str | None, message: str
+) -> None:
+    """``--load`` of a missing, broken or foreign file: exit 2 and one line saying what is
+    wrong, no traceback, nothing written."""
+    path = tmp_path / "results.json"
+    if content is not None:
+        path.write_text(content)
+    out = tmp_path / "out"
+    proc = subprocess.run(
+        [sys.executable, "-m", "hsoc", "bench", "paper", "--load", str(path), "--out", str(out)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert proc.returncode == 2, proc.stderr
+    assert message in proc.stderr and "Traceback" not in proc.stderr
+    assert proc.stdout == "" and not out.exists()
