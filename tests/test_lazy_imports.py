@@ -42,6 +42,7 @@ def test_building_a_controller_loads_it_and_every_public_name_resolves() -> None
     loaded = _modules_after(
         "import controller\n"
         "from controller import registry\n"
+        "assert sorted(controller.__all__) == sorted(controller._LAZY)\n"
         "assert all(getattr(controller, n) is not None for n in controller.__all__)\n"
         "assert type(registry.make('cm')).__name__ == 'CoordinationModule'"
     )
