@@ -46,6 +46,7 @@ from .fields import (
     target_direction_field,
     target_distance_field,
 )
+from .gap import GapSeeking
 from .innate import (
     ARC_SHORT_DEG,
     DEFAULT_SPEED,
@@ -61,10 +62,13 @@ from .innate import (
     resolve,
     ts_yield_behind,
 )
+from .limiter import SpeedLimiter
 from .networks import FuzzyNetwork
 
 #: Output-neuron forms (how y_OD, y_TA, y_TD become w_OA, w_TS), see CoordinationModule.weigh.
 OUTPUTS = ("additive", "gated_oa", "gated_ts")
+#: What seeks the target: TS's raw bearing, or gap seeking's open heading (controller.gap).
+SEEKS = ("target", "gap")
 #: How monotony teaches OD (CoordinationModule, ``monotony_extinction``).
 MONOTONY_EXTINCTIONS = ("firing", "match")
 #: Events ``learn`` accepts; "monotony" and "near_miss" the module also fires itself
@@ -219,7 +223,12 @@ class CoordinationModule:
       weights (1: the plain weighted mean);
     - ``capacity``: neurons per network at most;
     - ``speed``, ``reach``, ``d_max``, ``n_direction``, ``n_distance``: shared with the innate
-      modules and ``controller.fields``.
+      modules and ``controller.fields``;
+    - ``seek``: what proposes the seeking turn: ``"target"``, TS on the target's bearing (the
+      paper's, versions 1-11), or ``"gap"``, :class:`~controller.gap.GapSeeking`'s open heading
+      nearest the target (TA and TD still read the target itself);
+    - ``limiter``: :class:`~controller.limiter.SpeedLimiter` caps the speed by OA's free
+      distance and the seeking turn; False: the constant ``speed`` (versions 1-11).
 
     The learned state: ``od``, ``ta``, ``td`` (their ``prototypes``, ``weights``, ``wins``) and
     the counters ``collisions``, ``captures``, ``monotonies``, ``contacts``, ``near_misses``,
@@ -282,7 +291,11 @@ class CoordinationModule:
         d_max: float = DEFAULT_D_MAX,
         n_direction: int = N_SENSORS,
         n_distance: int = N_SENSORS,
+        seek: str = "target",
+        limiter: bool = False,
     ) -> None:
+        if seek not in SEEKS:
+            raise ValueError(f"seek must be one of {SEEKS}, got {seek!r}")
         if output not in OUTPUTS:
             raise ValueError(f"output must be one of {OUTPUTS}, got {output!r}")
         if history < 1 or capture_history < 1:
@@ -380,6 +393,8 @@ class CoordinationModule:
         self.d_max = float(d_max)
         self.n_direction = int(n_direction)
         self.n_distance = int(n_distance)
+        self.seek = seek
+        self.limiter = bool(limiter)
 
         common: dict[str, Any] = {
             "vigilance": vigilance,
@@ -431,6 +446,8 @@ class CoordinationModule:
             reversal=self.oa_reversal,
         )
         self.ts = TargetSeeking(speed=speed, n_direction=n_direction)
+        self.gap = GapSeeking(speed=speed) if seek == "gap" else None
+        self._limiter = SpeedLimiter() if self.limiter else None
         self._credits = [self.credit_decay**h for h in range(self.history)]
         self._capture_credits = [self.capture_decay**h for h in range(self.capture_history)]
         self._ring_size = max(self.history, self.capture_history)
@@ -452,6 +469,8 @@ class CoordinationModule:
         """Forget the per-run transient state: the field history ring and the last outputs."""
         self.oa.reset()
         self.ts.reset()
+        if self.gap is not None:
+            self.gap.reset()
         r = self._ring_size
         self._ring_a = np.zeros((r, self.n_direction))
         self._ring_b = np.zeros((r, self.n_distance))
@@ -484,7 +503,12 @@ class CoordinationModule:
         p_oa = self._hold(self.oa.propose(obs))
         # TS reads the direction field TA reads: computed once when their widths agree
         ts = self.ts
-        p_ts = ts.propose_field(a) if ts.n_direction == self.n_direction else ts.propose(obs)
+        if self.gap is not None:
+            p_ts = self.gap.propose(obs)
+        elif ts.n_direction == self.n_direction:
+            p_ts = ts.propose_field(a)
+        else:
+            p_ts = ts.propose(obs)
         if obs.capture:
             self._yields_left = self.behind_yield_cycles
             self._guards_left = self.turn_guard_cycles
@@ -518,7 +542,11 @@ class CoordinationModule:
             if self.monotony_steps and self._quiet >= self.monotony_steps:
                 self.learn("monotony")
         info = self._info(y_od, y_ta, y_td, w_oa, w_ts, p_oa, p_ts, dhead)
-        return Action(dhead=dhead, vel=self.speed, info=info)
+        vel = self.speed
+        if self._limiter is not None:
+            heading = self.gap.last_heading if self.gap is not None else None
+            vel = self._limiter(vel, self.oa.last_free, obs.stall, heading)
+        return Action(dhead=dhead, vel=vel, info=info)
 
     def learn(self, event: str, obs: Observation | None = None) -> None:
         """Reinforce at ``event`` (one of EVENTS); nothing if frozen.
@@ -849,4 +877,6 @@ PARAM_NAMES = (
     "d_max",
     "n_direction",
     "n_distance",
+    "seek",
+    "limiter",
 )

@@ -98,6 +98,8 @@ ADDITIONS_OFF: dict[str, Any] = {
     "oa_arc_short": 0.0,
     "oa_reversal": False,
     "oa_memory": 0,
+    "seek": "target",
+    "limiter": False,
 }
 
 #: The inputs a paper event learns from: the one decision just before it (the paper names the

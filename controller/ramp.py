@@ -40,6 +40,7 @@ import math
 import numpy as np
 
 from .base import MAX_TURN, Action, Observation
+from .gap import GapSeeking
 from .innate import (
     ARC_SHORT_DEG,
     DEFAULT_SPEED,
@@ -50,6 +51,7 @@ from .innate import (
     innate_oa,
     resolve,
 )
+from .limiter import SpeedLimiter
 
 #: OA alone steers when the path ahead closes nearer than this (m): the independent review's
 #: rule had "about 0.7 m"; kept after measuring 0.6 and 0.8 m on the train worlds (§11).
@@ -59,6 +61,10 @@ DEFAULT_SWITCH_DISTANCE = 0.7
 PATHS = ("front", "corridor")
 #: The default: measured against "corridor" on the train worlds (docs/CONTROLLER.md §11).
 DEFAULT_PATH = "front"
+
+#: What seeks the target (module docstring): TS's raw bearing or gap seeking's open heading.
+SEEKS = ("target", "gap")
+DEFAULT_SEEK = "target"
 
 #: TS's constant weight beyond the switch distance (OA's is one minus it): chosen on the
 #: train worlds (docs/CONTROLLER.md §11). At 1 the blend is TS alone: every lower weight
@@ -80,6 +86,8 @@ class Ramp:
         speed: float = DEFAULT_SPEED,
         oa: ObstacleAvoidance | None = None,
         ts: TargetSeeking | None = None,
+        seek: str = DEFAULT_SEEK,
+        limiter: bool = False,
     ) -> None:
         if not switch_distance >= 0.0 or not math.isfinite(switch_distance):
             raise ValueError(f"switch_distance must be >= 0 m, got {switch_distance!r}")
@@ -87,6 +95,8 @@ class Ramp:
             raise ValueError(f"seek_weight must be in [0, 1], got {seek_weight!r}")
         if path not in PATHS:
             raise ValueError(f"path must be one of {PATHS}, got {path!r}")
+        if seek not in SEEKS:
+            raise ValueError(f"seek must be one of {SEEKS}, got {seek!r}")
         self.path = path
         self.switch_distance = float(switch_distance)
         self.seek_weight = float(seek_weight)
@@ -96,7 +106,13 @@ class Ramp:
             if oa is not None
             else innate_oa(speed, True, MEMORY_CYCLES, ARC_SHORT_DEG, reversal=True)
         )
-        self.ts = ts if ts is not None else TargetSeeking(speed=speed)
+        self.seek = seek
+        self.ts: TargetSeeking | GapSeeking
+        if ts is not None:
+            self.ts = ts
+        else:
+            self.ts = GapSeeking(speed=speed) if seek == "gap" else TargetSeeking(speed=speed)
+        self.limiter = SpeedLimiter() if limiter else None
         self._last: dict[str, float] = {}
         self.reset()
 
@@ -132,7 +148,11 @@ class Ramp:
             "w_OA": (1.0 if oa_active else w_oa) * p_oa.strength,
             "w_TS": (0.0 if oa_active else w_ts) * p_ts.strength,
         }
-        return Action(dhead=dhead, vel=self.speed, info=dict(self._last))
+        vel = self.speed
+        if self.limiter is not None:
+            heading = getattr(self.ts, "last_heading", None)
+            vel = self.limiter(vel, self.oa.last_free, obs.stall, heading)
+        return Action(dhead=dhead, vel=vel, info=dict(self._last))
 
     def path_distance(self, obs: Observation) -> float:
         """Step 2: the path distance (m) of ``obs`` as OA read it (after ``oa.propose``)."""

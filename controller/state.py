@@ -51,17 +51,19 @@ if TYPE_CHECKING:
 #: ``near_misses``, version 4 ``od_mirror``, ``tie_break`` and ``contact_reflex``, version 5
 #: ``behind_yield`` and ``behind_yield_cycles``, version 6 ``turn_guard_cycles`` and
 #: ``turn_guard_gap``, version 7 ``oa_arc_sides``, version 8 ``oa_memory``, version 9
-#: ``oa_reflex``, version 10 ``oa_arc_short``, version 11 ``oa_reversal``; older files are
-#: still read, with the values that make them act as they did when they were saved
-#: (``oa_hold = 0``, ``monotony_extinction = "match"``, ``near_miss = 0``, ``od_mirror =
-#: False``, ``tie_break = "mean"``, ``contact_reflex = False``, ``behind_yield = 180``,
-#: ``behind_yield_cycles = 0``, ``turn_guard_cycles = 0``, ``oa_arc_sides = False``,
-#: ``oa_memory = 0``, ``oa_reflex = 0``, ``oa_arc_short = 90``, ``oa_reversal = False``), see
-#: :data:`MIGRATIONS`.
+#: ``oa_reflex``, version 10 ``oa_arc_short``, version 11 ``oa_reversal``, version 12
+#: ``seek`` and ``limiter``. Older files are still read, with the values that make them act
+#: as they did when they were saved (``oa_hold = 0``, ``monotony_extinction = "match"``,
+#: ``near_miss = 0``, ``od_mirror = False``, ``tie_break = "mean"``, ``contact_reflex =
+#: False``, ``behind_yield = 180``, ``behind_yield_cycles = 0``, ``turn_guard_cycles = 0``,
+#: ``oa_arc_sides = False``, ``oa_memory = 0``, ``oa_reflex = 0``, ``oa_arc_short = 90``,
+#: ``oa_reversal = False``, ``seek = "target"``, ``limiter = False``), see :data:`MIGRATIONS`.
 FORMAT = "hsoc-controller-state"
-VERSION = 11
+VERSION = 12
 #: What a version-N file lacks of each later version: the values that make it act as saved.
-_SINCE_11: dict[str, Any] = {"oa_reversal": False}  # OA leaves a short side by the arc alone
+_SINCE_12: dict[str, Any] = {"seek": "target", "limiter": False}  # TS on the bearing, no cap
+#: OA leaves a short side by the arc alone
+_SINCE_11: dict[str, Any] = {**_SINCE_12, "oa_reversal": False}
 #: OA's arc test as versions 7-9 had it
 _SINCE_10: dict[str, Any] = {**_SINCE_11, "oa_arc_short": 90.0}
 #: the output neuron decides even where OD is silent
@@ -91,7 +93,8 @@ MIGRATIONS: dict[int, dict[str, Any]] = {
     8: _SINCE_9,
     9: _SINCE_10,
     10: _SINCE_11,
-    11: {},
+    11: _SINCE_12,
+    12: {},
 }
 #: Counters every version has; and those a version added (an older file starts them at 0).
 COUNTERS = ("collisions", "captures", "monotonies", "contacts", "decisions")

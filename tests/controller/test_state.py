@@ -321,7 +321,8 @@ def _write_version(src: Path, dst: Path, version: int, drop: tuple[str, ...] = (
     dst.write_bytes(buf.getvalue())
 
 
-V11_NEW = ("oa_reversal",)
+V12_NEW = ("seek", "limiter")
+V11_NEW = ("oa_reversal", *V12_NEW)
 V10_NEW = ("oa_arc_short", *V11_NEW)
 V9_NEW = ("oa_reflex", *V10_NEW)
 V8_NEW = ("oa_memory", *V9_NEW)
@@ -332,23 +333,27 @@ V4_NEW = ("od_mirror", "tie_break", "contact_reflex", *V5_NEW)
 V1_NEW = ("oa_hold", "monotony_extinction", "near_miss", "near_misses", *V4_NEW)
 
 
-@pytest.mark.parametrize("version", [1, 2, 3, 4, 5, 6, 7, 8, 9, 10])
+@pytest.mark.parametrize("version", [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11])
 def test_an_older_file_loads_and_acts_as_it_was_saved(tmp_path: Path, version: int) -> None:
     """Version 2 added ``oa_hold`` and ``monotony_extinction``, version 3 ``near_miss`` and
-    the counter ``near_misses``, version 4 ``od_mirror``, ``tie_break`` and ``contact_reflex``,
-    version 5 ``behind_yield`` and ``behind_yield_cycles``, version 6 ``turn_guard_cycles`` and
-    ``turn_guard_gap``, version 7 ``oa_arc_sides``, version 8 ``oa_memory``, version 9
-    ``oa_reflex``, version 10 ``oa_arc_short``, version 11 ``oa_reversal``; an older state
-    (written before them) still loads, with what its build did (no hold, the old monotony
-    rule, no near misses, no mirrored learning, the plain mean on a tie, no contact reflex, TS
-    never yielding, no turn guard, OA's sides by the disk alone, no scan memory, no reflex
-    where OD is silent, the arc test's 90 deg, no reversal test), so the module acts exactly
-    as the one that saved it -- with the laser and with the sonars, moving -- and anything
-    else is refused."""
-    assert VERSION == 11
-    old_oa: dict[str, object] = {"oa_reversal": False}  # as versions 1-10 did
+    the counter ``near_misses``, version 4 ``od_mirror``, ``tie_break`` and
+    ``contact_reflex``, version 5 ``behind_yield`` and ``behind_yield_cycles``, version 6
+    ``turn_guard_cycles`` and ``turn_guard_gap``, version 7 ``oa_arc_sides``, version 8
+    ``oa_memory``, version 9 ``oa_reflex``, version 10 ``oa_arc_short``, version 11
+    ``oa_reversal``, version 12 ``seek`` and ``limiter``; an older state (written before
+    them) still loads, with what its build did (no hold, the old monotony rule, no near
+    misses, no mirrored learning, the plain mean on a tie, no contact reflex, TS never
+    yielding, no turn guard, OA's sides by the disk alone, no scan memory, no reflex where
+    OD is silent, the arc test's 90 deg, no reversal test, TS on the target's bearing and no
+    speed limiter), so the module acts exactly as the one that saved it -- with the laser
+    and with the sonars, moving -- and anything else is refused."""
+    assert VERSION == 12
+    old_oa: dict[str, object] = {"seek": "target", "limiter": False}  # as versions 1-11 did
     cm = experienced(**old_oa)
-    drop: tuple[str, ...] = V11_NEW
+    drop: tuple[str, ...] = V12_NEW
+    if version <= 10:
+        old_oa["oa_reversal"] = False  # as versions 1-10 did
+        cm, drop = experienced(**old_oa), V11_NEW
     if version <= 9:
         old_oa["oa_arc_short"] = 90.0  # as versions 1-9 did
         cm, drop = experienced(**old_oa), V10_NEW
@@ -376,14 +381,16 @@ def test_an_older_file_loads_and_acts_as_it_was_saved(tmp_path: Path, version: i
     if version == 1:
         cm.oa_hold, cm.monotony_extinction = 0, "match"
         drop = V1_NEW
-    new = tmp_path / "v11.state"
+    new = tmp_path / "v12.state"
     cm.save(new)
     old = tmp_path / f"v{version}.state"
     _write_version(new, old, version, drop=drop)
     before = old.read_bytes()
     back = load_controller(old)
     assert old.read_bytes() == before  # a load never writes
-    assert back.oa_reversal is False and back.oa.reversal is False
+    assert back.seek == "target" and back.gap is None and back.limiter is False
+    if version <= 10:
+        assert back.oa_reversal is False and back.oa.reversal is False
     if version <= 9:
         assert back.oa_arc_short == 90.0 and back.oa.arc_short == pytest.approx(math.pi / 2)
     if version <= 8:
@@ -427,7 +434,7 @@ def test_an_older_file_loads_and_acts_as_it_was_saved(tmp_path: Path, version: i
     _refused(bad, f"version {version} file with parameter ")
     zero = tmp_path / "v0.state"
     _write_version(new, zero, 0, drop=V1_NEW)
-    _refused(zero, "format version 0; this build reads 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11")
+    _refused(zero, "format version 0; this build reads 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12")
     # a version-3 or later file must have the version-3 counter
     nocount = tmp_path / "v4-no-counter.state"
     _write_version(new, nocount, 4, drop=("near_misses", *V5_NEW))
@@ -443,6 +450,7 @@ def test_an_older_file_loads_and_acts_as_it_was_saved(tmp_path: Path, version: i
         (8, V8_NEW, "'oa_memory'"),
         (9, V9_NEW, "'oa_reflex'"),
         (10, V10_NEW, "'oa_arc_short'"),
+        (11, V11_NEW, "'oa_reversal'"),
     ):
         lacking = tmp_path / f"v{v}-lacking.state"
         _write_version(new, lacking, v, drop=lacks)
