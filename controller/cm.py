@@ -66,7 +66,7 @@ from .limiter import SpeedLimiter
 from .networks import FuzzyNetwork
 
 #: Output-neuron forms (how y_OD, y_TA, y_TD become w_OA, w_TS), see CoordinationModule.weigh.
-OUTPUTS = ("additive", "gated_oa", "gated_ts")
+OUTPUTS = ("additive", "gated_oa", "gated_ts", "switch")
 #: What seeks the target: TS's raw bearing, or gap seeking's open heading (controller.gap).
 SEEKS = ("target", "gap")
 #: How monotony teaches OD (CoordinationModule, ``monotony_extinction``).
@@ -270,7 +270,7 @@ class CoordinationModule:
         contact_learning: bool = True,
         oa_hold: int = 10,
         monotony_extinction: str = "firing",
-        near_miss: float = 0.15,
+        near_miss: float = 0.0,
         od_mirror: bool = True,
         tie_break: str = "oa",
         contact_reflex: bool = True,
@@ -282,8 +282,8 @@ class CoordinationModule:
         oa_arc_short: float = ARC_SHORT_DEG,
         oa_reversal: bool = True,
         oa_memory: int = MEMORY_CYCLES,
-        oa_reflex: float = 0.75,
-        output: str = "gated_ts",
+        oa_reflex: float = 0.0,
+        output: str = "switch",
         contrast: float = 4.0,
         capacity: int = 200,
         speed: float = DEFAULT_SPEED,
@@ -291,9 +291,13 @@ class CoordinationModule:
         d_max: float = DEFAULT_D_MAX,
         n_direction: int = N_SENSORS,
         n_distance: int = N_SENSORS,
-        seek: str = "target",
-        limiter: bool = False,
+        seek: str = "gap",
+        limiter: bool = True,
+        switch_distance: float = 0.45,
+        switch_span: float = 0.5,
     ) -> None:
+        if not switch_distance >= 0.0 or not switch_span >= 0.0:
+            raise ValueError("switch_distance and switch_span must be >= 0 m")
         if seek not in SEEKS:
             raise ValueError(f"seek must be one of {SEEKS}, got {seek!r}")
         if output not in OUTPUTS:
@@ -395,6 +399,8 @@ class CoordinationModule:
         self.n_distance = int(n_distance)
         self.seek = seek
         self.limiter = bool(limiter)
+        self.switch_distance = float(switch_distance)
+        self.switch_span = float(switch_span)
 
         common: dict[str, Any] = {
             "vigilance": vigilance,
@@ -521,7 +527,10 @@ class CoordinationModule:
         if self.near_miss and self.learning:
             self._near_miss_check(obs)
         y_od, y_ta, y_td = self.od.output(o), self.ta.output(a), self.td.output(b)
-        w_oa, w_ts = self.weigh(y_od, y_ta, y_td)
+        if self.output == "switch":
+            w_oa, w_ts = self._switch(obs, y_od, y_ta * y_td)
+        else:
+            w_oa, w_ts = self.weigh(y_od, y_ta, y_td)
         dhead = resolve((p_oa, p_ts), (w_oa, w_ts))
         if self.tie_break == "oa":
             dhead = oa_on_tie(p_oa, p_ts, w_oa, w_ts, dhead)
@@ -544,8 +553,7 @@ class CoordinationModule:
         info = self._info(y_od, y_ta, y_td, w_oa, w_ts, p_oa, p_ts, dhead)
         vel = self.speed
         if self._limiter is not None:
-            heading = self.gap.last_heading if self.gap is not None else None
-            vel = self._limiter(vel, self.oa.last_free, obs.stall, heading)
+            vel = self._limiter(vel, self.oa.last_free, obs.stall)
         return Action(dhead=dhead, vel=vel, info=info)
 
     def learn(self, event: str, obs: Observation | None = None) -> None:
@@ -641,6 +649,19 @@ class CoordinationModule:
         if self.contrast != 1.0:
             w_oa, w_ts = w_oa**self.contrast, w_ts**self.contrast
         return w_oa, w_ts
+
+    def _switch(self, obs: Observation, y_od: float, s: float) -> tuple[float, float]:
+        """The ``"switch"`` output neuron: OA alone, (1, 0), while the nearest reading ahead
+        (|angle| <= 90 deg; 0 in contact) is nearer than ``switch_distance + switch_span
+        y_OD``, else the seeking behaviour alone, (0, 1): a learned danger widens the zone
+        in which OA alone steers."""
+        if obs.stall:
+            return 1.0, 0.0
+        d = np.asarray(obs.ranges, dtype=np.float64)
+        front = np.abs(np.asarray(obs.angles)) <= FRONT_LIMIT
+        seen = front & np.isfinite(d) & (d < obs.max_range)
+        f = float(d[seen].min()) if seen.any() else math.inf
+        return (1.0, 0.0) if f < self.switch_distance + self.switch_span * y_od else (0.0, 1.0)
 
     def _turn_guard(self, p_oa: Proposal, dhead: float) -> float:
         """``dhead``, or OA's turn where a sparse ranger makes ``dhead`` a turn into a reading.
@@ -879,4 +900,6 @@ PARAM_NAMES = (
     "n_distance",
     "seek",
     "limiter",
+    "switch_distance",
+    "switch_span",
 )

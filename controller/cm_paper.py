@@ -100,6 +100,8 @@ ADDITIONS_OFF: dict[str, Any] = {
     "oa_memory": 0,
     "seek": "target",
     "limiter": False,
+    "switch_distance": 0.45,
+    "switch_span": 0.5,
 }
 
 #: The inputs a paper event learns from: the one decision just before it (the paper names the

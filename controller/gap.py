@@ -72,6 +72,8 @@ class GapSeeking:
     def reset(self) -> None:
         self.last_dhead = 0.0
         self.last_heading: float | None = None
+        #: whether the last chosen heading was open (free for the lookahead or to the target)
+        self.last_open = False
 
     def free_distances(self, obs: Observation) -> np.ndarray:
         """Each candidate heading's free distance (m), at most ``lookahead``: how far the body's
@@ -103,7 +105,8 @@ class GapSeeking:
         free = self.free_distances(obs)
         off = np.abs(np.remainder(self._headings - beta + math.pi, 2.0 * math.pi) - math.pi)
         open_ = free >= need - 1e-9
-        if open_.any():
+        self.last_open = bool(open_.any())
+        if self.last_open:
             k = int(np.argmin(np.where(open_, off, np.inf)))
         else:  # nothing open that far: the freest heading, the nearest the target on a tie
             k = int(np.lexsort((off, -free))[0])

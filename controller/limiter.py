@@ -6,18 +6,15 @@ way through a quarter turn, so a gap that closes 0.5 m ahead is hit before the t
 it is done. :class:`SpeedLimiter` caps the speed by the *free distance* ``f``: how far OA's
 corridor (the body's width) runs ahead before a reading enters it. From ``slow_distance`` down to
 ``stop_distance`` (both m, from the robot's centre) the cap falls linearly from the full speed
-to ``slow_speed``; nearer than ``stop_distance``, and in contact, it is ``slow_speed``. Given
-the heading the robot is turning toward (``heading``, rad, robot frame: gap seeking's choice),
-the cap is also ``speed cos(heading)`` (at least ``slow_speed``), so a robot that must turn far
-first turns nearly on the spot: a Pioneer turns at most 60 deg/s under 15 deg heading steps,
-and a quarter turn at 0.3 m/s sweeps a 0.3 m arc. It never raises a speed and never steers:
+to ``slow_speed``; nearer than ``stop_distance``, and in contact, it is ``slow_speed``. It
+never raises a speed and never steers:
 the steering is the behaviours' (a limiter, not a behaviour, as in ARIA's resolver, which
 applies limiters after the behaviours have proposed).
 
 Typical use::
 
     lim = SpeedLimiter()
-    vel = lim(speed, free=oa.last_free, stall=obs.stall, heading=gap.last_heading)
+    vel = lim(speed, free=oa.last_free, stall=obs.stall)
 """
 
 from __future__ import annotations
@@ -55,14 +52,9 @@ class SpeedLimiter:
         self.stop_distance = float(stop_distance)
         self.slow_speed = float(slow_speed)
 
-    def __call__(
-        self, speed: float, free: float, stall: bool = False, heading: float | None = None
-    ) -> float:
-        """``speed`` capped for a path free for ``free`` m (inf: nothing ahead) and a turn
-        toward ``heading`` (rad; None: no cap for the turn)."""
+    def __call__(self, speed: float, free: float, stall: bool = False) -> float:
+        """``speed`` capped for a path free for ``free`` m (inf: nothing ahead)."""
         floor = min(self.slow_speed, speed)
-        if heading is not None:
-            speed = max(floor, speed * max(0.0, math.cos(heading)))
         if stall or free <= self.stop_distance:
             return floor
         if free >= self.slow_distance:

@@ -55,7 +55,7 @@ from .limiter import SpeedLimiter
 
 #: OA alone steers when the path ahead closes nearer than this (m): the independent review's
 #: rule had "about 0.7 m"; kept after measuring 0.6 and 0.8 m on the train worlds (§11).
-DEFAULT_SWITCH_DISTANCE = 0.7
+DEFAULT_SWITCH_DISTANCE = 0.45
 
 #: How the path distance is read (module docstring, step 2).
 PATHS = ("front", "corridor")
@@ -64,7 +64,7 @@ DEFAULT_PATH = "front"
 
 #: What seeks the target (module docstring): TS's raw bearing or gap seeking's open heading.
 SEEKS = ("target", "gap")
-DEFAULT_SEEK = "target"
+DEFAULT_SEEK = "gap"
 
 #: TS's constant weight beyond the switch distance (OA's is one minus it): chosen on the
 #: train worlds (docs/CONTROLLER.md §11). At 1 the blend is TS alone: every lower weight
@@ -87,7 +87,7 @@ class Ramp:
         oa: ObstacleAvoidance | None = None,
         ts: TargetSeeking | None = None,
         seek: str = DEFAULT_SEEK,
-        limiter: bool = False,
+        limiter: bool = True,
     ) -> None:
         if not switch_distance >= 0.0 or not math.isfinite(switch_distance):
             raise ValueError(f"switch_distance must be >= 0 m, got {switch_distance!r}")
@@ -150,8 +150,7 @@ class Ramp:
         }
         vel = self.speed
         if self.limiter is not None:
-            heading = getattr(self.ts, "last_heading", None)
-            vel = self.limiter(vel, self.oa.last_free, obs.stall, heading)
+            vel = self.limiter(vel, self.oa.last_free, obs.stall)
         return Action(dhead=dhead, vel=vel, info=dict(self._last))
 
     def path_distance(self, obs: Observation) -> float:

@@ -61,7 +61,13 @@ if TYPE_CHECKING:
 FORMAT = "hsoc-controller-state"
 VERSION = 12
 #: What a version-N file lacks of each later version: the values that make it act as saved.
-_SINCE_12: dict[str, Any] = {"seek": "target", "limiter": False}  # TS on the bearing, no cap
+#: TS on the bearing, no cap (the switch's distances are moot with another output neuron)
+_SINCE_12: dict[str, Any] = {
+    "seek": "target",
+    "limiter": False,
+    "switch_distance": 0.45,
+    "switch_span": 0.5,
+}
 #: OA leaves a short side by the arc alone
 _SINCE_11: dict[str, Any] = {**_SINCE_12, "oa_reversal": False}
 #: OA's arc test as versions 7-9 had it

@@ -1,4 +1,4 @@
-"""``hsoc bench paper`` and ``hsoc bench ablate``: the paper's Tables I-IV, ours beside theirs.
+"""``hsoc bench paper``: the paper's Tables I-IV, ours beside theirs.
 
 ``hsoc bench paper`` runs, with the in-process harness (:mod:`hsoc.experiments`, the client's
 sync loop without zenoh), every table of the seed paper in the four configurations (ideal = RS,
@@ -32,8 +32,8 @@ range over seeds, per controller; needs matplotlib, the ``plots`` extra). ``--js
 same document as ``results.json`` to stdout. Runs are spread over at most two worker processes
 (``hsoc.experiments.MAX_WORKERS``: the machine is shared).
 
-``hsoc bench ablate`` varies one CM parameter at a time (vigilance, learning rate, credit
-history, the output neuron's form) over Tables III/IV on the tuning seeds, one line per setting.
+``hsoc bench ablate`` (:mod:`hsoc.bench_ablate`) measures what each part of the ``cm`` earns,
+on worlds nobody tuned on.
 """
 
 from __future__ import annotations
@@ -839,179 +839,7 @@ def write_plots(doc: Mapping[str, Any], out_dir: str) -> list[str] | str:
     return written
 
 
-# ---------------------------------------------------------------- ablation
-
-
-#: What version 11 changed from version 10's defaults (OA's reversal test, on since
-#: 2026-12-22), version 10 from version 9's (OA's arc_short 100 deg, not 90, since
-#: 2026-12-22), version 9 from version 8's (OA's reflex where OD is silent, on since
-#: 2026-12-18), version 8 from version 7's (OA's scan memory, on since 2026-12-18), version 7
-#: from version 6's (OA's arc test, on since 2026-12-18), version 6 from version 5's, version
-#: 5 from version 4's, and version 4 from version 3's (docs/CONTROLLER.md §6.7, §6.8, §6.13,
-#: §6.14, §6.15, §6.16, §6.19, §6.20).
-V10: dict[str, object] = {"oa_reversal": False}
-V9: dict[str, object] = {**V10, "oa_arc_short": 90.0}
-V8: dict[str, object] = {**V9, "oa_reflex": 0.0}
-V7: dict[str, object] = {**V8, "oa_memory": 0}
-V6: dict[str, object] = {**V7, "oa_arc_sides": False}
-V5: dict[str, object] = {**V6, "turn_guard_cycles": 0}
-V4: dict[str, object] = {**V5, "behind_yield": 180.0}
-V3: dict[str, object] = {
-    **V4,
-    "od_mirror": False,
-    "tie_break": "mean",
-    "contact_reflex": False,
-    "contrast": 3.0,
-    "monotony_steps": 100,
-}
-#: ``hsoc bench ablate``: one line per setting, each changing one default (docs/CONTROLLER.md
-#: has the wider sweep of ``python -m hsoc.experiments ablation``). Groups: vigilance, learning
-#: rate, credit history, output-neuron form (with the tie-break and TS's yield), the turn
-#: guard, OA's hold, monotony, the bias, the near miss, OD's mirrored learning, the modules of
-#: versions 1-10 (version 10: no reversal test; version 9: nor OA's arc_short at 100 deg;
-#: version 8: nor the reflex; version 7: nor OA's scan memory; version 6: nor the arc test),
-#: the scan memory's length, the reflex's distance, how short a committed side's arc must be
-#: to be left, and the fixed blend given the CM's tie-break (how much of the CM's lead is
-#: that rule alone).
-ABLATE: tuple[tuple[str, ex.ControllerSpec], ...] = (
-    ("defaults", "cm"),
-    ("vigilance", ("cm", {"vigilance": 0.7})),
-    ("vigilance", ("cm", {"vigilance": 0.8})),
-    ("vigilance", ("cm", {"vigilance": 0.95})),
-    ("learning rate", ("cm", {"rate": 0.05})),
-    ("learning rate", ("cm", {"rate": 0.5})),
-    ("learning rate", ("cm", {"weight_rate": 0.1})),
-    ("learning rate", ("cm", {"weight_rate": 0.6})),
-    ("credit history", ("cm", {"history": 3})),
-    ("credit history", ("cm", {"history": 20})),
-    ("credit history", ("cm", {"credit_decay": 0.7})),
-    ("credit history", ("cm", {"capture_history": 30, "capture_decay": 1.0})),
-    ("output neuron", ("cm", {"output": "additive", "contrast": 1.0})),
-    ("output neuron", ("cm", {"output": "additive"})),
-    ("output neuron", ("cm", {"output": "gated_oa"})),
-    ("output neuron", ("cm", {"contrast": 1.0})),
-    ("output neuron", ("cm", {"contrast": 2.0})),
-    ("output neuron", ("cm", {"contrast": 3.0})),
-    ("output neuron", ("cm", {"tie_break": "mean"})),
-    ("output neuron", ("cm", {"contact_reflex": False})),
-    ("output neuron", ("cm", {"behind_yield": 135.0})),
-    ("output neuron", ("cm", {"behind_yield": 165.0})),
-    ("turn guard", ("cm", {"turn_guard_cycles": 300})),
-    ("turn guard", ("cm", {"turn_guard_gap": 0.0})),
-    ("oa hold", ("cm", {"oa_hold": 0})),
-    ("oa hold", ("cm", {"oa_hold": 5})),
-    ("oa hold", ("cm", {"oa_hold": 20})),
-    ("monotony", ("cm", {"monotony_extinction": "match"})),
-    ("output neuron", ("cm", {"bias": 0.2})),
-    ("output neuron", ("cm", {"bias": 0.02})),
-    ("near miss", ("cm", {"near_miss": 0.0})),
-    ("near miss", ("cm", {"near_miss": 0.1})),
-    ("near miss", ("cm", {"near_miss": 0.3})),
-    ("mirror", ("cm", {"od_mirror": False})),
-    ("monotony", ("cm", {"monotony_steps": 20})),
-    ("monotony", ("cm", {"monotony_steps": 100})),
-    ("scan memory", ("cm", {"oa_memory": 2})),
-    ("scan memory", ("cm", {"oa_memory": 10})),
-    ("reflex", ("cm", {"oa_reflex": 0.5})),
-    ("reflex", ("cm", {"oa_reflex": 1.0})),
-    ("arc short", ("cm", {"oa_arc_short": 120.0})),
-    ("version 10", ("cm", V10)),
-    ("version 9", ("cm", V9)),
-    ("version 8", ("cm", V8)),
-    ("version 7", ("cm", V7)),
-    ("version 6", ("cm", V6)),
-    ("version 5", ("cm", V5)),
-    ("version 4", ("cm", V4)),
-    ("version 3", ("cm", V3)),
-    ("baseline", ("blend", {"tie_break": "oa"})),
-    ("version 2", ("cm", {**V3, "near_miss": 0.0, "bias": 0.2})),
-    (
-        "version 1",
-        (
-            "cm",
-            {**V3, "oa_hold": 0, "monotony_extinction": "match", "near_miss": 0.0, "bias": 0.2},
-        ),
-    ),
-)
-#: The tuning seeds (the report seeds 10..19 stay held out).
-ABLATE_SEEDS = tuple(range(5))
-
-
-def _ablate_cell(args: tuple[Any, ...]) -> dict[str, Any]:
-    world, ranger, model, spec, seed, budget = args
-    return ex.run_episode(world, ranger, model, spec, seed, budget, stuck_steps=ex.STUCK_STEPS)
-
-
-def run_ablate(
-    quick: bool = False,
-    workers: int = ex.MAX_WORKERS,
-    progress: Callable[[int, int], None] | None = None,
-    settings: Sequence[tuple[str, ex.ControllerSpec]] = ABLATE,
-    seeds: Sequence[int] | None = None,
-) -> dict[str, Any]:
-    """Every setting over table3 + table4 x the four configurations x the tuning seeds."""
-    t0 = time.perf_counter()
-    worlds: tuple[str, ...]
-    if quick:
-        settings = [s for s in settings if s[0] in ("defaults", "output neuron")][:3]
-        seeds = seeds or (0,)
-        worlds, budget, configs = ("table3",), 900, ex.CONFIGS[:2]
-    else:
-        seeds = seeds or ABLATE_SEEDS
-        worlds, budget, configs = ("table3", "table4"), ex.STEP_BUDGET, ex.CONFIGS
-    cells = [
-        (w, ranger, model, spec, seed, budget)
-        for _, spec in settings
-        for w in worlds
-        for ranger, model in configs
-        for seed in seeds
-    ]
-    rows = ex.map_cells(_ablate_cell, cells, workers=workers, progress=progress)
-    lines = ex.ablation_table(rows)
-    group = {ex.spec_label(spec): g for g, spec in settings}
-    for line in lines:
-        line["group"] = group[line["setting"]]
-    return {
-        "bench": "ablate",
-        "meta": {
-            "worlds": list(worlds),
-            "configs": [CONFIG_LABELS[c] for c in configs],
-            "seeds": list(seeds),
-            "steps_budget": budget,
-            "runs": len(rows),
-            "wall_s": round(time.perf_counter() - t0, 1),
-            "workers": workers,
-        },
-        "table": lines,
-        "runs": [{k: v for k, v in r.items() if k != "elapsed_s"} for r in rows],
-    }
-
-
-def format_ablate(doc: Mapping[str, Any]) -> str:
-    m = doc["meta"]
-    n = m["runs"] // max(1, len(doc["table"]))
-    lines = [
-        f"CM ablations: {'+'.join(m['worlds'])} x {len(m['configs'])} configurations x seeds "
-        f"{m['seeds']} ({n} runs per setting, {m['steps_budget']} steps)",
-        f"{'group':15} {'setting':42} {'all 15/15':>9} {'captured':>8} "
-        f"{'collisions med/mean/max':>24} {'1st->2nd half':>14} {'near misses':>11}",
-    ]
-    for line in doc["table"]:
-        cols = (
-            f"{line['collisions_median']:g} / {line['collisions_mean']:.1f} / "
-            f"{line['collisions_max']}"
-        )
-        lines.append(
-            f"{line['group']:15} {line['setting'][:42]:42} "
-            f"{line['all_captured']:>4}/{line['runs']:<4} {line['captures_fraction']:>8.2f} "
-            f"{cols:>24} {line['first_half']:>6}->{line['second_half']:<7} "
-            f"{line.get('near_misses_mean', 0.0):>11.1f}"
-        )
-    lines.append(f"{m['runs']} runs in {m['wall_s']} s with {m['workers']} workers")
-    return "\n".join(lines)
-
-
-# ---------------------------------------------------------------- the commands
+# ---------------------------------------------------------------- files
 
 
 def _write_json(path: str, doc: Mapping[str, Any]) -> None:
@@ -1090,21 +918,4 @@ def main_paper(
         print(format_tables(doc))
     for note in notes:
         print(f"bench paper: {note}", file=sys.stderr)
-    return 0
-
-
-def main_ablate(
-    quick: bool = False,
-    as_json: bool = False,
-    out_dir: str | None = None,
-    workers: int = ex.MAX_WORKERS,
-) -> int:
-    """``hsoc bench ablate``: run, print (text or JSON), write ablation.json."""
-    doc = run_ablate(quick=quick, workers=workers, progress=Progress("bench ablate", quiet=as_json))
-    if out_dir is not None:
-        os.makedirs(out_dir, exist_ok=True)
-        path = os.path.join(out_dir, "ablation.json")
-        _write_json(path, doc)
-        print(f"bench ablate: wrote {path}", file=sys.stderr)
-    print(json.dumps(doc) if as_json else format_ablate(doc))
     return 0

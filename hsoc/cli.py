@@ -902,9 +902,27 @@ def cmd_bench_navigate(args: argparse.Namespace) -> int:
 
 
 def cmd_bench_ablate(args: argparse.Namespace) -> int:
-    from hsoc.bench_paper import main_ablate
+    from hsoc.bench_ablate import main as main_ablate
 
-    return main_ablate(quick=args.quick, as_json=args.json, out_dir=args.out, workers=args.workers)
+    def parts(text: str | None) -> list[str] | None:
+        if text is None:
+            return None
+        return [] if text == "none" else [p for p in text.split(",") if p]
+
+    return main_ablate(
+        args.worlds,
+        factors=parts(args.factors),
+        others=parts(args.others),
+        configs=args.configs,
+        budget=args.budget,
+        quick=args.quick,
+        as_json=args.json,
+        markdown=args.markdown,
+        out_dir=args.out,
+        workers=args.workers,
+        barn_dir=args.barn_dir,
+        doc_file=args.doc,
+    )
 
 
 def cmd_bench_scale(args: argparse.Namespace) -> int:
@@ -1034,7 +1052,8 @@ def build_parser() -> argparse.ArgumentParser:
         "paper", help="the paper's Tables I-IV and the transfer test, ours beside theirs"
     )
     ablate = bench_sub.add_parser(
-        "ablate", help="the coordination module's ablations (vigilance, rates, credit, output)"
+        "ablate",
+        help="what each part of the cm earns: a factorial over its parts on the test worlds",
     )
     for b in (paper, ablate):
         b.add_argument("--json", action="store_true", help="one JSON document on stdout")
@@ -1090,6 +1109,30 @@ def build_parser() -> argparse.ArgumentParser:
         "--doc", metavar="FILE", default=None, help="rewrite this corpus's block of a Markdown file"
     )
     nav.set_defaults(func=cmd_bench_navigate)
+    ablate.add_argument(
+        "--worlds", default="barn", help="a corpus, as bench navigate's (default barn: test)"
+    )
+    ablate.add_argument(
+        "--factors",
+        default=None,
+        metavar="PARTS",
+        help="comma-separated parts for the full factorial (default gap,limiter,switch,learning)",
+    )
+    ablate.add_argument(
+        "--others",
+        default=None,
+        metavar="PARTS",
+        help="parts left out one at a time (default: every other part; 'none': none)",
+    )
+    ablate.add_argument(
+        "--configs", type=_configs, default=None, help="RANGER:MODEL,... (default the laser, both)"
+    )
+    ablate.add_argument("--budget", type=int, default=1000, help="steps per run (default 1000)")
+    ablate.add_argument("--barn-dir", default=None, help="BARN's worlds (default $HSOC_BARN_DIR)")
+    ablate.add_argument("--markdown", action="store_true", help="print the tables as Markdown")
+    ablate.add_argument(
+        "--doc", metavar="FILE", default=None, help="rewrite the ablate block of a Markdown file"
+    )
     ablate.set_defaults(func=cmd_bench_ablate)
     return p
 

@@ -89,7 +89,9 @@ def make_controller(
     """A controller from a spec (or the instance itself), optionally loaded from a saved state.
 
     ``state`` names a file written by ``CoordinationModule.save``; the controller is then the
-    saved one (its parameters come from the file, ``spec`` is only its label). ``learning``
+    saved one (its parameters come from the file, ``spec`` is only its label). A spec's
+    parameters may hold ``"learning": false`` (``cm:{"learning": false}``): the module then
+    acts untrained and frozen, as ``learning=False`` makes it. ``learning``
     False freezes a learning controller (it acts, it does not learn), True unfreezes it, None
     leaves it as it is (a fresh or loaded controller learns).
     """
@@ -101,7 +103,13 @@ def make_controller(
         ctl = registry.make(spec)
     elif isinstance(spec, tuple):
         name, kwargs = spec
-        ctl = registry.make(name, **dict(kwargs))
+        params = dict(kwargs)
+        frozen = params.pop("learning", None)  # a spec may freeze a learning controller
+        ctl = registry.make(name, **params)
+        if frozen is not None and learning is None:
+            if not hasattr(ctl, "learning"):
+                raise ValueError(f"{name!r} does not learn: 'learning' is not its parameter")
+            ctl.learning = bool(frozen)
     else:
         ctl = spec
     if learning is not None and hasattr(ctl, "learning"):
@@ -245,6 +253,24 @@ def run_episode(
             break
         if stop_on_collision and new_col:
             break
+    if new_col or new_cap:  # the last cycle's events: the loop ended before it could learn
+        sip, scan = out.sip, out.scans[0]
+        last = observation_from(
+            (sip.x, sip.y, sip.th),
+            sip.target,
+            scan.ranges,
+            scan.angles,
+            scan.max_range,
+            collision=new_col,
+            capture=new_cap,
+            stall=sip.stall,
+            vel=sip.v,
+            rvel=sip.w,
+        )
+        if new_col:
+            ctl.learn("collision", last)
+        if new_cap:
+            ctl.learn("capture", last)
     elapsed = time.perf_counter() - t0
     neurons: dict[str, int] = {}
     intro = ctl.introspect()

@@ -246,15 +246,6 @@ def test_progress_bar_is_plain_text(tmp_path: Path) -> None:
     assert path.read_text() == ""
 
 
-def test_ablate_quick_runs_and_names_its_groups() -> None:
-    doc = bp.run_ablate(quick=True, workers=1)
-    groups = {line["group"] for line in doc["table"]}
-    assert "defaults" in groups and "output neuron" in groups
-    assert all(line["runs"] == doc["meta"]["runs"] // len(doc["table"]) for line in doc["table"])
-    text = bp.format_ablate(doc)
-    assert "defaults" in text and "collisions" in text
-
-
 def _cell(cap_med: float, col_med: float, cap_sum: int, col_sum: int) -> dict[str, Any]:
     return {
         "captures": {"median": cap_med},

@@ -46,16 +46,17 @@ def test_runs_are_deterministic_and_seeds_jitter_the_start() -> None:
 def test_a_learning_controller_instance_carries_its_experience(tmp_path: Path) -> None:
     cm = CoordinationModule()
     first = ex.run_episode("table2", "laser", "ideal", cm, 0, steps_budget=600)
-    # it learned at the wall: a collision, or a near miss before one
-    assert first["collisions"] + first["near_misses"] >= 1 and first["learning"] is True
-    learned = (cm.collisions, cm.near_misses, cm.od.size)
+    # it learned on the way: captures (TA, TD)
+    assert first["captures"] >= 1 and first["learning"] is True
+    learned = (cm.captures, cm.ta.size, cm.td.size)
+    assert cm.ta.size >= 1
     ex.run_episode("table2", "laser", "ideal", cm, 0, steps_budget=200, learning=False)
-    assert (cm.collisions, cm.near_misses, cm.od.size) == learned and cm.learning is False
+    assert (cm.captures, cm.ta.size, cm.td.size) == learned and cm.learning is False
     path = tmp_path / "s.state"
     cm.learning = True
     ex.run_episode("table2", "laser", "ideal", cm, 0, steps_budget=50, save_state=path)
     again = ex.run_episode("table2", "laser", "ideal", "cm", 0, steps_budget=50, state=path)
-    assert again["neurons"]["OD"] >= 1
+    assert again["neurons"]["TA"] >= 1
     with pytest.raises(TypeError, match="no learned state"):
         ex.run_episode("open", "laser", "ideal", "ts", 0, steps_budget=5, save_state=path)
 
@@ -119,7 +120,7 @@ def test_decision_timing_helper_reports_microseconds() -> None:
 
 def test_the_harness_is_the_client_over_zenoh_number_for_number() -> None:
     """The harness drives the simulator as the client daemon's sync loop does: the learning CM
-    (noisy sonar, near misses, captures, contact and monotony learning) gives the same numbers
+    (noisy sonar, captures, contact and monotony learning) gives the same numbers
     in process as ``hsoc client`` against a lockstep ``hsoc server sim`` in two processes."""
     from zenoh_helpers import free_port, run_client, start_server, stop
 
@@ -140,8 +141,8 @@ def test_the_harness_is_the_client_over_zenoh_number_for_number() -> None:
     assert {k: a[k] for k in keys} == {k: b[k] for k in keys}, (b, err[-3000:])
     # every decision on its own cycle's scan, and no stop timed by the wall clock
     assert b["incomplete"] == 0 and b["watchdog_stops"] == 0, b
-    # it learned something on the way: captures, and collisions or near misses
-    assert a["captures"] >= 1 and a["collisions"] + a["near_misses"] >= 1
+    # it learned something on the way: captures (TA and TD)
+    assert a["captures"] >= 1 and a["neurons"]["TA"] >= 1
 
 
 def test_the_sign_test_pairs_runs_by_pareto() -> None:

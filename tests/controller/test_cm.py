@@ -41,9 +41,22 @@ def obs(
     )
 
 
+#: The weighted output neuron and what worked with it (cm's defaults of versions 4-11): the
+#: parts these tests exercise (tie-break, yield, reflex, hold, ...) act on its weighted mean.
+WEIGHTED: dict[str, object] = {
+    "output": "gated_ts",
+    "seek": "target",
+    "limiter": False,
+    "oa_reflex": 0.75,
+}
+
+
 def quiet(**kw: object) -> CoordinationModule:
-    """A CM without its own monotony and near-miss events, so only the test's events teach it."""
+    """A CM without its own monotony and near-miss events, so only the test's events teach it;
+    with the weighted output neuron unless the test says otherwise."""
     kw.setdefault("near_miss", 0.0)
+    for k, v in WEIGHTED.items():
+        kw.setdefault(k, v)
     return CoordinationModule(monotony_steps=0, **kw)  # type: ignore[arg-type]
 
 
@@ -56,7 +69,7 @@ def test_it_is_a_controller_and_is_registered() -> None:
     assert isinstance(cm, CoordinationModule) and isinstance(cm, Controller)
     assert cm.name == "CM"
     act = cm.step(obs(wall_ahead(LASER, 0.8)))
-    assert abs(act.dhead) <= MAX_TURN and act.vel == cm.speed
+    assert abs(act.dhead) <= MAX_TURN and 0.0 < act.vel < cm.speed  # the limiter: a wall ahead
     for key in ("y_OD", "y_TA", "y_TD", "w_OA", "w_TS", "n_OD", "n_TA", "n_TD"):
         assert isinstance(act.info[key], float)
     intro = cm.introspect()
@@ -224,7 +237,7 @@ def test_ts_yield_behind_needs_a_target_behind_and_two_opinions_opposite() -> No
     assert ts_yield_behind(left, right, back, 180.0) == right  # never
 
 
-@pytest.mark.parametrize("output", OUTPUTS)
+@pytest.mark.parametrize("output", [o for o in OUTPUTS if o != "switch"])
 def test_output_neuron_forms(output: str) -> None:
     cm = quiet(output=output, bias=0.2, contrast=1.0)
     w_oa, w_ts = cm.weigh(0.5, 0.8, 0.5)  # s = y_TA y_TD = 0.4
@@ -236,6 +249,29 @@ def test_output_neuron_forms(output: str) -> None:
     assert (w_oa, w_ts) == pytest.approx(expected)
     sharp = quiet(output=output, bias=0.2, contrast=3.0).weigh(0.5, 0.8, 0.5)
     assert sharp == pytest.approx((expected[0] ** 3, expected[1] ** 3))
+
+
+def test_the_switch_lets_oa_alone_steer_inside_a_zone_that_learned_danger_widens() -> None:
+    """The "switch" output neuron: OA alone while the nearest reading ahead is nearer than
+    ``switch_distance + switch_span y_OD``, the seeking behaviour alone beyond; a collision
+    teaches OD the landscape, and the zone then reaches farther."""
+    cm = quiet(output="switch", seek="gap", switch_distance=0.45, switch_span=0.5)
+    near = obs(wall_ahead(LASER, 0.4), bearing=0.2)
+    act = cm.step(near)
+    assert (act.info["w_OA"], act.info["w_TS"]) == (1.0, 0.0)
+    assert act.dhead == pytest.approx(act.info["dhead_oa"])
+    mid = obs(wall_ahead(LASER, 0.7), bearing=0.2)
+    act = cm.step(mid)
+    assert (act.info["w_OA"], act.info["w_TS"]) == (0.0, 1.0)  # untrained: y_OD = 0
+    assert act.dhead == pytest.approx(act.info["dhead_ts"])
+    for _ in range(3):
+        cm.step(mid)
+        cm.learn("collision")
+    act = cm.step(mid)
+    assert act.info["y_OD"] > 0.5
+    assert (act.info["w_OA"], act.info["w_TS"]) == (1.0, 0.0)  # 0.7 m is inside the zone now
+    stalled = obs(None, bearing=0.2, stall=True)
+    assert cm._switch(stalled, 0.0, 0.0) == (1.0, 0.0)  # in contact: OA alone
 
 
 def test_risk_makes_oa_lead_and_seeking_makes_ts_lead() -> None:

@@ -18,6 +18,9 @@ import pytest
 from controller.cm import CoordinationModule
 from hsoc.experiments import run_episode
 
+#: The weighted output neuron and what worked with it (cm's defaults of versions 4-11).
+WEIGHTED = {"output": "gated_ts", "seek": "target", "limiter": False, "oa_reflex": 0.75}
+
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_cm_learns_table3_all_captures_few_collisions_fewer_later(seed: int) -> None:
@@ -25,20 +28,27 @@ def test_cm_learns_table3_all_captures_few_collisions_fewer_later(seed: int) -> 
     assert r["captures"] == r["targets_total"] == 15, r
     assert r["collisions"] <= 2, r
     assert r["collisions_second_half"] <= r["collisions_first_half"], r
-    assert r["neurons"]["OD"] >= 1 and r["neurons"]["TA"] >= 1 and r["neurons"]["TD"] >= 1
-    # learning is what captures: the same module untrained and frozen cannot balance OA and TS
-    # (a handful of learning events, too few to compare halves, make the difference)
+    assert r["neurons"]["TA"] >= 1 and r["neurons"]["TD"] >= 1
+    # with the switch and gap seeking the untrained, frozen module captures as well: learning
+    # is not what captures here (docs/RESULTS.md says so)
     blank = run_episode("table3", "laser", "ideal", "cm", seed, learning=False)
-    assert blank["captures"] <= 2 and blank["neurons"] == {"OD": 0, "TA": 0, "TD": 0}, blank
+    assert blank["captures"] == 15 and blank["neurons"] == {"OD": 0, "TA": 0, "TD": 0}, blank
+    # with the weighted output neuron it is: untrained and frozen it cannot balance OA and TS
+    weighted = ("cm", WEIGHTED)
+    learned = run_episode("table3", "laser", "ideal", weighted, seed)
+    assert learned["captures"] == 15, learned
+    blank = run_episode("table3", "laser", "ideal", weighted, seed, learning=False)
+    assert blank["captures"] <= 2, blank
 
 
 @pytest.mark.parametrize("first", ["near_miss", "oa_reflex"])
 def test_the_virtual_bumper_and_the_reflex_act_before_the_first_collision(first: str) -> None:
-    """Same seed, same targets: learning at near misses, or OA's reflex where OD is silent,
-    each alone collides less than the module with neither (learning at collisions only,
-    ``near_miss=0``, the paper's rule, without the reflex), and captures as much."""
-    neither = {"near_miss": 0.0, "oa_reflex": 0.0}
-    one = {k: v for k, v in neither.items() if k != first}  # that one at its default
+    """With the weighted output neuron, same seed, same targets: learning at near misses, or
+    OA's reflex where OD is silent, each alone collides less than the module with neither
+    (learning at collisions only, ``near_miss=0``, the paper's rule, without the reflex), and
+    captures as much."""
+    neither = {**WEIGHTED, "near_miss": 0.0, "oa_reflex": 0.0}
+    one = {**neither, first: {"near_miss": 0.15, "oa_reflex": 0.75}[first]}  # its former default
     paper = run_episode("table3", "laser", "ideal", ("cm", neither), 0)
     early = run_episode("table3", "laser", "ideal", ("cm", one), 0)
     assert paper["near_misses"] == 0 and paper["collisions"] >= 1, paper

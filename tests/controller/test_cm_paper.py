@@ -194,7 +194,7 @@ def test_none_of_the_additions_fires(recorded: tuple[Recorder, dict[str, object]
     intro = rec.ctl.introspect()
     assert all(intro[k] == 0.0 for k in ADDITION_COUNTERS), intro
     world, ranger, model, seed, budget = RUN
-    cm = CoordinationModule()
+    cm = CoordinationModule(near_miss=0.15)  # today's cm with its virtual bumper on
     run_episode(world, ranger, model, cm, seed, budget)
     fired = cm.introspect()
     assert fired["monotonies"] > 0 and fired["near_misses"] > 0, fired

@@ -87,15 +87,13 @@ def test_bad_parameters_are_refused() -> None:
         Ramp(seek="bug")
 
 
-def test_the_limiter_caps_by_the_free_distance_and_the_turn() -> None:
+def test_the_limiter_caps_by_the_free_distance() -> None:
     lim = SpeedLimiter(slow_distance=1.0, stop_distance=0.35, slow_speed=0.05)
     assert lim(0.3, math.inf) == 0.3
     assert lim(0.3, 1.0) == 0.3
     assert lim(0.3, 0.35) == pytest.approx(0.05)
     assert lim(0.3, 0.675) == pytest.approx(0.175)  # half-way: half-way between the speeds
     assert lim(0.3, 2.0, stall=True) == pytest.approx(0.05)
-    assert lim(0.3, math.inf, heading=math.radians(60.0)) == pytest.approx(0.15)
-    assert lim(0.3, math.inf, heading=math.radians(120.0)) == pytest.approx(0.05)
     assert lim(0.02, 0.1) == 0.02  # it never raises a speed
 
 
@@ -103,9 +101,11 @@ def test_the_cm_and_ramp_take_the_parts_by_name() -> None:
     from controller.cm import CoordinationModule
 
     o = obs(wall_scan(1.0, (0.4, 1.2)))
-    for ctl in (Ramp(seek="gap", limiter=True), CoordinationModule(seek="gap", limiter=True)):
+    for ctl in (Ramp(), CoordinationModule()):  # both by default
         act = ctl.step(o)
         assert act.info["dhead_ts"] == pytest.approx(MAX_TURN)
-        assert act.vel < 0.3  # the wall is 1 m ahead, inside the limiter's slow distance
-    plain = CoordinationModule()
+        ctl.reset()
+        slowed = ctl.step(obs(wall_scan(0.8, (0.4, 1.2))))
+        assert slowed.vel < 0.3  # the wall 0.8 m ahead is inside the limiter's slow distance
+    plain = CoordinationModule(seek="target", limiter=False)
     assert plain.gap is None and plain.step(o).vel == 0.3

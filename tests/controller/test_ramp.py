@@ -60,7 +60,7 @@ def test_it_switches_at_the_distance_on_a_hand_worked_scan(path: str) -> None:
     (inside its full-turn distance of 1 m; a tie goes left). 0.71 m ahead: OA's same turn
     blended with TS's -0.2 rad at the constant weights 1 - w and w: with w = 0.25,
     0.75 * 15 deg - 0.25 * 0.2 rad."""
-    ctl = Ramp(switch_distance=0.7, seek_weight=0.25, path=path)
+    ctl = Ramp(seek="target", switch_distance=0.7, seek_weight=0.25, path=path)
     inside = ctl.step(obs(wall_ahead(0.69)))
     assert inside.info["oa_active"] == 1.0
     assert inside.info["path_distance"] == pytest.approx(0.69)
@@ -78,16 +78,18 @@ def test_a_wall_beside_the_robot_is_in_the_front_path_not_in_the_corridor() -> N
     pushes it left); it lies outside the body's corridor (0.30 m), so the "corridor" path
     blends OA's push with TS at 1 - w and w. With nothing within OA's reach TS alone steers;
     in contact OA alone, whatever the ranger sees."""
-    front = Ramp(switch_distance=0.7, seek_weight=0.5, path="front").step(obs(wall_right(0.45)))
+    front = Ramp(seek="target", switch_distance=0.7, seek_weight=0.5, path="front").step(
+        obs(wall_right(0.45))
+    )
     assert front.info["oa_active"] == 1.0 and front.info["path_distance"] == pytest.approx(0.45)
     assert front.dhead == front.info["dhead_oa"] > 0.0
-    ctl = Ramp(switch_distance=0.7, seek_weight=0.5, path="corridor")
+    ctl = Ramp(seek="target", switch_distance=0.7, seek_weight=0.5, path="corridor")
     act = ctl.step(obs(wall_right(0.45)))
     assert act.info["oa_active"] == 0.0 and act.info["path_distance"] > ctl.oa.reach
     assert act.info["dhead_oa"] == front.info["dhead_oa"]
     assert act.dhead == pytest.approx(0.5 * act.info["dhead_oa"] - 0.5 * 0.2)
     for path in PATHS:
-        ctl = Ramp(path=path)
+        ctl = Ramp(path=path, seek="target")
         open_space = ctl.step(obs(np.full(LASER.shape, MAX_RANGE), bearing=0.1))
         assert open_space.dhead == pytest.approx(0.1) and open_space.info["w_OA"] == 0.0
         pressed = ctl.step(obs(np.full(LASER.shape, MAX_RANGE), bearing=0.1, stall=True))

@@ -42,7 +42,7 @@ def experienced(seed: int = 0, steps: int = 60, **params: Any) -> CoordinationMo
     """A module that has been through collisions, captures, contacts, near misses and
     monotony (every 9th cycle the way is clear, which re-arms the near miss)."""
     rng = np.random.default_rng(seed)
-    cm = CoordinationModule(monotony_steps=20, **params)
+    cm = CoordinationModule(monotony_steps=20, **{"near_miss": 0.15, **params})
     for i in range(steps):
         ranges = rng.uniform(0.2, 3.0, 361)
         if i % 9 == 4:
@@ -321,7 +321,7 @@ def _write_version(src: Path, dst: Path, version: int, drop: tuple[str, ...] = (
     dst.write_bytes(buf.getvalue())
 
 
-V12_NEW = ("seek", "limiter")
+V12_NEW = ("seek", "limiter", "switch_distance", "switch_span")
 V11_NEW = ("oa_reversal", *V12_NEW)
 V10_NEW = ("oa_arc_short", *V11_NEW)
 V9_NEW = ("oa_reflex", *V10_NEW)
@@ -348,7 +348,8 @@ def test_an_older_file_loads_and_acts_as_it_was_saved(tmp_path: Path, version: i
     speed limiter), so the module acts exactly as the one that saved it -- with the laser
     and with the sonars, moving -- and anything else is refused."""
     assert VERSION == 12
-    old_oa: dict[str, object] = {"seek": "target", "limiter": False}  # as versions 1-11 did
+    # as versions 1-11 did: TS on the bearing, no limiter, the gated output neuron
+    old_oa: dict[str, object] = {"seek": "target", "limiter": False, "output": "gated_ts"}
     cm = experienced(**old_oa)
     drop: tuple[str, ...] = V12_NEW
     if version <= 10:
