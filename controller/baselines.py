@@ -47,13 +47,13 @@ from .innate import (
 from .polar import valleys
 
 #: Priority arbitration's switch distance (m): OA takes over when a reading in front is nearer.
-#: Measured in docs/CONTROLLER.md ("Baselines"): 0.75 m collided least at equal captures.
+#: Measured in docs/notes/controller-history.md §6.2: 0.75 m collided least at equal captures.
 DEFAULT_PRIORITY_THRESHOLD = 0.75
 
 #: Beams with |angle| up to this (rad) are "in front" for the priority switch.
 _FRONT = math.pi / 2 + 1e-6
 
-#: VFH defaults (docs/CONTROLLER.md, "Baselines"): 5 deg sectors and l = 5 as in the original;
+#: VFH defaults (docs/notes/controller-history.md §6.2): 5 deg sectors and l = 5 as in the original;
 #: a 2 m window (the original's 33 x 33 cells of 10 cm, radius ~1.7 m); a threshold and s_max
 #: chosen by measurement.
 VFH_SECTOR_DEG = 5.0

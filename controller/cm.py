@@ -219,8 +219,9 @@ class CoordinationModule:
     - ``oa_memory`` (cycles): OA's scan memory (:class:`~controller.innate.ScanMemory`): what
       a sparse ranger saw in the path over the last cycles is folded into the scan that OA,
       the fields and so OD read; 0: off (versions 1-7);
-    - ``output``/``contrast``: the output neuron's form (OUTPUTS) and an exponent on both
-      weights (1: the plain weighted mean);
+    - ``output``/``contrast``: the output neuron's form (OUTPUTS: ``"switch"``, the default
+      since version 12, or one of the weighted means) and an exponent on both weights of a
+      weighted form (1: the plain weighted mean);
     - ``capacity``: neurons per network at most;
     - ``speed``, ``reach``, ``d_max``, ``n_direction``, ``n_distance``: shared with the innate
       modules and ``controller.fields``;
@@ -228,7 +229,11 @@ class CoordinationModule:
       paper's, versions 1-11), or ``"gap"``, :class:`~controller.gap.GapSeeking`'s open heading
       nearest the target (TA and TD still read the target itself);
     - ``limiter``: :class:`~controller.limiter.SpeedLimiter` caps the speed by OA's free
-      distance and the seeking turn; False: the constant ``speed`` (versions 1-11).
+      distance; False: the constant ``speed`` (versions 1-11);
+    - ``switch_distance``, ``switch_span`` (m): the ``"switch"`` output neuron (:meth:`_switch`):
+      OA alone while the nearest reading ahead is nearer than ``switch_distance + switch_span
+      y_OD``, the seeking behaviour alone beyond, so OD's learned risk widens OA's zone (TA and
+      TD learn, but do not steer, under it); moot for the weighted forms.
 
     The learned state: ``od``, ``ta``, ``td`` (their ``prototypes``, ``weights``, ``wins``) and
     the counters ``collisions``, ``captures``, ``monotonies``, ``contacts``, ``near_misses``,

@@ -1,7 +1,8 @@
 """``cm-paper``: Calvo & Romero's controller and nothing else, the CM with every addition off.
 
 :class:`PaperCM` is a :class:`~controller.cm.CoordinationModule` whose parameters that switch
-hsoc's additions (docs/CONTROLLER.md §3, §4, §6.3-6.20, §8) are fixed off, so what is left is
+hsoc's additions (docs/notes/controller-history.md §3, §4, §6.3-6.20, §8) are fixed off, so what is
+left is
 what the seed paper describes, with the parts it leaves open (the neuron model of its ref. [7])
 reconstructed as in the CM. Only those reconstructed choices are parameters; the additions
 cannot be switched back on (use ``cm`` for them). Typical use::
@@ -27,7 +28,8 @@ What it is, in the paper's terms (section, figure; *brief* = ../shared/design/CO
 - OD, TA, TD (sec. III.B, Fig. 3): one :class:`~controller.networks.FuzzyNetwork` each, a
   constructive first layer (a learning event adds a neuron when no neuron matches at least
   ``vigilance``) and one output neuron over it; the neuron model is the CM's reconstruction
-  (OR neurons for OD, Dice overlap for TA and TD, max-product output: docs/CONTROLLER.md §2);
+  (OR neurons for OD, Dice overlap for TA and TD, max-product output:
+  docs/notes/controller-history.md §2);
 - learning (sec. III.B: "at every collision event (t_c moments) the learning process is
   triggered" for OD, at every capture for TA and TD): ``learn("collision")`` teaches OD that the
   landscape is dangerous (value toward 1), ``learn("capture")`` teaches TA and TD that seeking
@@ -58,7 +60,7 @@ Every hsoc addition it leaves out, with the ``CoordinationModule`` parameter tha
 - OA's arc test (``oa_arc_sides = False``; ``oa_arc_short`` moot, 0), its reversal test
   (``oa_reversal = False``) and its scan memory (``oa_memory = 0``);
 - OA's turn in contact where the ranger sees nothing (``ObstacleAvoidance(contact_turn=False)``,
-  docs/CONTROLLER.md §8);
+  docs/notes/controller-history.md §8);
 - the 50-sector pool for OD (``od_sensors = 0``, above).
 """
 

@@ -73,8 +73,9 @@ TURN_MARGIN = 0.05
 #: centre sweeps at TURN_RATE, in steps of ARC_STEP up to ARC_LIMIT (rad) turned. A side whose
 #: arc touches a reading (within the body and TURN_MARGIN) after fewer than ARC_SHORT is
 #: "short"; a committed OA leaves a short side for one whose arc clears ARC_SWITCH more, an
-#: uncommitted one takes a side that clears ARC_SWITCH more than the other (docs/CONTROLLER.md
-#: §6.14). ARC_SHORT is OA's ``arc_short`` (the controllers' ``oa_arc_short``, in degrees):
+#: uncommitted one takes a side that clears ARC_SWITCH more than the other
+#: (docs/notes/controller-history.md §6.14). ARC_SHORT is OA's ``arc_short`` (the controllers'
+#: ``oa_arc_short``, in degrees):
 #: 90 deg until 2026-12-22, 100 deg since (§6.18-6.19: arcs come in ARC_STEPs, and a side
 #: whose arc is 90 deg is then short, where at 90 deg OA went the long way round; 120 deg lets
 #: frozen modules circle in pockets). ARC_SWITCH is a first value, not tuned.
@@ -84,7 +85,8 @@ ARC_SHORT_DEG = 100.0
 ARC_SHORT = math.radians(ARC_SHORT_DEG)
 ARC_SWITCH = math.radians(40.0)
 
-#: The reversal test (``reversal``, on by default since 2026-12-22; docs/CONTROLLER.md §6.20): a
+#: The reversal test (``reversal``, on by default since 2026-12-22;
+#: docs/notes/controller-history.md §6.20): a
 #: robot that turns one way cannot turn the other way at once. A Pioneer's heading loop, asked for
 #: 15 deg, turns about 6 deg a cycle and changes its rate by at most 2 deg a cycle per cycle
 #: (200 deg/s^2), so a reversal first goes on turning and driving toward the side it leaves for
@@ -98,13 +100,14 @@ ARC_SWITCH = math.radians(40.0)
 #: sparse ranger stands for its whole sector at its most dangerous, and a reversal's path,
 #: which runs farther ahead than the arc, meets those sectors where nothing is -- measured,
 #: the test took table III's realistic-sonar collisions from 1 to 14 (the CM) and from 0 to
-#: 26 (priority) in 100 seeds, docs/CONTROLLER.md §6.20.
+#: 26 (priority) in 100 seeds, docs/notes/controller-history.md §6.20.
 REVERSAL_GAP = math.radians(5.0)
 #: Most a reversal path is followed (cycles): a robot that cannot turn half round in this many
 #: is not turning.
 REVERSAL_CYCLES = 400
 
-#: The scan memory (``memory_cycles``, on by default; docs/CONTROLLER.md §6.15): a sparse
+#: The scan memory (``memory_cycles``, on by default; docs/notes/controller-history.md §6.15): a
+#: sparse
 #: ranger's thin rays can miss a post or a bar one cycle and see it the next, as the robot's
 #: turn swings them across it. What blocked or nearly blocked the path (within OA's corridor
 #: and push band, up to MEMORY_AHEAD ahead) is remembered for MEMORY_CYCLES cycles, in the
@@ -494,7 +497,8 @@ class ObstacleAvoidance:
        ARC_SWITCH more than the other's, and a committed one leaves a side whose arc touches a
        reading before ARC_SHORT for one that clears ARC_SWITCH more -- where both disks hold a
        reading, step 4 alone keeps a turn that goes the long way round into a wall
-       (docs/CONTROLLER.md §6.14). Only where it can change the side: a side whose disk (with
+       (docs/notes/controller-history.md §6.14). Only where it can change the side: a side whose
+       disk (with
        the margin) is empty clears its whole arc. ``arc_sides=False``: steps 3-4 alone, as
        before 2026-12-18. ``arc_short`` (rad, 0 to ARC_LIMIT) is ARC_SHORT: 0, a committed side
        is never left for its arc.
@@ -509,7 +513,8 @@ class ObstacleAvoidance:
     With nothing within reach it goes straight (strength 0: no opinion), so alone it explores and
     never seeks targets. In contact (``obs.stall``) the path counts as blocked at distance 0,
     whatever the ranger sees: sparse sonars can miss the corner the robot is pressed against
-    (``contact_turn``, docs/CONTROLLER.md §8; ``contact_turn=False``: OA reads its ranger alone,
+    (``contact_turn``, docs/notes/controller-history.md §8; ``contact_turn=False``: OA reads its
+    ranger alone,
     as the innate module did before the CM was built and as the paper's OA does, ``cm-paper``).
     Its only state is the committed side and the motion measured from the SIP's poses (the
     last pose, turn and step, the largest change of turn seen), which ``reset`` forgets.
@@ -856,7 +861,7 @@ class FixedBlend:
     ``w_OA`` counts only when an obstacle is within reach (OA's strength), as in CONTROLLER.md's
     output neuron; with equal weights this is the robot that "cannot balance" the two behaviours.
     ``tie_break="oa"`` gives it the CM's tie-break (:func:`oa_on_tie`; measured in
-    docs/CONTROLLER.md, not the baseline's default).
+    docs/notes/controller-history.md §6.7, not the baseline's default).
     """
 
     name = "blend"

@@ -1,11 +1,14 @@
-"""``ramp``: today's innate OA and TS combined by a fixed rule, with no learning at all.
+"""``ramp``: today's innate parts combined by a fixed rule, with no learning at all.
 
-The honest baseline for learning (issue 27): the same innate modules the ``cm`` uses, with
-their current defaults (:class:`~controller.innate.ObstacleAvoidance` with its arc test,
-reversal test, scan memory and contact turn; :class:`~controller.innate.TargetSeeking`), and
-instead of the coordination module two constants. Each decision:
+The honest baseline for learning (issue 27): the same innate parts the ``cm`` uses, with their
+current defaults (:class:`~controller.innate.ObstacleAvoidance` with its arc test, reversal
+test, scan memory and contact turn; the seeking behaviour, by default
+:class:`~controller.gap.GapSeeking`; the speed limiter), and instead of the coordination
+module one fixed switch. Each decision:
 
-1. OA and TS propose (``oa.perceive`` first, as every controller built on OA does);
+1. OA and the seeking behaviour propose (``oa.perceive`` first, as every controller built on
+   OA does); ``seek`` is ``"gap"`` (the open heading nearest the target) or ``"target"``
+   (:class:`~controller.innate.TargetSeeking`, the target's bearing);
 2. the *path distance* ``f`` (m, from the robot's centre; 0 in contact, the SIP's stall), by
    ``path``:
 
@@ -19,17 +22,17 @@ instead of the coordination module two constants. Each decision:
 3. ``f < switch_distance`` (and OA has an opinion): OA alone steers, ``dhead = dhead_OA``;
 4. otherwise the output neuron with constant weights ``w_OA = 1 - seek_weight``, ``w_TS =
    seek_weight``: ``dhead = (w_OA s_OA dhead_OA + w_TS s_TS dhead_TS) / (w_OA s_OA + w_TS
-   s_TS)`` (:func:`~controller.innate.resolve`, ``s`` the proposals' strengths): with nothing
-   within OA's reach TS alone, otherwise OA's gentler turn for a path closing farther away, or
-   its push from what is beside the path, blended with TS's turn.
+   s_TS)`` (:func:`~controller.innate.resolve`, ``s`` the proposals' strengths); at the
+   default seek weight of 1 the seeking behaviour alone;
+5. ``limiter``: the speed capped by OA's free distance (:class:`~controller.limiter.SpeedLimiter`).
 
-Defaults chosen on the train worlds only (docs/CONTROLLER.md §11): the "front" path, 0.7 m
-and a seek weight of 1, where the blend is TS alone. There ``ramp`` decides as
-:class:`~controller.baselines.PriorityArbitration` at a 0.7 m threshold would (the same 120
-train runs, step for step), except in contact, where ramp lets OA steer whatever the ranger
-sees. Typical use::
+Defaults chosen on the train worlds only: the "front" path and a seek weight of 1 on the paper
+worlds' tuning seeds (docs/notes/controller-history.md §11); gap seeking, the limiter and
+0.45 m on 40 BARN train worlds and the paper worlds' seeds 0-2 (0.7 m with TS on the target's
+bearing until state format 12). A ``cm`` untrained and frozen decides as ``ramp`` does except
+for the parts only the ``cm`` has (OA's hold, TS's yield, the turn guard). Typical use::
 
-    act = Ramp().step(obs)               # Action(dhead=..., vel=0.3)
+    act = Ramp().step(obs)               # Action(dhead=..., vel=...)
     act.info["oa_active"]                # 1.0 where OA alone steered
 """
 
@@ -53,13 +56,14 @@ from .innate import (
 )
 from .limiter import SpeedLimiter
 
-#: OA alone steers when the path ahead closes nearer than this (m): the independent review's
-#: rule had "about 0.7 m"; kept after measuring 0.6 and 0.8 m on the train worlds (§11).
+#: OA alone steers when the path ahead closes nearer than this (m): chosen with gap seeking on
+#: 40 BARN train worlds against 0.35 m and 0.7 m (0.7 m before, with TS on the bearing).
 DEFAULT_SWITCH_DISTANCE = 0.45
 
 #: How the path distance is read (module docstring, step 2).
 PATHS = ("front", "corridor")
-#: The default: measured against "corridor" on the train worlds (docs/CONTROLLER.md §11).
+#: The default: measured against "corridor" on the train worlds (docs/notes/controller-history.md
+#: §11).
 DEFAULT_PATH = "front"
 
 #: What seeks the target (module docstring): TS's raw bearing or gap seeking's open heading.
@@ -67,7 +71,8 @@ SEEKS = ("target", "gap")
 DEFAULT_SEEK = "gap"
 
 #: TS's constant weight beyond the switch distance (OA's is one minus it): chosen on the
-#: train worlds (docs/CONTROLLER.md §11). At 1 the blend is TS alone: every lower weight
+#: train worlds (docs/notes/controller-history.md §11). At 1 the blend is TS alone: every lower
+#: weight
 #: measured there lost targets (OA's share holds the robot off targets near obstacles)
 #: without saving collisions.
 DEFAULT_SEEK_WEIGHT = 1.0

@@ -52,7 +52,8 @@ if TYPE_CHECKING:
 #: ``behind_yield`` and ``behind_yield_cycles``, version 6 ``turn_guard_cycles`` and
 #: ``turn_guard_gap``, version 7 ``oa_arc_sides``, version 8 ``oa_memory``, version 9
 #: ``oa_reflex``, version 10 ``oa_arc_short``, version 11 ``oa_reversal``, version 12
-#: ``seek`` and ``limiter``. Older files are still read, with the values that make them act
+#: ``seek``, ``limiter``, ``switch_distance`` and ``switch_span``. Older files are still read, with
+#: the values that make them act
 #: as they did when they were saved (``oa_hold = 0``, ``monotony_extinction = "match"``,
 #: ``near_miss = 0``, ``od_mirror = False``, ``tie_break = "mean"``, ``contact_reflex =
 #: False``, ``behind_yield = 180``, ``behind_yield_cycles = 0``, ``turn_guard_cycles = 0``,

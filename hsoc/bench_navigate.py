@@ -344,7 +344,8 @@ def summarise(
 
 
 def code_version() -> dict[str, Any]:
-    """The package version and, in a git checkout, the commit and whether it had changes."""
+    """The package version and, in a git checkout, the commit and whether its code (anything
+    but docs/) had changes."""
     from importlib.metadata import PackageNotFoundError, version
 
     try:
@@ -359,7 +360,11 @@ def code_version() -> dict[str, Any]:
         if head.returncode == 0:
             out["commit"] = head.stdout.strip()
             dirty = subprocess.run(
-                ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                # docs/ is what the benches write into: a change there is not a code change
+                [
+                    *("git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"),
+                    *("--", ".", ":(exclude)docs"),
+                ],
                 capture_output=True,
                 text=True,
                 timeout=5,
@@ -476,9 +481,49 @@ def _header(doc: Mapping[str, Any]) -> str:
     )
 
 
+#: Controllers compared run for run when a bench has both: the learner and its twin without
+#: learning (``ramp``: the same innate parts, a fixed switch).
+PAIRS = (("cm", "ramp"),)
+
+
+def _pair_rows(doc: Mapping[str, Any]) -> tuple[list[str], list[list[str]]]:
+    """Per pair of :data:`PAIRS` in the bench and per configuration, the runs on the same world
+    and seed compared by :func:`hsoc.experiments.sign_test` (captures, collisions; BARN: a
+    success beats a failure, a timeout beats a collision)."""
+    ctls = doc["meta"]["controllers"]
+    by: dict[tuple[str, str, str, int], dict[str, tuple[int, int]]] = {}
+    for r in doc["runs"]:
+        key = (r["world"], r["ranger"], r["model"], r["seed"])
+        by.setdefault(key, {})[r["controller"]] = (int(r["captures"]), int(r["collision"]))
+    head = ["pair", "config", "pairs", "first better", "second better", "neither", "p (first)"]
+    rows = []
+    for a, b in PAIRS:
+        if a not in ctls or b not in ctls:
+            continue
+        for ranger, model in sorted({(k[1], k[2]) for k in by}):
+            pairs = [(v[a], v[b]) for k, v in by.items() if k[1:3] == (ranger, model)]
+            pairs = [(x, y) for x, y in pairs if x is not None and y is not None]
+            better, worse, neither, p = ex.sign_test(pairs)
+            rows.append(
+                [
+                    f"{a} vs {b}",
+                    config_label(ranger, model),
+                    str(len(pairs)),
+                    str(better),
+                    str(worse),
+                    str(neither),
+                    f"{p:.2g}",
+                ]
+            )
+    return head, rows
+
+
 def format_text(doc: Mapping[str, Any]) -> str:
     """The tables as plain text: success (collision rate) and mean BARN score per cell."""
     parts = [_header(doc), "", "success (collisions) mean score", _plain(*_rows(doc))]
+    head, pairs = _pair_rows(doc)
+    if pairs:
+        parts += ["", "run for run (sign test)", _plain(head, pairs)]
     parts += ["", "success by difficulty band", _plain(*_band_rows(doc))]
     if doc["impassable"]:
         parts += ["", "impassable, not run: " + ", ".join(doc["impassable"])]
@@ -488,7 +533,17 @@ def format_text(doc: Mapping[str, Any]) -> str:
 def format_markdown(doc: Mapping[str, Any]) -> str:
     """The same tables as Markdown."""
     parts = [_header(doc), "", "Success (collision rate) and mean BARN score:", ""]
-    parts += [_md(*_rows(doc)), "", "Success by difficulty band:", "", _md(*_band_rows(doc))]
+    parts += [_md(*_rows(doc))]
+    head, pairs = _pair_rows(doc)
+    if pairs:
+        parts += [
+            "",
+            "Run for run, same world and seed (sign test; p: the chance of the first's wins or "
+            "more if each decided pair were a coin toss):",
+            "",
+            _md(head, pairs),
+        ]
+    parts += ["", "Success by difficulty band:", "", _md(*_band_rows(doc))]
     if doc["impassable"]:
         parts += ["", "Impassable, not run: " + ", ".join(doc["impassable"])]
     return "\n".join(parts)
@@ -587,8 +642,28 @@ def main(
     cluster_timeout: float | None = None,
     barn_dir: str | None = None,
     doc_file: str | None = None,
+    from_file: str | None = None,
 ) -> int:
-    """``hsoc bench navigate``: plan, run (locally or on a cluster), print, write the files."""
+    """``hsoc bench navigate``: plan, run (locally or on a cluster), print, write the files;
+    ``from_file``: print (and ``--doc``) a saved navigate.json instead of running."""
+    if from_file is not None:
+        try:
+            with open(from_file, encoding="utf-8") as f:
+                saved = json.load(f)
+            if not isinstance(saved, dict) or saved.get("bench") != "navigate":
+                raise ValueError(f"{from_file}: not a bench navigate result file")
+        except (OSError, ValueError) as e:
+            print(f"hsoc bench navigate: {e}", file=sys.stderr)
+            return 2
+        if doc_file is not None:
+            try:
+                update_doc(doc_file, saved)
+            except (OSError, ValueError) as e:
+                print(f"hsoc bench navigate: {e}", file=sys.stderr)
+                return 2
+        fmt = format_markdown if markdown else format_text
+        print(json.dumps(saved) if as_json else fmt(saved))
+        return 0
     try:
         plan = make_plan(corpus, controllers, configs, seeds, budget, quick, barn_dir)
     except (CorpusError, ValueError) as e:

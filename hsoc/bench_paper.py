@@ -532,6 +532,8 @@ def document(
     decision: Mapping[str, Any],
 ) -> dict[str, Any]:
     """The result document: meta, the paper's numbers, the summaries, checks, every run."""
+    from hsoc.bench_navigate import code_version  # it imports this module
+
     summary = summarise(runs)
     return {
         "bench": "paper",
@@ -545,6 +547,7 @@ def document(
             "wall_s": round(wall, 1),
             "cpus": os.cpu_count(),
             "python": platform.python_version(),
+            "code": code_version(),
         },
         "paper": PAPER,
         "summary": summary,
@@ -841,6 +844,33 @@ def write_plots(doc: Mapping[str, Any], out_dir: str) -> list[str] | str:
 
 # ---------------------------------------------------------------- files
 
+#: The generated block of a Markdown file (``--doc``).
+DOC_BEGIN = "<!-- hsoc bench paper: generated, do not edit by hand -->"
+DOC_END = "<!-- end of hsoc bench paper -->"
+
+
+def update_doc(path: str, doc: Mapping[str, Any]) -> None:
+    """Rewrite ``path``'s paper block with :func:`format_markdown` and the run's identity;
+    ValueError when the file has no such block (it is never appended blindly)."""
+    with open(path, encoding="utf-8") as f:
+        text = f.read()
+    i, j = text.find(DOC_BEGIN), text.find(DOC_END)
+    if i < 0 or j < i:
+        raise ValueError(f"{path}: no block '{DOC_BEGIN}' ... '{DOC_END}' to rewrite")
+    m = doc["meta"]
+    code = m.get("code", {})
+    commit = str(code.get("commit", code.get("package", "?")))[:12]
+    seeds = m["plan"]["seeds"]
+    head = (
+        f"{m.get('runs', '?')} runs, seeds {seeds[0]}-{seeds[-1]}, in {m.get('wall_s', '?')} s; "
+        f"code {commit}{' (dirty)' if code.get('dirty') else ''}\n\n"
+    )
+    new = text[: i + len(DOC_BEGIN)] + "\n" + head + format_markdown(doc) + text[j:]
+    tmp = path + ".tmp"
+    with open(tmp, "w", encoding="utf-8") as f:
+        f.write(new)
+    os.replace(tmp, path)
+
 
 def _write_json(path: str, doc: Mapping[str, Any]) -> None:
     tmp = path + ".tmp"
@@ -882,9 +912,11 @@ def main_paper(
     seeds: int | None = None,
     markdown: bool = False,
     from_file: str | None = None,
+    doc_file: str | None = None,
 ) -> int:
     """``hsoc bench paper``: run (or read ``from_file``, a results.json), print (text, Markdown
-    or JSON), write results.json and the PNGs."""
+    or JSON), write results.json and the PNGs; ``doc_file``: rewrite its paper block with the
+    Markdown tables (:func:`update_doc`)."""
     plan = QUICK if quick else FULL
     if seeds is not None:
         plan = replace(plan, seeds=tuple(range(plan.seeds[0], plan.seeds[0] + seeds)))
@@ -910,6 +942,13 @@ def main_paper(
         notes.append(
             f"wrote {path}" + (f" and {len(plots)} PNGs" if isinstance(plots, list) else "")
         )
+    if doc_file is not None:
+        try:
+            update_doc(doc_file, doc)
+        except (OSError, ValueError) as e:
+            print(f"hsoc bench paper: {e}", file=sys.stderr)
+            return 2
+        notes.append(f"rewrote the paper block of {doc_file}")
     if as_json:
         print(json.dumps(doc))
     elif markdown:

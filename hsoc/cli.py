@@ -862,6 +862,7 @@ def cmd_bench_paper(args: argparse.Namespace) -> int:
         seeds=args.seeds,
         markdown=args.markdown,
         from_file=args.load,
+        doc_file=args.doc,
     )
 
 
@@ -898,6 +899,7 @@ def cmd_bench_navigate(args: argparse.Namespace) -> int:
         cluster_timeout=args.cluster_timeout,
         barn_dir=args.barn_dir,
         doc_file=args.doc,
+        from_file=args.load,
     )
 
 
@@ -1067,6 +1069,9 @@ def build_parser() -> argparse.ArgumentParser:
     paper.add_argument(
         "--load", metavar="FILE", default=None, help="print/plot a results.json instead of running"
     )
+    paper.add_argument(
+        "--doc", metavar="FILE", default=None, help="rewrite the paper block of a Markdown file"
+    )
     paper.set_defaults(func=cmd_bench_paper)
     nav = bench_sub.add_parser(
         "navigate", help="BARN's protocol on any corpus: success, SPL and score per controller"
@@ -1107,6 +1112,9 @@ def build_parser() -> argparse.ArgumentParser:
     nav.add_argument("--workers", type=int, default=2, help="local worker processes (at most 2)")
     nav.add_argument(
         "--doc", metavar="FILE", default=None, help="rewrite this corpus's block of a Markdown file"
+    )
+    nav.add_argument(
+        "--load", metavar="FILE", default=None, help="print (and --doc) a saved navigate.json"
     )
     nav.set_defaults(func=cmd_bench_navigate)
     ablate.add_argument(

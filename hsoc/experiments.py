@@ -37,7 +37,7 @@ if TYPE_CHECKING:
 
 #: The step budget of one 15-target run (0.1 s cycles): 8000 steps are 800 s, 240 m at 0.3 m/s,
 #: 16 m per target. The innate blend needs a median of about 3300 steps for table3 and table4
-#: (docs/CONTROLLER.md, "Step budget"); the learning CM about 2700-3200; 8000 leaves room for the
+#: (docs/notes/controller-history.md §6); the learning CM about 2700-3200; 8000 leaves room for the
 #: slowest seeds and makes a looping controller show up as misses, not as an endless run.
 STEP_BUDGET = 8000
 
@@ -576,7 +576,8 @@ TABLE_CONTROLLERS: tuple[ControllerSpec, ...] = ("cm", "blend", "priority", "vfh
 #: Seeds of the reported tables: 10..19, held out from the seeds 0..4 the defaults were tuned on.
 REPORT_SEEDS = tuple(range(10, 20))
 
-#: Ablations (docs/CONTROLLER.md): each varies one reconstructed choice of the CM's defaults.
+#: Ablations (docs/notes/controller-history.md §6.5): each varies one reconstructed choice of the
+#: CM's defaults.
 ABLATIONS: tuple[ControllerSpec, ...] = (
     "cm",
     ("cm", {"vigilance": 0.7}),

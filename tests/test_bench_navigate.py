@@ -239,3 +239,65 @@ def test_a_controller_given_with_parameters_runs_with_them_under_its_own_label()
     assert runs[1]["path_m"] < 0.5 * runs[0]["path_m"]
     with pytest.raises(ValueError, match="not JSON"):
         bn.make_plan(str(BARN / "world_0.world.gz"), ["vfhplus:{v_max: 1}"])
+
+
+def test_cm_and_ramp_are_compared_run_for_run_with_a_sign_test() -> None:
+    """Four worlds: cm succeeds where ramp collides (w0, w1) or times out (w2); both succeed in
+    w3; a collision loses to a timeout. The pair table counts 3 to cm, 0 to ramp, 1 neither."""
+    runs = []
+    for w, (cm_ok, ramp_ok, ramp_col) in {
+        "w0": (True, False, True),
+        "w1": (True, False, True),
+        "w2": (True, False, False),
+        "w3": (True, True, False),
+    }.items():
+        runs.append(_run(w, "cm", cm_ok, False, 30.0) | {"captures": 1})
+        r = _run(w, "ramp", ramp_ok, ramp_col, 30.0 if ramp_ok else None)
+        runs.append(r | {"captures": int(ramp_ok)})
+    doc = {"meta": {"controllers": ["cm", "ramp"]}, "runs": runs}
+    head, rows = bn._pair_rows(doc)
+    assert head[3:6] == ["first better", "second better", "neither"]
+    assert rows == [["cm vs ramp", "RS/laser", "4", "3", "0", "1", "0.12"]]
+    assert bn._pair_rows({"meta": {"controllers": ["cm", "dwa"]}, "runs": runs})[1] == []
+
+
+def test_a_saved_result_file_prints_and_rewrites_the_doc_without_running(
+    quick: tuple[dict[str, Any], Path, str], tmp_path: Path
+) -> None:
+    _, out, _ = quick
+    saved = out / "navigate.json"
+    corpus = json.loads(saved.read_text())["meta"]["corpus"]
+    page = tmp_path / "R.md"
+    page.write_text(
+        f"{bn.DOC_BEGIN.format(corpus=corpus)}\nold\n{bn.DOC_END.format(corpus=corpus)}\n"
+    )
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "hsoc",
+            "bench",
+            "navigate",
+            "--load",
+            str(saved),
+            "--markdown",
+            "--doc",
+            str(page),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "| controller |" in proc.stdout and "old" not in page.read_text()
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"bench": "paper"}')
+    proc = subprocess.run(
+        [sys.executable, "-m", "hsoc", "bench", "navigate", "--load", str(bad)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert proc.returncode == 2 and "not a bench navigate result file" in proc.stderr

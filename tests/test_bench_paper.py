@@ -340,3 +340,21 @@ def test_a_bad_result_file_is_refused_with_a_clear_message(
     assert proc.returncode == 2, proc.stderr
     assert message in proc.stderr and "Traceback" not in proc.stderr
     assert proc.stdout == "" and not out.exists()
+
+
+def test_the_doc_block_is_rewritten_in_place_and_names_the_code(
+    quick: tuple[dict[str, Any], Path, str], tmp_path: Path
+) -> None:
+    doc, _, _ = quick
+    path = tmp_path / "R.md"
+    path.write_text(f"head\n{bp.DOC_BEGIN}\nstale\n{bp.DOC_END}\nfoot\n")
+    bp.update_doc(str(path), doc)
+    text = path.read_text()
+    assert text.startswith("head\n") and text.endswith("foot\n") and "stale" not in text
+    assert "**Table III**" in text and "code " in text and f"{doc['meta']['runs']} runs" in text
+    assert doc["meta"]["code"]["package"]
+    other = tmp_path / "other.md"
+    other.write_text("no block here\n")
+    with pytest.raises(ValueError, match="no block"):
+        bp.update_doc(str(other), doc)
+    assert other.read_text() == "no block here\n"  # refused: never appended blindly

@@ -185,7 +185,8 @@ def seeking(**kw: object) -> tuple[CoordinationModule, Observation]:
 
 
 def test_with_the_sonars_the_turn_guard_keeps_ts_from_turning_into_a_side_reading() -> None:
-    """The situation of table3's sonar collisions (docs/CONTROLLER.md §6.13): a side sonar sees a
+    """The situation of table3's sonar collisions (docs/notes/controller-history.md §6.13): a side
+    sonar sees a
     bar the front sonars miss, TS turns toward it, and the weighted mean leaks part of TS's turn
     every cycle. With the guard the output turns no further that way than OA (here: not at
     all); without it (version 5) it turns right. With the laser, which sees the whole turning
