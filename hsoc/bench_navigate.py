@@ -656,8 +656,9 @@ def main(
             print(f"hsoc bench navigate: {e}", file=sys.stderr)
             return 2
         if doc_file is not None:
+            beside = os.path.join(os.path.dirname(os.path.abspath(from_file)), "navigate.png")
             try:
-                update_doc(doc_file, saved)
+                update_doc(doc_file, saved, beside if os.path.exists(beside) else None)
             except (OSError, ValueError) as e:
                 print(f"hsoc bench navigate: {e}", file=sys.stderr)
                 return 2
