@@ -25,9 +25,10 @@ import math
 
 import numpy as np
 
-from .base import MAX_TURN, Action, Observation
+from . import kernels
+from .base import MAX_TURN, Action, Observation, SameAngles
 from .innate import DEFAULT_ROBOT_RADIUS, DEFAULT_SPEED, Proposal
-from .scanpoints import scan_points
+from .scanpoints import DENSE_GAP, scan_points
 
 #: How far (m) a heading's corridor must be free to count as open: OA's reach.
 DEFAULT_LOOKAHEAD = 1.5
@@ -67,6 +68,8 @@ class GapSeeking:
         n = round(90.0 / self.step_deg)
         self._headings = np.radians(np.arange(-n, n + 1) * (90.0 / n))
         self._cos, self._sin = np.cos(self._headings), np.sin(self._headings)
+        self._same = SameAngles()
+        self._trig: tuple[np.ndarray, np.ndarray] | None = None
         self.reset()
 
     def reset(self) -> None:
@@ -75,25 +78,37 @@ class GapSeeking:
         #: whether the last chosen heading was open (free for the lookahead or to the target)
         self.last_open = False
 
+    def points(self, obs: Observation) -> np.ndarray:
+        """The scan's readings as points (P, 2), robot frame: one per beam for a dense ranger
+        (beams at most DENSE_GAP apart, whose arcs are under a point's spacing: what
+        :func:`~controller.scanpoints.scan_points` gives, without its per-beam work), else
+        spread over each beam's arc."""
+        angles = obs.angles
+        if not self._same(angles):
+            phi = np.asarray(angles, dtype=np.float64)
+            dense = phi.size > 1 and float(np.abs(np.diff(np.sort(phi))).max()) <= DENSE_GAP
+            self._trig = (np.cos(phi), np.sin(phi)) if dense else None
+            self._same.remember(angles)
+        if self._trig is None:
+            return scan_points(obs.ranges, angles, obs.max_range)
+        d = np.asarray(obs.ranges, dtype=np.float64)
+        seen = np.isfinite(d) & (d < obs.max_range) & (d > 0.0)
+        c, s = self._trig
+        return np.stack((d[seen] * c[seen], d[seen] * s[seen]), 1)
+
     def free_distances(self, obs: Observation) -> np.ndarray:
         """Each candidate heading's free distance (m), at most ``lookahead``: how far the body's
-        corridor along it runs before a reading's point enters it."""
+        corridor along it runs before a reading's point enters it
+        (:func:`controller.kernels.corridor_free`)."""
         reach = self.lookahead
         w = self.robot_radius + self.margin
-        pts = scan_points(obs.ranges, obs.angles, obs.max_range)
-        free = np.full(self._headings.size, reach)
+        pts = self.points(obs)
         if pts.size:
             pts = pts[np.hypot(pts[:, 0], pts[:, 1]) < reach + w]
         if not pts.size:
-            return free
-        px, py = pts[:, 0][None, :], pts[:, 1][None, :]
-        c, s = self._cos[:, None], self._sin[:, None]
-        along = px * c + py * s
-        lat = py * c - px * s
-        inside = (np.abs(lat) < w) & (along > -w)
-        entry = along - np.sqrt(np.maximum(w * w - lat * lat, 0.0))
-        entry = np.where(inside, np.maximum(entry, 0.0), np.inf)
-        return np.minimum(free, entry.min(axis=1))
+            return np.full(self._headings.size, reach)
+        px, py = np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1])
+        return kernels.corridor_free(px, py, self._cos, self._sin, w, reach)
 
     def propose(self, obs: Observation) -> Proposal:
         """The turn toward the chosen heading (rad, in +-MAX_TURN); strength 1 iff a target."""

@@ -245,3 +245,32 @@ def warm_up() -> None:
     or_min(np.ones((3, 4)), d, 2)
     max_product(d, d)
     peak(d)
+
+
+@njit(cache=True, nogil=True)
+def corridor_free(
+    px: np.ndarray, py: np.ndarray, cos: np.ndarray, sin: np.ndarray, w: float, reach: float
+) -> np.ndarray:
+    """Gap seeking's free distance along each heading (``controller.gap``), shape (K,):
+    ``np.minimum(reach, np.where(inside, np.maximum(along - np.sqrt(np.maximum(w * w - lat *
+    lat, 0.0)), 0.0), inf).min(axis=1))`` with ``along = px c + py s``, ``lat = py c - px s``
+    and ``inside = (|lat| < w) & (along > -w)`` for each heading's ``c, s`` (rows) and each
+    point (columns)."""
+    k = cos.size
+    out = np.empty(k)
+    ww = w * w
+    for j in range(k):
+        c = cos[j]
+        s = sin[j]
+        best = reach
+        for i in range(px.size):
+            along = px[i] * c + py[i] * s
+            lat = py[i] * c - px[i] * s
+            if abs(lat) < w and along > -w:
+                e = along - math.sqrt(max(ww - lat * lat, 0.0))
+                if e < 0.0:
+                    e = 0.0
+                if e < best:
+                    best = e
+        out[j] = best
+    return out

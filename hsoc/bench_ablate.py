@@ -164,9 +164,10 @@ def document(
     factors: Sequence[str],
     others: Sequence[str],
     wall_s: float,
+    code: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The results file: the plan, every run, each cell's rates and each part's effect."""
-    meta = nav.document(plan, worlds, runs, wall_s, "2 local processes")["meta"]
+    meta = nav.document(plan, worlds, runs, wall_s, "2 local processes", code)["meta"]
     meta["bench"] = "ablate"
     meta["factors"], meta["others"] = list(factors), list(others)
     meta["worlds_run"] = sum(w["passable"] for w in worlds.values())
@@ -225,6 +226,8 @@ def _header(doc: Mapping[str, Any]) -> str:
     m = doc["meta"]
     code = m["code"].get("commit", m["code"].get("package"))
     dirty = " (dirty)" if m["code"].get("dirty") else ""
+    if m["code"].get("changed_during_run"):
+        dirty += " (CHANGED DURING THE RUN: not a result)"
     return (
         f"corpus {m['corpus']}: {m['worlds_run']} worlds "
         f"({', '.join(m['split']['worlds_in'])}), {', '.join(m['configs'])}; factorial over "
@@ -302,9 +305,13 @@ def main(
             plan.budget,
             True,
         )
+    code = nav.code_version()
     t0 = time.monotonic()
     worlds, runs = nav.run_local(plan, workers, Progress("bench ablate", quiet=as_json))
-    doc = document(plan, worlds, runs, offs, fs, tuple(others), time.monotonic() - t0)
+    wall = time.monotonic() - t0
+    doc = document(
+        plan, worlds, runs, offs, fs, tuple(others), wall, nav.code_at_start_and_end(code)
+    )
     notes = []
     if out_dir is not None:
         os.makedirs(out_dir, exist_ok=True)

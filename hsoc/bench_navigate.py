@@ -3,7 +3,8 @@
 Each run is one episode of the in-process harness (:func:`hsoc.experiments.run_episode`, the
 client's sync loop without zenoh) from a fresh controller, in a world of the corpus
 (:mod:`hsoc.corpus`): it succeeds when the robot reaches every target (BARN: within 1 m of the
-goal) with no collision within the budget (BARN: 100 s, 1000 cycles); the first collision ends it.
+goal) with no collision within the budget (BARN: 100 s, 1000 cycles; a longer task gets a
+longer one, :func:`world_budget`); the first collision ends it.
 Per run it records:
 
 - ``success``, ``collision``, ``timeout`` (neither: the budget ran out);
@@ -28,6 +29,7 @@ difficulty. Cells run in up to two local processes, or on a Dask cluster (``--cl
 from __future__ import annotations
 
 import json
+import math
 import os
 import platform
 import re
@@ -49,6 +51,21 @@ from hsoc.corpus import SPLIT, CorpusError, WorldSpec, evenly, resolve
 CONTROLLERS = ("cm", "cm-paper", "ramp", "priority", "vfh", "vfhplus", "dwa")
 #: BARN's budget: 100 s of 0.1 s cycles.
 BUDGET = 1000
+#: A longer task gets a longer budget: this many times the cycles its reference path takes at
+#: the controllers' 0.3 m/s (BARN's 100 s is about 3 times its 10 m at 0.3 m/s), never less
+#: than the plan's budget. BARN's worlds keep their 1000 cycles; a generated world with five
+#: targets 40 m apart gets 4000.
+BUDGET_FACTOR = 3.0
+DRIVE_SPEED = 0.3
+
+
+def world_budget(budget: int, reference_m: float | None) -> int:
+    """The steps a run in a world of reference path ``reference_m`` gets (:data:`BUDGET_FACTOR`)."""
+    if not reference_m:
+        return budget
+    return max(budget, math.ceil(BUDGET_FACTOR * reference_m / (DRIVE_SPEED * CYCLE_S)))
+
+
 #: The simulator's cycle (s): ``server.sim.Simulator``'s default.
 CYCLE_S = 0.1
 #: The robot's top speed (m/s) for BARN's optimal time: a Pioneer 1's (``server.sim.motion``).
@@ -238,7 +255,7 @@ def _cells(plan: Plan, worlds: Mapping[str, Mapping[str, Any]]) -> list[tuple[Wo
                         ranger,
                         model,
                         seed,
-                        plan.budget,
+                        world_budget(plan.budget, info["reference_m"]),
                         info["shortest_m"],
                         info["reference_m"],
                     )
@@ -343,9 +360,15 @@ def summarise(
     return {"table": table, "bands": band_rows}
 
 
+#: The folders whose code a bench runs: a change anywhere else (docs, tests) is not a change to
+#: what was measured.
+CODE_DIRS = ("controller", "server", "client", "protocol", "web", "hsoc")
+
+
 def code_version() -> dict[str, Any]:
-    """The package version and, in a git checkout, the commit and whether its code (anything
-    but docs/) had changes."""
+    """The package version and, in a git checkout, the commit, whether the code it runs
+    (:data:`CODE_DIRS`) differs from it (``dirty``) and a digest of that difference."""
+    import hashlib
     from importlib.metadata import PackageNotFoundError, version
 
     try:
@@ -359,19 +382,28 @@ def code_version() -> dict[str, Any]:
         )
         if head.returncode == 0:
             out["commit"] = head.stdout.strip()
-            dirty = subprocess.run(
-                # docs/ is what the benches write into: a change there is not a code change
-                [
-                    *("git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"),
-                    *("--", ".", ":(exclude)docs"),
-                ],
+            diff = subprocess.run(
+                ["git", "-C", str(root), "diff", "HEAD", "--", *CODE_DIRS],
                 capture_output=True,
-                text=True,
-                timeout=5,
+                timeout=10,
             )
-            out["dirty"] = bool(dirty.stdout.strip())
+            out["dirty"] = bool(diff.stdout.strip())
+            if out["dirty"]:
+                out["diff_sha256"] = hashlib.sha256(diff.stdout).hexdigest()[:16]
     except (OSError, subprocess.SubprocessError):
         pass
+    return out
+
+
+def code_at_start_and_end(start: Mapping[str, Any]) -> dict[str, Any]:
+    """The code version taken when a bench started, marked ``changed_during_run`` when the
+    checkout's commit or changes differ at its end (a run that mixed code is not a result)."""
+    end = code_version()
+    out = dict(start)
+    if {k: start.get(k) for k in ("commit", "dirty")} != {
+        k: end.get(k) for k in ("commit", "dirty")
+    }:
+        out["changed_during_run"] = True
     return out
 
 
@@ -381,8 +413,10 @@ def document(
     runs: Sequence[Mapping[str, Any]],
     wall: float,
     engine: str,
+    code: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """The results document: plan, split, code version, worlds, summaries, every run."""
+    """The results document: plan, split, code version (``code``: taken at the start, see
+    :func:`code_at_start_and_end`), worlds, summaries, every run."""
     splits = sorted({w["split"] for w in worlds.values()})
     return {
         "bench": "navigate",
@@ -400,7 +434,7 @@ def document(
             "wall_s": round(wall, 1),
             "cpus": os.cpu_count(),
             "python": platform.python_version(),
-            "code": code_version(),
+            "code": dict(code) if code is not None else code_version(),
             "split": {"declared": SPLIT, "worlds_in": splits},
         },
         "worlds": dict(worlds),
@@ -472,12 +506,17 @@ def _md(head: list[str], rows: list[list[str]]) -> str:
 def _header(doc: Mapping[str, Any]) -> str:
     m = doc["meta"]
     n_worlds = sum(w["passable"] for w in doc["worlds"].values())
-    code = m["code"].get("commit", m["code"].get("package"))
+    code = str(m["code"].get("commit", m["code"].get("package")))[:12]
+    if m["code"].get("dirty"):
+        code += " (dirty)"
+    if m["code"].get("changed_during_run"):
+        code += " (CHANGED DURING THE RUN: not a result)"
     return (
         f"corpus {m['corpus']}: {n_worlds} worlds ({', '.join(m['split']['worlds_in'])}), "
         f"{len(m['controllers'])} controllers, {len(m['configs'])} configurations, "
-        f"{len(m['seeds'])} seed(s), budget {m['budget_steps']} steps; {m['runs']} runs in "
-        f"{m['wall_s']} s ({m['engine']}); code {str(code)[:12]}"
+        f"{len(m['seeds'])} seed(s), budget {m['budget_steps']} steps (or {BUDGET_FACTOR:g}x a "
+        f"longer reference path's); {m['runs']} runs in "
+        f"{m['wall_s']} s ({m['engine']}); code {code}"
     )
 
 
@@ -671,6 +710,7 @@ def main(
         print(f"hsoc bench navigate: {e}", file=sys.stderr)
         return 2
     progress = Progress("bench navigate", quiet=as_json)
+    code = code_version()
     t0 = time.monotonic()
     try:
         if cluster is not None:
@@ -682,7 +722,7 @@ def main(
     except (ConnectionError, ImportError, OSError) as e:
         print(f"hsoc bench navigate: {e}", file=sys.stderr)
         return 2
-    doc = document(plan, worlds, runs, time.monotonic() - t0, engine)
+    doc = document(plan, worlds, runs, time.monotonic() - t0, engine, code_at_start_and_end(code))
     notes = []
     if out_dir is not None:
         os.makedirs(out_dir, exist_ok=True)

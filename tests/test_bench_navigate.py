@@ -301,3 +301,40 @@ def test_a_saved_result_file_prints_and_rewrites_the_doc_without_running(
         check=False,
     )
     assert proc.returncode == 2 and "not a bench navigate result file" in proc.stderr
+
+
+def test_a_run_whose_code_changed_under_it_says_so(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The code version is taken when a bench starts; if the checkout's code differs at its
+    end (a checkout, a stash, an edit to a module the workers had yet to import), the record
+    says so and its header calls it not a result."""
+    start = {"package": "0.1.0", "commit": "a" * 40, "dirty": False}
+    monkeypatch.setattr(bn, "code_version", lambda: dict(start))
+    assert "changed_during_run" not in bn.code_at_start_and_end(start)
+    monkeypatch.setattr(bn, "code_version", lambda: {**start, "dirty": True, "diff_sha256": "x"})
+    marked = bn.code_at_start_and_end(start)
+    assert marked["changed_during_run"] is True and marked["commit"] == start["commit"]
+    doc = {
+        "meta": {
+            "corpus": "c",
+            "split": {"worlds_in": ["test"]},
+            "controllers": ["cm"],
+            "configs": ["RS/laser"],
+            "seeds": [0],
+            "budget_steps": 10,
+            "runs": 0,
+            "wall_s": 1.0,
+            "engine": "x",
+            "code": marked,
+        },
+        "worlds": {},
+    }
+    assert "CHANGED DURING THE RUN" in bn._header(doc)
+
+
+def test_a_longer_task_gets_a_longer_budget() -> None:
+    """BARN's 10 m keeps BARN's 1000 cycles; 40 m of targets at 0.3 m/s get three times the
+    400 s they take; a world with no reference keeps the plan's budget."""
+    assert bn.world_budget(1000, 10.0) == 1000
+    assert bn.world_budget(1000, 40.0) == 4000
+    assert bn.world_budget(1000, None) == 1000
+    assert bn.world_budget(5000, 40.0) == 5000

@@ -109,3 +109,37 @@ def test_the_cm_and_ramp_take_the_parts_by_name() -> None:
         assert slowed.vel < 0.3  # the wall 0.8 m ahead is inside the limiter's slow distance
     plain = CoordinationModule(seek="target", limiter=False)
     assert plain.gap is None and plain.step(o).vel == 0.3
+
+
+def _free_numpy(gap: GapSeeking, pts: np.ndarray) -> np.ndarray:
+    """The numpy expression ``kernels.corridor_free`` replaces."""
+    w, reach = gap.robot_radius + gap.margin, gap.lookahead
+    px, py = pts[:, 0][None, :], pts[:, 1][None, :]
+    c, s = gap._cos[:, None], gap._sin[:, None]
+    along = px * c + py * s
+    lat = py * c - px * s
+    inside = (np.abs(lat) < w) & (along > -w)
+    entry = along - np.sqrt(np.maximum(w * w - lat * lat, 0.0))
+    entry = np.where(inside, np.maximum(entry, 0.0), np.inf)
+    return np.minimum(reach, entry.min(axis=1))
+
+
+def test_the_compiled_corridor_and_the_dense_points_are_the_numpy_ones_bit_for_bit() -> None:
+    from controller.scanpoints import scan_points
+
+    rng = np.random.default_rng(3)
+    gap = GapSeeking()
+    for _ in range(50):
+        ranges = rng.uniform(0.2, 9.0, 361).astype(np.float32)
+        ranges[rng.random(361) < 0.1] = 8.0  # nothing seen
+        o = obs(ranges)
+        reach = gap.lookahead + gap.robot_radius
+        ours, full = gap.points(o), scan_points(o.ranges, o.angles, o.max_range)
+        ours = ours[np.hypot(ours[:, 0], ours[:, 1]) < reach]
+        near = full[np.hypot(full[:, 0], full[:, 1]) < reach]
+        # within reach a laser beam's arc is under a point's spacing: one point each, the same
+        assert np.sort(ours, axis=0).tobytes() == np.sort(near, axis=0).tobytes()
+        assert gap.free_distances(o).tobytes() == _free_numpy(gap, near).tobytes()
+    sonar = np.radians([-90.0, -30.0, -15.0, 0.0, 15.0, 30.0, 90.0])
+    o = Observation(np.full(7, 1.0, np.float32), sonar, 5.0, 0.0, 3.0)
+    assert gap.points(o).shape[0] > 7  # a sparse ranger's readings spread over their arcs

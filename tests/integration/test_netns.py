@@ -204,7 +204,8 @@ def test_learning_run_across_three_hosts_through_a_router(tmp_path: Path) -> Non
             from controller.cm import CoordinationModule
 
             cm = CoordinationModule.load(state)
-            assert cm.collisions + cm.captures + cm.near_misses >= 1 and cm.od.size >= 1, (
+            # (300 steps: monotony events at least, which teach TA and TD)
+            assert cm.collisions + cm.captures + cm.monotonies >= 1 and cm.ta.size >= 1, (
                 "the run did nothing to compare"
             )
         finally:

@@ -159,8 +159,8 @@ def test_a_cm_run_from_start_to_stop_with_telemetry_history_and_state(
     tel = _Telemetry(s)
     try:
         # table2: a wall between start and target, which the learning CM with the realistic
-        # laser near-misses (OD learns it) on its way round, then it captures (docs/RESULTS.md,
-        # Table II; that a run sets the sonar on a laser server: the kill -9 test below)
+        # laser goes round, then it captures and TA/TD learn (docs/RESULTS.md, Table II; that a
+        # run sets the sonar on a laser server: the kill -9 test below)
         run_id = _start(
             s,
             controller="cm",
@@ -182,13 +182,12 @@ def test_a_cm_run_from_start_to_stop_with_telemetry_history_and_state(
             got = tel.samples(run_id)
             if not got:
                 return False
-            events = got[-1].collisions + (got[-1].near_misses or 0)  # OD's learning events
-            return events >= 1 and got[-1].captures >= 1
+            return got[-1].captures >= 1 and (got[-1].neurons_ta or 0) >= 1  # TA learned
 
         assert wait_until(learning, 60, interval=0.1), f"no learning: {tel.samples(run_id)[-1:]}"
         live = tel.samples(run_id)[-1]
         assert live.status == "running" and live.controller == "cm" and live.step > 0
-        assert live.neurons_od is not None and live.neurons_od > 0 and live.w_oa is not None
+        assert live.neurons_od is not None and live.neurons_ta and live.w_oa is not None
         assert live.near_misses is not None and live.near_misses >= 0
         status = _ok(s, keys.client_status(NAME), ClientStatus)
         assert [a.run_id for a in status.running] == [run_id]
@@ -223,7 +222,7 @@ def test_a_cm_run_from_start_to_stop_with_telemetry_history_and_state(
     assert len(rec.curve) >= summary.collisions  # one point per capture/collision step
     assert rec.curve[-1][1:] == (summary.captures, summary.collisions)
     assert len(rec.trajectory) >= summary.steps // 5 - 1
-    assert rec.metrics["controller"]["n_OD"] > 0
+    assert rec.metrics["controller"]["n_TA"] > 0
 
     data, err = _ask(s, keys.run_state(NAME, run_id))
     assert err is None
@@ -231,6 +230,7 @@ def test_a_cm_run_from_start_to_stop_with_telemetry_history_and_state(
     path.write_bytes(data)
     cm = CoordinationModule.load(path)
     assert cm.od.size == rec.metrics["controller"]["n_OD"]
+    assert cm.ta.size == rec.metrics["controller"]["n_TA"] > 0
     assert cm.collisions == summary.collisions
 
     # a second run starts from the first one's learned state, frozen
@@ -240,7 +240,8 @@ def test_a_cm_run_from_start_to_stop_with_telemetry_history_and_state(
     assert (s2.status, s2.initial_state, s2.learning, s2.steps) == ("finished", run_id, False, 30)
     data2, _ = _ask(s, keys.run_state(NAME, run2))
     path.write_bytes(data2)
-    assert CoordinationModule.load(path).od.size == cm.od.size  # frozen: nothing learned
+    again = CoordinationModule.load(path)
+    assert (again.od.size, again.ta.size) == (cm.od.size, cm.ta.size)  # frozen: nothing learned
 
 
 def _raw(**fields: Any) -> bytes:
