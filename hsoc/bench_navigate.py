@@ -53,8 +53,8 @@ CONTROLLERS = ("cm", "cm-paper", "ramp", "priority", "vfh", "vfhplus", "dwa")
 BUDGET = 1000
 #: A longer task gets a longer budget: this many times the cycles its reference path takes at
 #: the controllers' 0.3 m/s (BARN's 100 s is about 3 times its 10 m at 0.3 m/s), never less
-#: than the plan's budget. BARN's worlds keep their 1000 cycles; a generated world with five
-#: targets 40 m apart gets 4000.
+#: than the plan's budget. BARN's worlds keep BARN's budget whatever their path (its protocol);
+#: a generated world with five targets 40 m apart gets 4000.
 BUDGET_FACTOR = 3.0
 DRIVE_SPEED = 0.3
 
@@ -255,7 +255,9 @@ def _cells(plan: Plan, worlds: Mapping[str, Mapping[str, Any]]) -> list[tuple[Wo
                         ranger,
                         model,
                         seed,
-                        world_budget(plan.budget, info["reference_m"]),
+                        plan.budget
+                        if spec.barn_index is not None  # BARN's protocol: 100 s, whatever the path
+                        else world_budget(plan.budget, info["reference_m"]),
                         info["shortest_m"],
                         info["reference_m"],
                     )

@@ -5,12 +5,15 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 from typing import Any
 
 import pytest
 
 from hsoc import bench_ablate as ba
 from hsoc import experiments as ex
+
+BARN = Path(__file__).resolve().parent / "data" / "barn"
 
 
 def test_the_cells_are_the_factorial_and_one_left_out_at_a_time() -> None:
@@ -73,13 +76,15 @@ def test_an_effect_is_the_paired_difference_with_a_bootstrap_interval() -> None:
 
 
 def test_quick_ablate_runs_end_to_end(tmp_path: Any) -> None:
-    """The command on three BARN test worlds: the four cells of gap x learning, their effects
+    """The command on BARN's test worlds shipped with the tests (0 and 6): the four cells of
+    gap x learning, their effects
     paired over the worlds, the results file, and the doc block rewritten in place."""
     doc_file = tmp_path / "R.md"
     doc_file.write_text(f"intro\n{ba.DOC_BEGIN}\nold\n{ba.DOC_END}\ntail\n")
     out = subprocess.run(
         [
             *(sys.executable, "-m", "hsoc", "bench", "ablate", "--quick", "--json"),
+            *("--barn-dir", str(BARN)),  # the two test worlds shipped with the tests
             *("--workers", "1", "--out", str(tmp_path), "--doc", str(doc_file)),
         ],
         capture_output=True,
