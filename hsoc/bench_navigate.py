@@ -516,8 +516,8 @@ def _header(doc: Mapping[str, Any]) -> str:
     return (
         f"corpus {m['corpus']}: {n_worlds} worlds ({', '.join(m['split']['worlds_in'])}), "
         f"{len(m['controllers'])} controllers, {len(m['configs'])} configurations, "
-        f"{len(m['seeds'])} seed(s), budget {m['budget_steps']} steps (or {BUDGET_FACTOR:g}x a "
-        f"longer reference path's); {m['runs']} runs in "
+        f"{len(m['seeds'])} seed(s), budget {m['budget_steps']} steps (BARN's; other worlds: "
+        f"{BUDGET_FACTOR:g}x a longer reference path's); {m['runs']} runs in "
         f"{m['wall_s']} s ({m['engine']}); code {code}"
     )
 
