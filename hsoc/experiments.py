@@ -202,24 +202,8 @@ def run_episode(
     stuck = False
     t0 = time.perf_counter()
     while steps < steps_budget and (keep_going or not out.done):
-        sip, scan = out.sip, out.scans[0]
-        obs: Observation = observation_from(
-            (sip.x, sip.y, sip.th),
-            sip.target,
-            scan.ranges,
-            scan.angles,
-            scan.max_range,
-            collision=new_col,
-            capture=new_cap,
-            stall=sip.stall,
-            vel=sip.v,
-            rvel=sip.w,
-        )
         # the daemon's order: learn at the events of this cycle, then decide
-        if new_col:
-            ctl.learn("collision", obs)
-        if new_cap:
-            ctl.learn("capture", obs)
+        obs = _learn_at_events(ctl, out, new_col, new_cap)
         act = ctl.step(obs)
         out = sim.step([Command(c, arg) for c, arg in action_commands(act)])
         steps += 1
@@ -254,23 +238,7 @@ def run_episode(
         if stop_on_collision and new_col:
             break
     if new_col or new_cap:  # the last cycle's events: the loop ended before it could learn
-        sip, scan = out.sip, out.scans[0]
-        last = observation_from(
-            (sip.x, sip.y, sip.th),
-            sip.target,
-            scan.ranges,
-            scan.angles,
-            scan.max_range,
-            collision=new_col,
-            capture=new_cap,
-            stall=sip.stall,
-            vel=sip.v,
-            rvel=sip.w,
-        )
-        if new_col:
-            ctl.learn("collision", last)
-        if new_cap:
-            ctl.learn("capture", last)
+        _learn_at_events(ctl, out, new_col, new_cap)
     elapsed = time.perf_counter() - t0
     neurons: dict[str, int] = {}
     intro = ctl.introspect()
@@ -317,6 +285,29 @@ def run_episode(
         result["trajectory"] = xs
         result["collision_poses"] = hits
     return result
+
+
+def _learn_at_events(ctl: Controller, out: Any, collision: bool, capture: bool) -> Observation:
+    """The observation of the simulator's output ``out`` with this cycle's event sensors, after
+    ``ctl`` has learned at its events (a collision, then a capture), as the client daemon does."""
+    sip, scan = out.sip, out.scans[0]
+    obs = observation_from(
+        (sip.x, sip.y, sip.th),
+        sip.target,
+        scan.ranges,
+        scan.angles,
+        scan.max_range,
+        collision=collision,
+        capture=capture,
+        stall=sip.stall,
+        vel=sip.v,
+        rvel=sip.w,
+    )
+    if collision:
+        ctl.learn("collision", obs)
+    if capture:
+        ctl.learn("capture", obs)
+    return obs
 
 
 def _near_misses(ctl: Controller) -> int | None:
