@@ -33,7 +33,7 @@ from typing import Any
 
 from hsoc import bench_navigate as nav
 from hsoc import experiments as ex
-from hsoc.bench_paper import Progress, _write_json
+from hsoc.bench_paper import Progress, _write_json, rewrite_block
 from hsoc.corpus import CorpusError
 
 #: Each part: what it is, and the ``cm`` parameters that switch it off.
@@ -259,16 +259,7 @@ def format_markdown(doc: Mapping[str, Any]) -> str:
 
 def update_doc(path: str, doc: Mapping[str, Any]) -> None:
     """Rewrite ``path``'s ablate block; ValueError when it has none."""
-    with open(path, encoding="utf-8") as f:
-        text = f.read()
-    i, j = text.find(DOC_BEGIN), text.find(DOC_END)
-    if i < 0 or j < i:
-        raise ValueError(f"{path}: no block '{DOC_BEGIN}' ... '{DOC_END}' to rewrite")
-    new = text[: i + len(DOC_BEGIN)] + "\n" + format_markdown(doc) + text[j:]
-    tmp = path + ".tmp"
-    with open(tmp, "w", encoding="utf-8") as f:
-        f.write(new)
-    os.replace(tmp, path)
+    rewrite_block(path, DOC_BEGIN, DOC_END, format_markdown(doc))
 
 
 def main(

@@ -44,7 +44,7 @@ from pathlib import Path
 from typing import Any
 
 from hsoc import experiments as ex
-from hsoc.bench_paper import CONFIG_LABELS, Progress, _write_json
+from hsoc.bench_paper import CONFIG_LABELS, Progress, _write_json, rewrite_block
 from hsoc.corpus import SPLIT, CorpusError, WorldSpec, evenly, resolve
 
 #: The controllers a navigation bench compares, when they are registered.
@@ -648,7 +648,7 @@ def update_doc(path: str, doc: Mapping[str, Any], png: str | None = None) -> Non
     with open(path, encoding="utf-8") as f:
         text = f.read()
     i, j = text.find(begin), text.find(end)
-    if i < 0 or j < i:
+    if i < 0 or j < i:  # checked before the PNG is copied
         raise ValueError(f"{path}: no block '{begin}' ... '{end}' to rewrite")
     body = format_markdown(doc)
     if png is not None:
@@ -658,11 +658,7 @@ def update_doc(path: str, doc: Mapping[str, Any], png: str | None = None) -> Non
         if os.path.abspath(png) != dest:
             shutil.copyfile(png, dest)
         body += f"\n\n![success against difficulty, {corpus}]({rel})"
-    new = text[: i + len(begin)] + "\n" + body + "\n" + text[j:]
-    tmp = path + ".tmp"
-    with open(tmp, "w", encoding="utf-8") as f:
-        f.write(new)
-    os.replace(tmp, path)
+    rewrite_block(path, begin, end, body + "\n")
 
 
 # ---------------------------------------------------------------- the command

@@ -849,14 +849,25 @@ DOC_BEGIN = "<!-- hsoc bench paper: generated, do not edit by hand -->"
 DOC_END = "<!-- end of hsoc bench paper -->"
 
 
-def update_doc(path: str, doc: Mapping[str, Any]) -> None:
-    """Rewrite ``path``'s paper block with :func:`format_markdown` and the run's identity;
-    ValueError when the file has no such block (it is never appended blindly)."""
+def rewrite_block(path: str, begin: str, end: str, body: str) -> None:
+    """Replace what lies between the markers ``begin`` and ``end`` of the Markdown file
+    ``path`` with ``body``, atomically; ValueError when the file has no such block (a bench
+    never appends to a file blindly). Every bench's ``--doc`` goes through here."""
     with open(path, encoding="utf-8") as f:
         text = f.read()
-    i, j = text.find(DOC_BEGIN), text.find(DOC_END)
+    i, j = text.find(begin), text.find(end)
     if i < 0 or j < i:
-        raise ValueError(f"{path}: no block '{DOC_BEGIN}' ... '{DOC_END}' to rewrite")
+        raise ValueError(f"{path}: no block '{begin}' ... '{end}' to rewrite")
+    new = text[: i + len(begin)] + "\n" + body + text[j:]
+    tmp = path + ".tmp"
+    with open(tmp, "w", encoding="utf-8") as f:
+        f.write(new)
+    os.replace(tmp, path)
+
+
+def update_doc(path: str, doc: Mapping[str, Any]) -> None:
+    """Rewrite ``path``'s paper block with :func:`format_markdown` and the run's identity
+    (:func:`rewrite_block`)."""
     m = doc["meta"]
     code = m.get("code", {})
     commit = str(code.get("commit", code.get("package", "?")))[:12]
@@ -865,11 +876,7 @@ def update_doc(path: str, doc: Mapping[str, Any]) -> None:
         f"{m.get('runs', '?')} runs, seeds {seeds[0]}-{seeds[-1]}, in {m.get('wall_s', '?')} s; "
         f"code {commit}{' (dirty)' if code.get('dirty') else ''}\n\n"
     )
-    new = text[: i + len(DOC_BEGIN)] + "\n" + head + format_markdown(doc) + text[j:]
-    tmp = path + ".tmp"
-    with open(tmp, "w", encoding="utf-8") as f:
-        f.write(new)
-    os.replace(tmp, path)
+    rewrite_block(path, DOC_BEGIN, DOC_END, head + format_markdown(doc))
 
 
 def _write_json(path: str, doc: Mapping[str, Any]) -> None:
