@@ -32,52 +32,53 @@ from __future__ import annotations
 
 import math
 import os
-from typing import Any
+from collections.abc import Iterable
+from typing import Any, cast
 
 import numpy as np
 
 from . import kernels
 from .base import Action, Observation, SameAngles
 from .fields import (
-    DEFAULT_D_MAX,
     DEFAULT_REACH,
-    N_SENSORS,
     obstacle_field,
     target_direction_field,
     target_distance_field,
 )
 from .gap import GapSeeking
 from .innate import (
-    ARC_SHORT_DEG,
     DEFAULT_SPEED,
     FRONT_LIMIT,
     MAX_SECTOR_HALF,
-    MEMORY_CYCLES,
-    NO_BEHIND_YIELD,
-    TIE_BREAKS,
+    ObstacleAvoidance,
     Proposal,
     TargetSeeking,
-    innate_oa,
-    oa_on_tie,
     resolve,
-    ts_yield_behind,
 )
-from .limiter import SpeedLimiter
 from .networks import FuzzyNetwork
+from .parts import (
+    Credit,
+    Fields,
+    Learner,
+    Limiter,
+    Monotony,
+    Neurons,
+    OAOption,
+    Output,
+    Override,
+    Part,
+    PartSpec,
+    ProposalPart,
+    TurnGuard,
+    Weighted,
+    build,
+    flat,
+)
 
-#: Output-neuron forms (how y_OD, y_TA, y_TD become w_OA, w_TS), see CoordinationModule.weigh.
-OUTPUTS = ("additive", "gated_oa", "gated_ts", "switch")
-#: What seeks the target: TS's raw bearing, or gap seeking's open heading (controller.gap).
-SEEKS = ("target", "gap")
-#: How monotony teaches OD (CoordinationModule, ``monotony_extinction``).
-MONOTONY_EXTINCTIONS = ("firing", "match")
-#: Events ``learn`` accepts; "monotony" and "near_miss" the module also fires itself
-#: (``monotony_steps``, ``near_miss``).
+#: The events every module learns at; its parts add theirs ("monotony", "near_miss").
+BASE_EVENTS = ("collision", "capture")
+#: Every event some part may fire, for callers that list them.
 EVENTS = ("collision", "capture", "monotony", "near_miss")
-#: A near miss re-arms once the path ahead is this many times the ``near_miss`` distance clear.
-NEAR_MISS_REARM = 2.0
-#: ``y_OD`` below which OD counts as silent for ``oa_reflex``: nothing it learned matches.
-REFLEX_SILENT = 0.1
 
 
 class SectorPool:
@@ -126,342 +127,150 @@ class SectorPool:
 
 
 class CoordinationModule:
-    """OA + TS + the CM (OD, TA, TD) + the output neuron: the paper's whole controller.
+    """OA + TS + the CM (OD, TA, TD) + the output neuron, with a short list of parts.
 
-    Parameters (defaults chosen by measurement, docs/CONTROLLER.md):
+    ``parts``: the parts (``controller.parts``: names, Part objects or ``{name: {param:
+    value}}``; None: :data:`~controller.parts.DEFAULT_PARTS`, today's ``cm``); ``without``:
+    names dropped from that list; ``settings``: ``"part.param": value`` for a part in the list
+    (``"switch.distance": 0.6``). Each part owns its parameters; a part left out is off.
+
+    The module's own parameters are its learning rule and what the behaviours share:
 
     - ``vigilance``: a learning event adds a neuron when the best match is below it;
     - ``rate``: how far the winning prototype moves toward the input (alpha);
     - ``weight_rate``: how far the winner's value moves toward the event's target (eta);
-    - ``v0``: how far a new neuron's value starts from the network's current output toward the
-      target (1: at the target);
-    - ``bias``: the output neuron's equal starting weight ``b`` of both behaviours;
-    - ``history``/``credit_decay``: at a collision, learn from the last H fields, the h-th back
-      with credit ``credit_decay**h``;
-    - ``capture_history``/``capture_decay``: the same at a capture (the approach to a target is
-      longer than the last moments before a collision, and TS has earned credit along it);
-    - ``similarity`` (OD) / ``target_similarity`` (TA, TD), ``od_width``/``ta_width``/
-      ``td_width``, ``od_spread``/``ta_spread``/``td_spread``, ``tnorm``, ``snorm``,
-      ``background``, ``od_update``: the fuzzy neurons (``controller.networks``);
-    - ``od_sensors``: OD reads the scan resampled to this many sectors over the front
-      (:class:`SectorPool`; the paper's 50 obstacle sensors), or the raw beams with 0;
+    - ``v0``: how far a new neuron's value starts from the network's output toward the target;
+    - ``capacity``: neurons per network at most; ``prune_below``: max/probsum networks drop
+      neurons of lower value;
+    - ``decay``: every learning event moves all values toward 0 by this fraction;
     - ``extinction``: the step, relative to the event's own, at which the *opposite* event
       teaches a network that its recent inputs were harmless (OD at a capture or monotony) or
       that seeking there did not pay (TA/TD at a collision); 0 turns it off;
-    - ``decay``: every learning event moves all values toward 0 by this fraction;
-    - ``prune_below``: max/probsum networks drop neurons of lower value;
-    - ``monotony_steps``: after this many decisions with neither collision nor capture the
-      module fires a "monotony" event (0: never): TA/TD learn the current target fields as at a
-      capture, OD learns the current landscape as harmless (``extinction``), so a robot that OA
-      keeps circling learns to let TS pull harder;
-    - ``contact_learning``: while the SIP reports a stall (still in contact after a
-      collision), OD learns the current landscape as dangerous every cycle;
-    - ``monotony_extinction``: how monotony teaches OD that the current landscape is harmless:
-      ``"firing"`` weakens the neuron that sets ``y_OD`` (:meth:`FuzzyNetwork.extinguish`),
-      ``"match"`` learns it like any event (adapts the best match if it is at least
-      ``vigilance``, which an OR neuron's partial match never is);
-    - ``oa_hold``: OA's last turn is held for up to this many cycles while OA proposes no turn
-      (nothing in reach, or "straight on" beside an obstacle), so an obstacle a sparse ranger
-      sees only every other cycle is still turned away from (0: off, the innate OA as is);
-    - ``near_miss``: a virtual bumper (m): when the nearest obstacle in the body's path (OA's
-      corridor) comes within this distance of the body, OD learns the approach as at a
-      collision -- OD only, TA/TD keep their values and the monotony clock runs on -- once per
-      approach (it re-arms when the gap opens past NEAR_MISS_REARM times the distance); 0: off,
-      OD learns at real collisions only (the paper);
-    - ``od_mirror``: OD learns every dangerous landscape (collision, near miss, contact) also
-      mirrored left-right: the robot and its rangers are symmetric, so a corner that was
-      dangerous on the left is as dangerous on the right (:meth:`_danger`; the pooled sectors
-      are symmetric, raw beams only if their angles are); False: as met only (versions 1-3);
-    - ``tie_break``: when the output neuron's two weights are equal -- nothing OD, TA or TD
-      has learned applies, as in an untrained module -- and OA and TS turn opposite ways, their
-      mean is straight on, into what OA turns from: ``"oa"`` takes OA's turn then
-      (:func:`controller.innate.oa_on_tie`), ``"mean"`` the weighted mean as always (the
-      paper's output neuron, versions 1-3);
-    - ``contact_reflex``: while the SIP reports a stall (in contact) OA alone steers -- it
-      turns away from what the robot is pressed against -- whatever the weights say; False:
-      the weighted mean also in contact (versions 1-3), where OA and TS pulling opposite ways
-      with near-equal weights can hold a frozen module against a wall for good;
-    - ``behind_yield`` (degrees, 90-180): with the target more than this far behind, TS's turn
-      goes OA's way when the two turn opposite ways (:func:`controller.innate.ts_yield_behind`):
-      either turn brings such a target ahead, and the mean of opposite turns is straight on,
-      into what OA turns from -- after a capture in a corner, say, with the next target behind;
-      180: never (versions 1-4);
-    - ``behind_yield_cycles``: TS yields on at most this many cycles per target (the budget
-      comes back with each capture and each ``reset``): enough for a turnaround (180 deg at a
-      Pioneer's 1 rad/s is about 31 cycles), not for good -- a TS that always yields lets OA's
-      side circle a frozen robot in a pocket; 0: never yields;
-    - ``turn_guard_cycles``: the turn guard (:meth:`_turn_guard`): with a sparse ranger the
-      output turns no further toward a side than OA does while that side's turning disk holds
-      a reading -- a side sonar sees a bar whose end lies between the front sonars, where TS's
-      turn would sweep the body -- on at most this many cycles per target (the budget comes
-      back with each capture and each ``reset``), so a target beside a wall is not refused
-      for good; 0: off (versions 1-5);
-    - ``turn_guard_gap`` (degrees): the guard acts only for rangers whose widest gap between
-      neighbouring beams ahead exceeds this (the 7 sonars: 60; the laser: 0.5, where OA sees
-      everything the turn would sweep); 0: every ranger;
-    - ``oa_arc_sides``: OA also chooses its side by the arc test
-      (:meth:`ObstacleAvoidance.arc_clearance`: how far the body could turn along its real arc
-      each way before it touches a reading); False: by the turning disk alone (versions 1-6,
-      and version 7's default until 2026-12-18);
-    - ``oa_arc_short`` (degrees, 0-180): a committed OA leaves a side whose arc touches a
-      reading before this much turn for one that clears ARC_SWITCH (40 deg) more -- OA's
-      ``arc_short`` (:data:`~controller.innate.ARC_SHORT_DEG`); 0: never;
-    - ``oa_reversal``: a committed OA keeps a short side rather than leave it for one whose
-      arc, followed from the reversal the robot must first make, clears less than its own
-      followed from the turn it is making -- OA's ``reversal`` (step 6 of
-      :class:`~controller.innate.ObstacleAvoidance`); False: the arc test alone (versions
-      1-10);
-    - ``oa_reflex`` (m): while OD is silent (``y_OD`` below REFLEX_SILENT: nothing it has
-      learned matches the landscape) and OA's corridor is blocked nearer than this, OA alone
-      steers -- a module that has learned no danger here defers to the innate reflex rather
-      than to what TA/TD learned of seeking, which an untrained OD's weight cannot outvote;
-      once OD has learned the landscape its output decides again; 0: off (versions 1-8);
-    - ``oa_memory`` (cycles): OA's scan memory (:class:`~controller.innate.ScanMemory`): what
-      a sparse ranger saw in the path over the last cycles is folded into the scan that OA,
-      the fields and so OD read; 0: off (versions 1-7);
-    - ``output``/``contrast``: the output neuron's form (OUTPUTS: ``"switch"``, the default
-      since version 12, or one of the weighted means) and an exponent on both weights of a
-      weighted form (1: the plain weighted mean);
-    - ``capacity``: neurons per network at most;
-    - ``speed``, ``reach``, ``d_max``, ``n_direction``, ``n_distance``: shared with the innate
-      modules and ``controller.fields``;
-    - ``seek``: what proposes the seeking turn: ``"target"``, TS on the target's bearing (the
-      paper's, versions 1-11), or ``"gap"``, :class:`~controller.gap.GapSeeking`'s open heading
-      nearest the target (TA and TD still read the target itself);
-    - ``limiter``: :class:`~controller.limiter.SpeedLimiter` caps the speed by OA's free
-      distance; False: the constant ``speed`` (versions 1-11);
-    - ``switch_distance``, ``switch_span`` (m): the ``"switch"`` output neuron (:meth:`_switch`):
-      OA alone while the nearest reading ahead is nearer than ``switch_distance + switch_span
-      y_OD``, the seeking behaviour alone beyond, so OD's learned risk widens OA's zone (TA and
-      TD learn, but do not steer, under it); moot for the weighted forms.
+    - ``speed`` (m/s) and ``reach`` (m): the behaviours' speed and OA's reach, which is also
+      the obstacle field's.
 
     The learned state: ``od``, ``ta``, ``td`` (their ``prototypes``, ``weights``, ``wins``) and
     the counters ``collisions``, ``captures``, ``monotonies``, ``contacts``, ``near_misses``,
-    ``decisions``.
-    ``learning`` False freezes it (the module acts; ``learn`` and the internal events do
-    nothing).
+    ``decisions``. ``learning`` False freezes it (the module acts; ``learn`` and the parts'
+    events do nothing). :meth:`from_flat` builds one from the flat parameters of state formats
+    1-12 (``controller.cm_flat``).
     """
 
     name = "CM"
 
     def __init__(
         self,
+        parts: Iterable[PartSpec] | str | None = None,
+        *,
+        without: Iterable[str] = (),
         vigilance: float = 0.9,
         rate: float = 0.2,
         weight_rate: float = 0.3,
         v0: float = 1.0,
-        bias: float = 0.05,
-        history: int = 10,
-        credit_decay: float = 1.0,
-        capture_history: int = 10,
-        capture_decay: float = 0.85,
-        similarity: str = "or_min",
-        target_similarity: str = "dice",
-        od_width: float = 1.0,
-        od_sensors: int = N_SENSORS,
-        od_spread: float = 0.0,
-        ta_width: float = 1.0,
-        td_width: float = 1.0,
-        ta_spread: float = 3.0,
-        td_spread: float = 3.0,
-        tnorm: str = "product",
-        snorm: str = "max",
-        background: float = 0.1,
-        od_update: str = "move",
-        extinction: float = 0.3,
-        decay: float = 0.0,
-        prune_below: float = 0.05,
-        monotony_steps: int = 40,
-        contact_learning: bool = True,
-        oa_hold: int = 10,
-        monotony_extinction: str = "firing",
-        near_miss: float = 0.0,
-        od_mirror: bool = True,
-        tie_break: str = "oa",
-        contact_reflex: bool = True,
-        behind_yield: float = 150.0,
-        behind_yield_cycles: int = 30,
-        turn_guard_cycles: int = 1000,
-        turn_guard_gap: float = 5.0,
-        oa_arc_sides: bool = True,
-        oa_arc_short: float = ARC_SHORT_DEG,
-        oa_reversal: bool = True,
-        oa_memory: int = MEMORY_CYCLES,
-        oa_reflex: float = 0.0,
-        output: str = "switch",
-        contrast: float = 4.0,
         capacity: int = 200,
+        prune_below: float = 0.05,
+        decay: float = 0.0,
+        extinction: float = 0.3,
         speed: float = DEFAULT_SPEED,
         reach: float = DEFAULT_REACH,
-        d_max: float = DEFAULT_D_MAX,
-        n_direction: int = N_SENSORS,
-        n_distance: int = N_SENSORS,
-        seek: str = "gap",
-        limiter: bool = True,
-        switch_distance: float = 0.45,
-        switch_span: float = 0.5,
+        **settings: Any,
     ) -> None:
-        if not switch_distance >= 0.0 or not switch_span >= 0.0:
-            raise ValueError("switch_distance and switch_span must be >= 0 m")
-        if seek not in SEEKS:
-            raise ValueError(f"seek must be one of {SEEKS}, got {seek!r}")
-        if output not in OUTPUTS:
-            raise ValueError(f"output must be one of {OUTPUTS}, got {output!r}")
-        if history < 1 or capture_history < 1:
-            raise ValueError("history and capture_history must be >= 1")
-        for key, val in (
-            ("credit_decay", credit_decay),
-            ("capture_decay", capture_decay),
-            ("extinction", extinction),
-        ):
-            if not 0.0 <= val <= 1.0:
-                raise ValueError(f"{key} must be in [0, 1], got {val!r}")
+        flat_names = [k for k in settings if "." not in k]
+        if flat_names:
+            from .cm_flat import hint
+
+            raise TypeError(hint(flat_names[0]))
+        if not 0.0 <= extinction <= 1.0:
+            raise ValueError(f"extinction must be in [0, 1], got {extinction!r}")
         if not 0.0 <= decay < 1.0:
             raise ValueError(f"decay must be in [0, 1), got {decay!r}")
-        if bias < 0.0 or not math.isfinite(bias):
-            raise ValueError(f"bias must be >= 0, got {bias!r}")
-        if contrast <= 0.0 or not math.isfinite(contrast):
-            raise ValueError(f"contrast must be > 0, got {contrast!r}")
-        if monotony_steps < 0:
-            raise ValueError(f"monotony_steps must be >= 0, got {monotony_steps!r}")
-        if oa_hold < 0:
-            raise ValueError(f"oa_hold must be >= 0, got {oa_hold!r}")
-        if near_miss < 0.0 or not math.isfinite(near_miss):
-            raise ValueError(f"near_miss must be >= 0 (m), got {near_miss!r}")
-        if not 90.0 <= behind_yield <= NO_BEHIND_YIELD:
-            raise ValueError(
-                f"behind_yield must be in [90, {NO_BEHIND_YIELD:g}] degrees, got {behind_yield!r}"
-            )
-        if behind_yield_cycles < 0:
-            raise ValueError(f"behind_yield_cycles must be >= 0, got {behind_yield_cycles!r}")
-        if turn_guard_cycles < 0:
-            raise ValueError(f"turn_guard_cycles must be >= 0, got {turn_guard_cycles!r}")
-        if not 0.0 <= turn_guard_gap <= 180.0:
-            raise ValueError(f"turn_guard_gap must be in [0, 180] degrees, got {turn_guard_gap!r}")
-        if tie_break not in TIE_BREAKS:
-            raise ValueError(f"tie_break must be one of {TIE_BREAKS}, got {tie_break!r}")
-        if monotony_extinction not in MONOTONY_EXTINCTIONS:
-            raise ValueError(
-                f"monotony_extinction must be one of {MONOTONY_EXTINCTIONS}, "
-                f"got {monotony_extinction!r}"
-            )
         self.vigilance = float(vigilance)
         self.rate = float(rate)
         self.weight_rate = float(weight_rate)
         self.v0 = float(v0)
-        self.bias = float(bias)
-        self.history = int(history)
-        self.credit_decay = float(credit_decay)
-        self.capture_history = int(capture_history)
-        self.capture_decay = float(capture_decay)
-        self.similarity = similarity
-        self.target_similarity = target_similarity
-        self.od_width = float(od_width)
-        self.od_sensors = int(od_sensors)
-        self.od_spread = float(od_spread)
-        self.ta_width = float(ta_width)
-        self.td_width = float(td_width)
-        self.ta_spread = float(ta_spread)
-        self.td_spread = float(td_spread)
-        self.tnorm = tnorm
-        self.snorm = snorm
-        self.background = float(background)
-        self.od_update = od_update
-        self.extinction = float(extinction)
-        self.decay = float(decay)
-        self.prune_below = float(prune_below)
-        self.monotony_steps = int(monotony_steps)
-        self.contact_learning = bool(contact_learning)
-        self.oa_hold = int(oa_hold)
-        self.monotony_extinction = monotony_extinction
-        self.near_miss = float(near_miss)
-        self.od_mirror = bool(od_mirror)
-        self.tie_break = tie_break
-        self.contact_reflex = bool(contact_reflex)
-        self.behind_yield = float(behind_yield)
-        self.behind_yield_cycles = int(behind_yield_cycles)
-        self.turn_guard_cycles = int(turn_guard_cycles)
-        self.turn_guard_gap = float(turn_guard_gap)
-        self._guard_gap = math.radians(self.turn_guard_gap)
-        self.oa_arc_sides = bool(oa_arc_sides)
-        if not 0.0 <= oa_arc_short <= 180.0:
-            raise ValueError(f"oa_arc_short must be in [0, 180] deg, got {oa_arc_short!r}")
-        self.oa_arc_short = float(oa_arc_short)
-        self.oa_reversal = bool(oa_reversal)
-        if oa_memory < 0:
-            raise ValueError(f"oa_memory must be >= 0 cycles, got {oa_memory!r}")
-        self.oa_memory = int(oa_memory)
-        if not oa_reflex >= 0.0:
-            raise ValueError(f"oa_reflex must be >= 0 m, got {oa_reflex!r}")
-        self.oa_reflex = float(oa_reflex)
-        self.output = output
-        self.contrast = float(contrast)
         self.capacity = int(capacity)
+        self.prune_below = float(prune_below)
+        self.decay = float(decay)
+        self.extinction = float(extinction)
         self.speed = float(speed)
         self.reach = float(reach)
-        self.d_max = float(d_max)
-        self.n_direction = int(n_direction)
-        self.n_distance = int(n_distance)
-        self.seek = seek
-        self.limiter = bool(limiter)
-        self.switch_distance = float(switch_distance)
-        self.switch_span = float(switch_span)
+        #: the parts, in stage order (``controller.parts``)
+        self.parts: tuple[Part, ...] = tuple(build(parts, without, settings))
+        by_name = {p.name: p for p in self.parts}
+        self._output = cast(Output, next(p for p in self.parts if p.slot == "output"))
+        self._credit = cast(Credit, by_name["credit"])
+        self._fields = cast(Fields, by_name["fields"])
+        self._neurons = cast(Neurons, by_name["neurons"])
+        self._proposers = [p for p in self.parts if isinstance(p, ProposalPart)]
+        self._overrides = [p for p in self.parts if isinstance(p, Override)]
+        self._learners = [p for p in self.parts if isinstance(p, Learner)]
+        self._limiters = [p for p in self.parts if isinstance(p, Limiter)]
+        self._mirror = "mirror" in by_name
+        self._monotony = cast(Monotony | None, by_name.get("monotony"))
+        #: the events ``learn`` accepts: the client's two and those the parts fire
+        self.events: tuple[str, ...] = BASE_EVENTS + tuple(
+            e for p in self.parts for e in p.events
+        )
 
+        f, n = self._fields, self._neurons
         common: dict[str, Any] = {
             "vigilance": vigilance,
             "rate": rate,
             "weight_rate": weight_rate,
             "v0": v0,
-            "tnorm": tnorm,
-            "snorm": snorm,
+            "tnorm": n.tnorm,
+            "snorm": n.snorm,
             "capacity": capacity,
             "prune_below": prune_below,
-            "background": background,
+            "background": n.background,
         }
-        self._pool = SectorPool(self.od_sensors) if self.od_sensors else None
+        self._pool = SectorPool(f.od_sensors) if f.od_sensors else None
         #: whether OD's field has a left-right mirror (the pool's sectors are symmetric)
         self._mirrorable = self._pool is not None
         self._raw_angles: np.ndarray | None = None
         self.od = FuzzyNetwork(
             "OD",
-            self.od_sensors or None,
-            width=od_width,
-            similarity=similarity,
-            spread=od_spread,
-            update=od_update,
+            f.od_sensors or None,
+            width=n.od_width,
+            similarity=n.similarity,
+            spread=n.od_spread,
+            update=n.od_update,
             **common,
         )
         self.ta = FuzzyNetwork(
             "TA",
-            n_direction,
-            width=ta_width,
-            similarity=target_similarity,
-            spread=ta_spread,
+            f.n_direction,
+            width=n.ta_width,
+            similarity=n.target_similarity,
+            spread=n.ta_spread,
             circular=True,
             **common,
         )
         self.td = FuzzyNetwork(
             "TD",
-            n_distance,
-            width=td_width,
-            similarity=target_similarity,
-            spread=td_spread,
+            f.n_distance,
+            width=n.td_width,
+            similarity=n.target_similarity,
+            spread=n.td_spread,
             **common,
         )
-        self.oa = innate_oa(
-            speed,
-            self.oa_arc_sides,
-            self.oa_memory,
-            self.oa_arc_short,
-            reach=reach,
-            reversal=self.oa_reversal,
-        )
-        self.ts = TargetSeeking(speed=speed, n_direction=n_direction)
-        self.gap = GapSeeking(speed=speed) if seek == "gap" else None
-        self._limiter = SpeedLimiter() if self.limiter else None
-        self._credits = [self.credit_decay**h for h in range(self.history)]
-        self._capture_credits = [self.capture_decay**h for h in range(self.capture_history)]
-        self._ring_size = max(self.history, self.capture_history)
+        # OA as first built, with the options its parts set
+        oa_options: dict[str, Any] = {
+            "arc_sides": False,
+            "memory_cycles": 0,
+            "arc_short": 0.0,
+            "reversal": False,
+            "contact_turn": False,
+        }
+        for p in self.parts:
+            if isinstance(p, OAOption):
+                oa_options.update(p.oa_options())
+        self.oa = ObstacleAvoidance(speed=self.speed, reach=self.reach, **oa_options)
+        self.ts = TargetSeeking(speed=self.speed, n_direction=f.n_direction)
+        self.gap = GapSeeking(speed=self.speed) if "gap" in by_name else None
+        self._credits = self._credit.credits("collision")
+        self._capture_credits = self._credit.credits("capture")
+        self._ring_size = max(len(self._credits), len(self._capture_credits))
         #: True: learn at events; False: frozen (act only).
         self.learning = True
         # learned counters
@@ -474,28 +283,42 @@ class CoordinationModule:
         self._ring_o = np.zeros((0, 0))
         self.reset()
 
+    @classmethod
+    def from_flat(cls, **flat: Any) -> CoordinationModule:
+        """The module the flat parameters of state formats 1-12 describe (``oa_hold=0``,
+        ``output="gated_ts"``, ...; any left out at that format's default), deciding as a
+        module built with them did (``controller.cm_flat``)."""
+        from .cm_flat import from_flat
+
+        return cls(**from_flat(flat))
+
+    @property
+    def turn_guards(self) -> int:
+        """Cycles the turn guard changed the output since ``reset`` (0 without ``guard``)."""
+        return sum(p.turns for p in self.parts if isinstance(p, TurnGuard))
+
+    def part(self, name: str) -> Part | None:
+        """The part called ``name``, or None if the module has none."""
+        return next((p for p in self.parts if p.name == name), None)
+
     # ------------------------------------------------------------ contract
 
     def reset(self) -> None:
-        """Forget the per-run transient state: the field history ring and the last outputs."""
+        """Forget the per-run transient state: the field ring, the parts' state, the last
+        outputs."""
         self.oa.reset()
         self.ts.reset()
         if self.gap is not None:
             self.gap.reset()
+        for p in self.parts:
+            p.reset()
         r = self._ring_size
-        self._ring_a = np.zeros((r, self.n_direction))
-        self._ring_b = np.zeros((r, self.n_distance))
+        self._ring_a = np.zeros((r, self._fields.n_direction))
+        self._ring_b = np.zeros((r, self._fields.n_distance))
         if self._ring_o.shape[0] != r:
             self._ring_o = np.zeros((r, 0))
         self._ring_n = 0  # entries filled (at most r)
         self._ring_i = 0  # next slot
-        self._quiet = 0  # decisions since the last event (for monotony)
-        self._held: Proposal | None = None  # OA's last turn (oa_hold)
-        self._held_age = 0  # cycles it has been held
-        self._yields_left = self.behind_yield_cycles  # TS's yields left for this target
-        self._guards_left = self.turn_guard_cycles  # turn-guard cycles left for this target
-        self.turn_guards = 0  # cycles the turn guard changed the output since reset()
-        self._near_armed = True  # a near miss may fire (re-armed once the path is clear)
         self._last: dict[str, float] = {
             "y_OD": 0.0,
             "y_TA": 0.0,
@@ -508,72 +331,53 @@ class CoordinationModule:
         }
 
     def step(self, obs: Observation) -> Action:
-        """One decision: propose (OA, TS) -> weigh (CM) -> resolve (output neuron)."""
+        """One decision: propose (OA, seeking) -> weigh (OD, TA, TD) -> resolve -> override."""
         obs = self.oa.perceive(obs)  # the scan memory: what OA and OD's field read
         o, a, b = self.fields(obs)
-        p_oa = self._hold(self.oa.propose(obs))
+        p_oa = self.oa.propose(obs)
         # TS reads the direction field TA reads: computed once when their widths agree
-        ts = self.ts
         if self.gap is not None:
             p_ts = self.gap.propose(obs)
-        elif ts.n_direction == self.n_direction:
-            p_ts = ts.propose_field(a)
+        elif self.ts.n_direction == self._fields.n_direction:
+            p_ts = self.ts.propose_field(a)
         else:
-            p_ts = ts.propose(obs)
-        if obs.capture:
-            self._yields_left = self.behind_yield_cycles
-            self._guards_left = self.turn_guard_cycles
-        if self.behind_yield < NO_BEHIND_YIELD and self._yields_left > 0:
-            yielded = ts_yield_behind(p_oa, p_ts, obs.target_bearing, self.behind_yield)
-            if yielded is not p_ts:
-                self._yields_left -= 1
-                p_ts = yielded
+            p_ts = self.ts.propose(obs)
+        for proposer in self._proposers:
+            p_oa, p_ts = proposer.propose(self, obs, p_oa, p_ts)
         self._remember(o, a, b)
-        if self.near_miss and self.learning:
-            self._near_miss_check(obs)
-        y_od, y_ta, y_td = self.od.output(o), self.ta.output(a), self.td.output(b)
-        if self.output == "switch":
-            w_oa, w_ts = self._switch(obs, y_od, y_ta * y_td)
-        else:
-            w_oa, w_ts = self.weigh(y_od, y_ta, y_td)
-        dhead = resolve((p_oa, p_ts), (w_oa, w_ts))
-        if self.tie_break == "oa":
-            dhead = oa_on_tie(p_oa, p_ts, w_oa, w_ts, dhead)
-        if self._guards_left > 0:
-            dhead = self._turn_guard(p_oa, dhead)
-        if self.contact_reflex and obs.stall and p_oa.strength > 0.0:
-            dhead = p_oa.dhead  # pressed against something: OA alone turns away
-        reflex = self.oa_reflex > 0.0 and self.oa.last_free < self.oa_reflex
-        if reflex and y_od < REFLEX_SILENT and p_oa.strength > 0.0:
-            dhead = p_oa.dhead  # the path closes where OD knows nothing: OA's reflex
-        self.decisions += 1
-        self._quiet += 1
         if self.learning:
-            if obs.stall and self.contact_learning:
-                # still pressed against what it hit: the collision sensor is still on
-                self.contacts += 1
-                self._danger([o], [1.0])
-            if self.monotony_steps and self._quiet >= self.monotony_steps:
-                self.learn("monotony")
+            for learner in self._learners:
+                learner.sense(self, obs)
+        y_od, y_ta, y_td = self.od.output(o), self.ta.output(a), self.td.output(b)
+        w_oa, w_ts = self._output.weights(obs, y_od, y_ta, y_td)
+        dhead = self._output.settle(p_oa, p_ts, w_oa, w_ts, resolve((p_oa, p_ts), (w_oa, w_ts)))
+        for override in self._overrides:
+            dhead = override.override(self, obs, p_oa, dhead, y_od)
+        self.decisions += 1
+        for learner in self._learners:
+            learner.tick()
+        if self.learning:
+            for learner in self._learners:
+                learner.after(self, obs, o)
         info = self._info(y_od, y_ta, y_td, w_oa, w_ts, p_oa, p_ts, dhead)
         vel = self.speed
-        if self._limiter is not None:
-            vel = self._limiter(vel, self.oa.last_free, obs.stall)
+        for limiter in self._limiters:
+            vel = limiter.limit(vel, self.oa.last_free, obs.stall)
         return Action(dhead=dhead, vel=vel, info=info)
 
     def learn(self, event: str, obs: Observation | None = None) -> None:
-        """Reinforce at ``event`` (one of EVENTS); nothing if frozen.
+        """Reinforce at ``event`` (one of :attr:`events`); nothing if frozen.
 
-        "collision" and "capture" come from the client; "monotony" and "near_miss" the module
-        fires itself (``monotony_steps``, ``near_miss``), and a near miss teaches OD only.
+        "collision" and "capture" come from the client; "monotony" and "near_miss" the parts
+        of those names fire, and a near miss teaches OD only.
 
         Uses the ring of the fields of the last decisions (the inputs just before the event);
         only if no decision has been made yet does it fall back on ``obs``'s own fields.
         """
-        if event not in EVENTS:
-            raise ValueError(f"unknown event {event!r}; known: {', '.join(EVENTS)}")
-        if event != "near_miss":  # a near miss is neither collision nor capture (monotony)
-            self._quiet = 0
+        if event not in self.events:
+            raise ValueError(f"unknown event {event!r}; this module's: {', '.join(self.events)}")
+        for learner in self._learners:
+            learner.on_event(event)
         if not self.learning:
             return
         if self.decay:
@@ -581,9 +385,9 @@ class CoordinationModule:
                 net.decay(1.0 - self.decay)
         ext = self.extinction
         if event in ("collision", "near_miss"):
-            o, a, b = self._recent(self.history, obs)
+            o, a, b = self._recent(len(self._credits), obs)
             c = self._credits[: len(o)]
-            self._danger(o, c)
+            self.danger(o, c)
             if event == "near_miss":
                 # OD only: the approach was risky; whether seeking there pays is for a real
                 # collision or a capture to say (TA/TD extinction here loses targets by walls)
@@ -595,7 +399,7 @@ class CoordinationModule:
                 self.td.reinforce(b, c, 0.0, ext)
         elif event == "capture":
             self.captures += 1
-            o, a, b = self._recent(self.capture_history, obs)
+            o, a, b = self._recent(len(self._capture_credits), obs)
             c = self._capture_credits[: len(o)]
             self.ta.reinforce(a, c, 1.0)
             self.td.reinforce(b, c, 1.0)
@@ -606,7 +410,8 @@ class CoordinationModule:
             o, a, b = self._recent(1, obs)
             self.ta.reinforce(a, [1.0] * len(a), 1.0)
             self.td.reinforce(b, [1.0] * len(b), 1.0)
-            if ext and self.monotony_extinction == "firing":
+            firing = self._monotony is not None and self._monotony.extinction == "firing"
+            if ext and firing:
                 for x in o:
                     self.od.extinguish(x, ext)
             elif ext:
@@ -627,118 +432,27 @@ class CoordinationModule:
             ang = np.asarray(obs.angles, dtype=np.float64)
             self._mirrorable = bool(np.allclose(ang, -ang[::-1], atol=1e-9))
             self._raw_angles = obs.angles
+        f = self._fields
         o = obstacle_field(ranges, obs.max_range, self.reach)
-        a = target_direction_field(obs.target_bearing, self.n_direction)
-        b = target_distance_field(obs.target_distance, self.n_distance, self.d_max)
+        a = target_direction_field(obs.target_bearing, f.n_direction)
+        b = target_distance_field(obs.target_distance, f.n_distance, f.d_max)
         return o, a, b
 
     def weigh(self, y_od: float, y_ta: float, y_td: float) -> tuple[float, float]:
-        """The output neuron's weights (w_OA, w_TS) from the CM outputs; ``s = y_TA y_TD``.
+        """The weighted output neuron's (w_OA, w_TS) (:meth:`controller.parts.Weighted.weigh`);
+        ValueError with the ``switch``, whose weights depend on the scan."""
+        if not isinstance(self._output, Weighted):
+            raise ValueError(f"the {self._output.name!r} output neuron does not weigh alone")
+        return self._output.weigh(y_od, y_ta, y_td)
 
-        - ``"additive"`` (CONTROLLER.md): ``w_OA = b + y_OD``, ``w_TS = b + s``;
-        - ``"gated_oa"``: ``w_OA = b + y_OD (1 - s)``, ``w_TS = b + s``: where seeking has paid
-          off, the obstacle evidence counts less (targets close to obstacles);
-        - ``"gated_ts"``: ``w_OA = b + y_OD``, ``w_TS = b + s (1 - y_OD)``: collision risk
-          inhibits seeking (OD over TA/TD);
-
-        then both raised to ``contrast``. Either way OA's weight counts only when OA has an
-        obstacle within reach (its proposal strength): "w_OA = 0 with nothing in range".
-        """
-        s = y_ta * y_td
-        if self.output == "additive":
-            w_oa, w_ts = self.bias + y_od, self.bias + s
-        elif self.output == "gated_oa":
-            w_oa, w_ts = self.bias + y_od * (1.0 - s), self.bias + s
-        else:
-            w_oa, w_ts = self.bias + y_od, self.bias + s * (1.0 - y_od)
-        if self.contrast != 1.0:
-            w_oa, w_ts = w_oa**self.contrast, w_ts**self.contrast
-        return w_oa, w_ts
-
-    def _switch(self, obs: Observation, y_od: float, s: float) -> tuple[float, float]:
-        """The ``"switch"`` output neuron: OA alone, (1, 0), while the nearest reading ahead
-        (|angle| <= 90 deg; 0 in contact) is nearer than ``switch_distance + switch_span
-        y_OD``, else the seeking behaviour alone, (0, 1): a learned danger widens the zone
-        in which OA alone steers."""
-        if obs.stall:
-            return 1.0, 0.0
-        d = np.asarray(obs.ranges, dtype=np.float64)
-        front = np.abs(np.asarray(obs.angles)) <= FRONT_LIMIT
-        seen = front & np.isfinite(d) & (d < obs.max_range)
-        f = float(d[seen].min()) if seen.any() else math.inf
-        return (1.0, 0.0) if f < self.switch_distance + self.switch_span * y_od else (0.0, 1.0)
-
-    def _turn_guard(self, p_oa: Proposal, dhead: float) -> float:
-        """``dhead``, or OA's turn where a sparse ranger makes ``dhead`` a turn into a reading.
-
-        With beams more than ``turn_guard_gap`` apart (the sonars, not the laser) the output may
-        not turn further toward a side than OA does when that side's turning disk (OA's own
-        test, without its margin) holds a reading: what a side sonar sees may reach into the
-        gap the front sonars do not cover. Spends one of the target's ``turn_guard_cycles``.
-        """
-        if dhead == 0.0 or p_oa.strength <= 0.0 or self.oa.beam_gap <= self._guard_gap:
-            return dhead
-        left, right = self.oa.turnable()
-        if left if dhead > 0.0 else right:
-            return dhead
-        if p_oa.dhead * dhead < 0.0 or abs(dhead) > abs(p_oa.dhead):
-            self._guards_left -= 1
-            self.turn_guards += 1
-            return p_oa.dhead
-        return dhead
-
-    def _hold(self, p: Proposal) -> Proposal:
-        """OA's proposal, or its last turn while it proposes none (``oa_hold`` cycles at most).
-
-        A turn (strength > 0, dhead != 0) is remembered; while OA then has no opinion or only
-        "straight on", the remembered turn stands in for it, up to ``oa_hold`` cycles after the
-        last real one. With 7 single-ray sonars a corner flickers in and out of a ray from one
-        cycle to the next as the robot turns; without the hold OA falls silent every other
-        cycle and TS turns the robot back into it (docs/CONTROLLER.md, "oa_hold").
-        """
-        if not self.oa_hold:
-            return p
-        if p.strength > 0.0 and p.dhead != 0.0:
-            self._held, self._held_age = p, 0
-            return p
-        if self._held is None:
-            return p
-        self._held_age += 1
-        if self._held_age > self.oa_hold:
-            self._held = None
-            return p
-        return self._held
-
-    def _danger(self, xs: list[np.ndarray], credits: list[float]) -> None:
-        """OD learns landscapes ``xs`` as dangerous (value 1), and their mirror images too.
-
-        With ``od_mirror`` (and a field that has one: the pooled sectors, or raw beams whose
-        angles are symmetric about straight ahead) each input's left-right mirror, the field
-        reversed, is learned after the inputs with the same credit: one collision on a left
-        corner teaches the right one as well, instead of waiting for a second one there.
-        """
-        if self.od_mirror and self._mirrorable:
+    def danger(self, xs: list[np.ndarray], credits: list[float]) -> None:
+        """OD learns landscapes ``xs`` as dangerous (value 1), and with ``mirror`` their mirror
+        images too (the field reversed, learned after the inputs with the same credit), where
+        the field has one: the pooled sectors, or raw beams whose angles are symmetric."""
+        if self._mirror and self._mirrorable:
             xs = xs + [x[::-1].copy() for x in xs]
             credits = list(credits) + list(credits)
         self.od.reinforce(xs, credits, 1.0)
-
-    def _near_miss_check(self, obs: Observation) -> None:
-        """Fire a "near_miss" when the path ahead closes to within ``near_miss`` of the body.
-
-        The path is OA's corridor (its free distance, the nearest obstacle ahead inside the
-        body's width); the gap is that distance less the body radius. One event per approach:
-        it re-arms once the gap opens past ``NEAR_MISS_REARM`` times the distance. A contact is
-        a collision, not a near miss (the client reports it).
-        """
-        if obs.stall:
-            self._near_armed = False
-            return
-        gap = self.oa.last_free - self.oa.robot_radius
-        if gap >= NEAR_MISS_REARM * self.near_miss:
-            self._near_armed = True
-        elif self._near_armed and gap < self.near_miss:
-            self._near_armed = False
-            self.learn("near_miss")
 
     # ------------------------------------------------------------ the ring
 
@@ -816,8 +530,9 @@ class CoordinationModule:
     # ------------------------------------------------------------ persistence
 
     def params(self) -> dict[str, Any]:
-        """The hyper-parameters, exactly as given to the constructor."""
-        return {k: getattr(self, k) for k in PARAM_NAMES}
+        """The module's own parameters and its parts (``parts``, comma-separated, and every
+        ``"part.param"``): ``CoordinationModule(**cm.params())`` builds the same module."""
+        return {**{k: getattr(self, k) for k in OWN_PARAMS}, **flat(self.parts)}
 
     def save(self, path: str | os.PathLike[str]) -> None:
         """Write the whole state to ``path`` atomically (``controller.state``)."""
@@ -841,8 +556,8 @@ class CoordinationModule:
         """Fill each network with ``neurons`` random neurons (timing runs only)."""
         for net, width in (
             (self.od, self.od.n_inputs or n_obstacle),
-            (self.ta, self.n_direction),
-            (self.td, self.n_distance),
+            (self.ta, self._fields.n_direction),
+            (self.td, self._fields.n_distance),
         ):
             net.load(
                 rng.random((neurons, width)),
@@ -851,60 +566,16 @@ class CoordinationModule:
             )
 
 
-#: The constructor's parameters, in order: what a saved state records and checks.
-PARAM_NAMES = (
+#: The module's own parameters (the rest belong to its parts): what ``params`` lists first.
+OWN_PARAMS = (
     "vigilance",
     "rate",
     "weight_rate",
     "v0",
-    "bias",
-    "history",
-    "credit_decay",
-    "capture_history",
-    "capture_decay",
-    "similarity",
-    "target_similarity",
-    "od_width",
-    "od_sensors",
-    "od_spread",
-    "ta_width",
-    "td_width",
-    "ta_spread",
-    "td_spread",
-    "tnorm",
-    "snorm",
-    "background",
-    "od_update",
-    "extinction",
-    "decay",
-    "prune_below",
-    "monotony_steps",
-    "contact_learning",
-    "oa_hold",
-    "monotony_extinction",
-    "near_miss",
-    "od_mirror",
-    "tie_break",
-    "contact_reflex",
-    "behind_yield",
-    "behind_yield_cycles",
-    "turn_guard_cycles",
-    "turn_guard_gap",
-    "oa_arc_sides",
-    "oa_arc_short",
-    "oa_reversal",
-    "oa_memory",
-    "oa_reflex",
-    "output",
-    "contrast",
     "capacity",
+    "prune_below",
+    "decay",
+    "extinction",
     "speed",
     "reach",
-    "d_max",
-    "n_direction",
-    "n_distance",
-    "seek",
-    "limiter",
-    "switch_distance",
-    "switch_span",
 )

@@ -42,26 +42,14 @@ What it is, in the paper's terms (section, figure; *brief* = ../shared/design/CO
   exponent (``contrast = 1``): equal weights untrained, the robot that "cannot balance" the
   two behaviours (sec. VII). ``b`` is the CM's 0.05: the paper gives none.
 
-Every hsoc addition it leaves out, with the ``CoordinationModule`` parameter that does so:
-
-- monotony events (``monotony_steps = 0``) and their extinction of OD
-  (``monotony_extinction`` moot);
-- OD's learning in every cycle of contact (``contact_learning = False``);
-- near misses, the virtual bumper (``near_miss = 0``);
-- mirrored danger (``od_mirror = False``);
-- extinction at the opposite event, OD at a capture and TA/TD at a collision
-  (``extinction = 0``), and the slow decay (``decay = 0``);
-- the gated output neuron and its contrast (``output = "additive"``, ``contrast = 1``);
-- OA's turn on a tie (``tie_break = "mean"``) and in contact (``contact_reflex = False``);
-- TS yielding its side when the target is behind (``behind_yield = 180``,
-  ``behind_yield_cycles = 0``);
-- the turn guard (``turn_guard_cycles = 0``; ``turn_guard_gap`` moot);
-- OA's held turn (``oa_hold = 0``) and OA's reflex where OD is silent (``oa_reflex = 0``);
-- OA's arc test (``oa_arc_sides = False``; ``oa_arc_short`` moot, 0), its reversal test
-  (``oa_reversal = False``) and its scan memory (``oa_memory = 0``);
-- OA's turn in contact where the ranger sees nothing (``ObstacleAvoidance(contact_turn=False)``,
-  docs/notes/controller-history.md §8);
-- the 50-sector pool for OD (``od_sensors = 0``, above).
+Every hsoc addition it leaves out is a part of the ``cm`` (``controller.parts``), and
+``cm-paper`` has none of them (:data:`ADDITIONS_OFF`): OA's arc test, reversal test, scan memory
+and turn in contact (``arc``, ``reversal``, ``memory``, ``contact-turn``), gap seeking, OA's
+held turn, TS's yield, near misses, the switch, the turn guard, OA alone in contact or where OD
+is silent, OD's learning in contact, monotony events, mirrored danger and the speed limiter.
+Its slots are the paper's: the additive weighted output neuron with no contrast and the plain
+mean on a tie (``Weighted("additive", contrast=1, tie="mean")``), one decision's credit, OD on
+the raw beams (``Fields(od_sensors=0)``); and the module's own extinction and decay are 0.
 """
 
 from __future__ import annotations
@@ -71,40 +59,15 @@ from typing import Any
 from .base import Observation
 from .cm import CoordinationModule
 from .fields import DEFAULT_D_MAX, DEFAULT_REACH, N_SENSORS
-from .innate import DEFAULT_SPEED, ObstacleAvoidance
+from .innate import DEFAULT_SPEED
+from .parts import CATALOGUE, Credit, Fields, Neurons, Weighted
 
 #: The paper's learning events: a collision (OD) and a capture (TA, TD).
 PAPER_EVENTS = ("collision", "capture")
 
-#: The CoordinationModule parameters that switch hsoc's additions off (the module docstring's
-#: list), fixed: ``cm-paper`` cannot have them on.
-ADDITIONS_OFF: dict[str, Any] = {
-    "monotony_steps": 0,
-    "monotony_extinction": "match",
-    "contact_learning": False,
-    "near_miss": 0.0,
-    "od_mirror": False,
-    "extinction": 0.0,
-    "decay": 0.0,
-    "output": "additive",
-    "contrast": 1.0,
-    "tie_break": "mean",
-    "contact_reflex": False,
-    "behind_yield": 180.0,
-    "behind_yield_cycles": 0,
-    "turn_guard_cycles": 0,
-    "turn_guard_gap": 5.0,
-    "oa_hold": 0,
-    "oa_reflex": 0.0,
-    "oa_arc_sides": False,
-    "oa_arc_short": 0.0,
-    "oa_reversal": False,
-    "oa_memory": 0,
-    "seek": "target",
-    "limiter": False,
-    "switch_distance": 0.45,
-    "switch_span": 0.5,
-}
+#: The parts ``cm-paper`` leaves out (the module docstring's list, ``controller.parts``): every
+#: optional part; it cannot have them.
+ADDITIONS_OFF: tuple[str, ...] = tuple(n for n, cls in CATALOGUE.items() if not cls.slot)
 
 #: The inputs a paper event learns from: the one decision just before it (the paper names the
 #: event's moment, t_c or t_a, and no window).
@@ -193,49 +156,40 @@ class PaperCM(CoordinationModule):
         n_direction: int = N_SENSORS,
         n_distance: int = N_SENSORS,
     ) -> None:
+        given = dict(locals())
+        #: its own parameters, as given (the parts below are built from them)
+        self._paper = {k: given[k] for k in PAPER_PARAM_NAMES}
         super().__init__(
+            parts=[
+                Weighted(form="additive", bias=bias, contrast=1.0, tie="mean"),
+                Credit(history, credit_decay, capture_history, capture_decay),
+                Fields(od_sensors, n_direction, n_distance, d_max),
+                Neurons(
+                    similarity,
+                    target_similarity,
+                    od_width,
+                    ta_width,
+                    td_width,
+                    od_spread,
+                    ta_spread,
+                    td_spread,
+                    tnorm,
+                    snorm,
+                    background,
+                    od_update,
+                ),
+            ],
             vigilance=vigilance,
             rate=rate,
             weight_rate=weight_rate,
             v0=v0,
-            bias=bias,
-            history=history,
-            credit_decay=credit_decay,
-            capture_history=capture_history,
-            capture_decay=capture_decay,
-            similarity=similarity,
-            target_similarity=target_similarity,
-            od_width=od_width,
-            od_sensors=od_sensors,
-            od_spread=od_spread,
-            ta_width=ta_width,
-            td_width=td_width,
-            ta_spread=ta_spread,
-            td_spread=td_spread,
-            tnorm=tnorm,
-            snorm=snorm,
-            background=background,
-            od_update=od_update,
-            prune_below=prune_below,
             capacity=capacity,
+            prune_below=prune_below,
+            decay=0.0,
+            extinction=0.0,
             speed=speed,
             reach=reach,
-            d_max=d_max,
-            n_direction=n_direction,
-            n_distance=n_distance,
-            **ADDITIONS_OFF,
         )
-        # the innate OA as first built: no arc test, reversal test or scan memory (off above),
-        # and no turn in contact where the ranger sees nothing
-        self.oa = ObstacleAvoidance(
-            speed=self.speed,
-            reach=self.reach,
-            arc_sides=False,
-            memory_cycles=0,
-            reversal=False,
-            contact_turn=False,
-        )
-        self.reset()
 
     def learn(self, event: str, obs: Observation | None = None) -> None:
         """Reinforce at a paper event: "collision" (OD) or "capture" (TA, TD); nothing if frozen.
@@ -260,4 +214,4 @@ class PaperCM(CoordinationModule):
 
     def params(self) -> dict[str, Any]:
         """Its own hyper-parameters (:data:`PAPER_PARAM_NAMES`), exactly as given."""
-        return {k: getattr(self, k) for k in PAPER_PARAM_NAMES}
+        return dict(self._paper)

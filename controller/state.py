@@ -60,7 +60,12 @@ if TYPE_CHECKING:
 #: ``oa_arc_sides = False``, ``oa_memory = 0``, ``oa_reflex = 0``, ``oa_arc_short = 90``,
 #: ``oa_reversal = False``, ``seek = "target"``, ``limiter = False``), see :data:`MIGRATIONS`.
 FORMAT = "hsoc-controller-state"
-VERSION = 12
+#: Version 13 records a CM as its own parameters and its parts (``parts`` and every
+#: ``"part.param"``, ``controller.parts``) instead of format 12's flat parameters, which
+#: ``controller.cm_flat`` turns into parts on load.
+VERSION = 13
+#: The last version whose CM files hold flat parameters.
+FLAT_VERSION = 12
 #: What a version-N file lacks of each later version: the values that make it act as saved.
 #: TS on the bearing, no cap (the switch's distances are moot with another output neuron)
 _SINCE_12: dict[str, Any] = {
@@ -102,6 +107,7 @@ MIGRATIONS: dict[int, dict[str, Any]] = {
     10: _SINCE_11,
     11: _SINCE_12,
     12: {},
+    13: {},
 }
 #: Counters every version has; and those a version added (an older file starts them at 0).
 COUNTERS = ("collisions", "captures", "monotonies", "contacts", "decisions")
@@ -310,7 +316,8 @@ def load_controller(path: str | os.PathLike[str]) -> CoordinationModule:
     exactly this build's (same schema): a state saved by a build with other parameters is
     refused rather than guessed at.
     """
-    from .cm import PARAM_NAMES, CoordinationModule
+    from .cm import CoordinationModule
+    from .cm_flat import FLAT_NAMES
     from .cm_paper import PAPER_PARAM_NAMES, PAPER_SINCE, PaperCM
 
     target = os.fspath(path)
@@ -319,7 +326,7 @@ def load_controller(path: str | os.PathLike[str]) -> CoordinationModule:
     names: tuple[str, ...]
     migration: Mapping[str, Any]
     if rec.controller == CoordinationModule.name:
-        cls, names, migration = CoordinationModule, PARAM_NAMES, MIGRATIONS[rec.version]
+        cls, names, migration = CoordinationModule, FLAT_NAMES, MIGRATIONS[rec.version]
     elif rec.controller == PaperCM.name:
         if rec.version < PAPER_SINCE:
             raise StateError(
@@ -336,16 +343,28 @@ def load_controller(path: str | os.PathLike[str]) -> CoordinationModule:
         if k in params:  # an old file cannot know a newer parameter
             raise StateError(f"{target}: version {rec.version} file with parameter {k!r}")
         params[k] = v
-    missing = sorted(set(names) - set(params))
-    unknown = sorted(set(params) - set(names))
-    if missing or unknown:
+    flat = cls is CoordinationModule and rec.version <= FLAT_VERSION
+    if flat or cls is not CoordinationModule:
+        missing = sorted(set(names) - set(params))
+        unknown = sorted(set(params) - set(names))
+        if missing or unknown:
+            raise StateError(
+                f"{target}: incompatible parameters (missing {missing}, unknown {unknown})"
+            )
+    try:
+        if flat:
+            ctl = CoordinationModule.from_flat(**params)
+        else:
+            ctl = cls(**params)
+    except (TypeError, ValueError) as e:
+        raise StateError(f"{target}: invalid parameters: {e}") from e
+    if not flat and ctl.params() != params:
+        recorded = ctl.params()
+        missing = sorted(set(recorded) - set(params))
+        unknown = sorted(set(params) - set(recorded))
         raise StateError(
             f"{target}: incompatible parameters (missing {missing}, unknown {unknown})"
         )
-    try:
-        ctl = cls(**params)
-    except (TypeError, ValueError) as e:
-        raise StateError(f"{target}: invalid parameters: {e}") from e
     expected = {f"{k}_{p}" for k in ("od", "ta", "td") for p in ("prototypes", "weights", "wins")}
     if set(rec.arrays) != expected:
         raise StateError(f"{target}: arrays {sorted(rec.arrays)}, expected {sorted(expected)}")
