@@ -131,7 +131,9 @@ class CoordinationModule:
 
     ``parts``: the parts (``controller.parts``: names, Part objects or ``{name: {param:
     value}}``; None: :data:`~controller.parts.DEFAULT_PARTS`, today's ``cm``); ``without``:
-    names dropped from that list; ``settings``: ``"part.param": value`` for a part in the list
+    names dropped from that list; ``plus``: parts added to it, each replacing the part of its
+    name or slot (``plus=["weighted"]``: the weighted output neuron for the switch);
+    ``settings``: ``"part.param": value`` for a part in the list
     (``"switch.distance": 0.6``). Each part owns its parameters; a part left out is off.
 
     The module's own parameters are its learning rule and what the behaviours share:
@@ -163,6 +165,7 @@ class CoordinationModule:
         parts: Iterable[PartSpec] | str | None = None,
         *,
         without: Iterable[str] = (),
+        plus: Iterable[PartSpec] = (),
         vigilance: float = 0.9,
         rate: float = 0.2,
         weight_rate: float = 0.3,
@@ -195,7 +198,7 @@ class CoordinationModule:
         self.speed = float(speed)
         self.reach = float(reach)
         #: the parts, in stage order (``controller.parts``)
-        self.parts: tuple[Part, ...] = tuple(build(parts, without, settings))
+        self.parts: tuple[Part, ...] = tuple(build(parts, without, settings, plus))
         by_name = {p.name: p for p in self.parts}
         self._output = cast(Output, next(p for p in self.parts if p.slot == "output"))
         self._credit = cast(Credit, by_name["credit"])
@@ -208,9 +211,7 @@ class CoordinationModule:
         self._mirror = "mirror" in by_name
         self._monotony = cast(Monotony | None, by_name.get("monotony"))
         #: the events ``learn`` accepts: the client's two and those the parts fire
-        self.events: tuple[str, ...] = BASE_EVENTS + tuple(
-            e for p in self.parts for e in p.events
-        )
+        self.events: tuple[str, ...] = BASE_EVENTS + tuple(e for p in self.parts for e in p.events)
 
         f, n = self._fields, self._neurons
         common: dict[str, Any] = {

@@ -13,12 +13,14 @@ neuron's ``bias`` under the switch, ``oa_arc_short`` without the arc test).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any
 
 from .fields import DEFAULT_D_MAX, DEFAULT_REACH, N_SENSORS
-from .innate import ARC_SHORT_DEG, DEFAULT_SPEED, MEMORY_CYCLES, NO_BEHIND_YIELD
+from .innate import ARC_SHORT_DEG, DEFAULT_SPEED, MEMORY_CYCLES, NO_BEHIND_YIELD, TIE_BREAKS
 from .limiter import DEFAULT_SLOW_DISTANCE, DEFAULT_SLOW_SPEED, DEFAULT_STOP_DISTANCE
+from .parts import FORMS, MONOTONY_EXTINCTIONS
 
 #: The flat parameters of format 12 and their defaults there, in that format's order.
 FLAT_DEFAULTS: dict[str, Any] = {
@@ -168,6 +170,31 @@ def _nonneg(flat: Mapping[str, Any], key: str) -> Any:
     return value
 
 
+def _validate(f: Mapping[str, Any]) -> None:
+    """The checks format 12's constructor made on parameters whose part may be left out."""
+    checks = (
+        ("behind_yield", 90.0 <= f["behind_yield"] <= NO_BEHIND_YIELD, "in [90, 180] degrees"),
+        ("turn_guard_gap", 0.0 <= f["turn_guard_gap"] <= 180.0, "in [0, 180] degrees"),
+        ("oa_arc_short", 0.0 <= f["oa_arc_short"] <= 180.0, "in [0, 180] degrees"),
+        ("near_miss", math.isfinite(f["near_miss"]), "finite"),
+        ("oa_reflex", math.isfinite(f["oa_reflex"]), "finite"),
+        ("output", f["output"] in (*FORMS, "switch"), f"one of {(*FORMS, 'switch')}"),
+        ("bias", f["bias"] >= 0.0 and math.isfinite(f["bias"]), ">= 0"),
+        ("contrast", f["contrast"] > 0.0 and math.isfinite(f["contrast"]), "> 0"),
+        ("tie_break", f["tie_break"] in TIE_BREAKS, f"one of {TIE_BREAKS}"),
+        (
+            "monotony_extinction",
+            f["monotony_extinction"] in MONOTONY_EXTINCTIONS,
+            f"one of {MONOTONY_EXTINCTIONS}",
+        ),
+        ("switch_distance", f["switch_distance"] >= 0.0, ">= 0 m"),
+        ("switch_span", f["switch_span"] >= 0.0, ">= 0 m"),
+    )
+    for key, ok, what in checks:
+        if not ok:
+            raise ValueError(f"{key} must be {what}, got {f[key]!r}")
+
+
 def from_flat(params: Mapping[str, Any]) -> dict[str, Any]:
     """The constructor arguments (own parameters, ``parts``) the flat ``params`` describe; a
     flat parameter left out takes format 12's default. ValueError for an unknown name or a
@@ -176,6 +203,7 @@ def from_flat(params: Mapping[str, Any]) -> dict[str, Any]:
     if unknown:
         raise ValueError(f"unknown flat parameter {unknown[0]!r}")
     f = {**FLAT_DEFAULTS, **params}
+    _validate(f)
     parts: list[Any] = []
     if f["oa_arc_sides"]:
         parts.append({"arc": {"short": f["oa_arc_short"]}})

@@ -87,7 +87,7 @@ class Part:
         """Forget the per-run state (a new run, or ``CoordinationModule.reset``)."""
 
     def __eq__(self, other: object) -> bool:
-        return type(other) is type(self) and other.params() == self.params()  # type: ignore[attr-defined]
+        return type(other) is type(self) and other.params() == self.params()
 
     def __hash__(self) -> int:
         return hash((self.name, tuple(self.params().items())))
@@ -637,8 +637,8 @@ class Fields(Part):
         n_distance: int = N_SENSORS,
         d_max: float = DEFAULT_D_MAX,
     ) -> None:
-        _check(od_sensors == 0 or od_sensors >= 2, f"fields.od_sensors: 0 or >= 2, got {od_sensors!r}")
-        _check(n_direction >= 2 and n_distance >= 2, "fields: need >= 2 direction and distance sensors")
+        _check(od_sensors == 0 or od_sensors >= 2, f"fields.od_sensors: 0 or >= 2, {od_sensors!r}")
+        _check(n_direction >= 2 and n_distance >= 2, "fields: need >= 2 target sensors each")
         _check(d_max > 0.0 and math.isfinite(d_max), f"fields.d_max must be > 0 m, got {d_max!r}")
         self.od_sensors = int(od_sensors)
         self.n_direction = int(n_direction)
@@ -780,17 +780,30 @@ def _make(name: str, kw: dict[str, Any]) -> Part:
     return cls(**kw)
 
 
+def _name(spec: PartSpec) -> str:
+    if isinstance(spec, str):
+        return spec
+    if isinstance(spec, Part):
+        return spec.name
+    if isinstance(spec, Mapping) and len(spec) == 1:
+        return str(next(iter(spec)))
+    raise ValueError(f"a part is a name, a Part or {{name: {{param: ...}}}}, got {spec!r}")
+
+
 def build(
     parts: Iterable[PartSpec] | str | None = None,
     without: Iterable[str] = (),
     settings: Mapping[str, Any] | None = None,
+    plus: Iterable[PartSpec] = (),
 ) -> list[Part]:
     """The part objects of a parts list, in stage order, every slot filled.
 
     ``parts``: names, Part objects or ``{name: {param: value}}``, or one comma-separated string
     (a state file's form); None: :data:`DEFAULT_PARTS`. ``without``: names dropped from it.
-    ``settings``: ``"part.param": value`` for parts in the list (a state file's form, or a
-    spec's ``"switch.distance": 0.6``). ValueError, naming what is wrong, for an unknown part or
+    ``plus``: parts added to it, each replacing the part of its name or its slot
+    (``plus=["weighted"]`` swaps the switch for the weighted output neuron). ``settings``:
+    ``"part.param": value`` for parts in the list (a state file's form, or a spec's
+    ``"switch.distance": 0.6``). ValueError, naming what is wrong, for an unknown part or
     parameter, a part twice, two parts in one slot, or a slot in ``without``.
     """
     if parts is None:
@@ -799,20 +812,24 @@ def build(
         parts = [p.strip() for p in parts.split(",") if p.strip()]
     given: dict[str, Any] = {}
     for spec in parts:
-        if isinstance(spec, (str, Part)):
-            name = spec if isinstance(spec, str) else spec.name
-        elif isinstance(spec, Mapping) and len(spec) == 1:
-            name = str(next(iter(spec)))
-        else:
-            raise ValueError(f"a part is a name, a Part or {{name: {{param: value}}}}, got {spec!r}")
+        name = _name(spec)
         if name in given:
             raise ValueError(f"part {name!r} is listed twice")
+        given[name] = spec
+    for spec in plus:
+        name = _name(spec)
+        if name not in CATALOGUE:
+            raise ValueError(f"unknown part {name!r} in plus; known: {', '.join(CATALOGUE)}")
+        slot = CATALOGUE[name].slot
+        for other in [n for n in given if slot and n in CATALOGUE and CATALOGUE[n].slot == slot]:
+            del given[other]
         given[name] = spec
     for name in without:
         if name not in CATALOGUE:
             raise ValueError(f"unknown part {name!r} in without; known: {', '.join(CATALOGUE)}")
         if CATALOGUE[name].slot:
-            raise ValueError(f"{name!r} fills the {CATALOGUE[name].slot} slot: replace it, not drop it")
+            slot = CATALOGUE[name].slot
+            raise ValueError(f"{name!r} fills the {slot} slot: replace it, do not drop it")
         given.pop(name, None)
     filled = {CATALOGUE[n].slot for n in given if n in CATALOGUE and CATALOGUE[n].slot}
     for slot, cls in SLOT_DEFAULTS.items():
@@ -826,7 +843,8 @@ def build(
         if name not in given:
             if name in CATALOGUE:
                 raise ValueError(f"setting {key!r} for part {name!r}, which is not in the parts")
-            raise ValueError(f"unknown part {name!r} in setting {key!r}; known: {', '.join(CATALOGUE)}")
+            known = ", ".join(CATALOGUE)
+            raise ValueError(f"unknown part {name!r} in setting {key!r}; known: {known}")
         per_part.setdefault(name, {})[param] = value
     built: list[Part] = []
     for name, spec in given.items():
@@ -857,4 +875,3 @@ def flat(parts: Iterable[Part]) -> dict[str, Any]:
         for k, v in p.params().items():
             out[f"{p.name}.{k}"] = v
     return out
-

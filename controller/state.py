@@ -316,7 +316,7 @@ def load_controller(path: str | os.PathLike[str]) -> CoordinationModule:
     exactly this build's (same schema): a state saved by a build with other parameters is
     refused rather than guessed at.
     """
-    from .cm import CoordinationModule
+    from .cm import OWN_PARAMS, CoordinationModule
     from .cm_flat import FLAT_NAMES
     from .cm_paper import PAPER_PARAM_NAMES, PAPER_SINCE, PaperCM
 
@@ -344,26 +344,24 @@ def load_controller(path: str | os.PathLike[str]) -> CoordinationModule:
             raise StateError(f"{target}: version {rec.version} file with parameter {k!r}")
         params[k] = v
     flat = cls is CoordinationModule and rec.version <= FLAT_VERSION
-    if flat or cls is not CoordinationModule:
-        missing = sorted(set(names) - set(params))
-        unknown = sorted(set(params) - set(names))
-        if missing or unknown:
-            raise StateError(
-                f"{target}: incompatible parameters (missing {missing}, unknown {unknown})"
-            )
-    try:
-        if flat:
-            ctl = CoordinationModule.from_flat(**params)
-        else:
-            ctl = cls(**params)
-    except (TypeError, ValueError) as e:
-        raise StateError(f"{target}: invalid parameters: {e}") from e
-    if not flat and ctl.params() != params:
-        recorded = ctl.params()
-        missing = sorted(set(recorded) - set(params))
-        unknown = sorted(set(params) - set(recorded))
+    if cls is CoordinationModule and not flat:  # its own parameters, parts, "part.param"
+        names = (*OWN_PARAMS, "parts", *(k for k in params if "." in k))
+    missing = sorted(set(names) - set(params))
+    unknown = sorted(set(params) - set(names))
+    if missing or unknown:
         raise StateError(
             f"{target}: incompatible parameters (missing {missing}, unknown {unknown})"
+        )
+    try:
+        ctl = CoordinationModule.from_flat(**params) if flat else cls(**params)
+    except (TypeError, ValueError) as e:
+        raise StateError(f"{target}: invalid parameters: {e}") from e
+    if not flat and ctl.params() != params:  # a part's setting missing, or one too many
+        built = ctl.params()
+        missing = sorted(set(built) - set(params))
+        differ = sorted(k for k in set(built) & set(params) if built[k] != params[k])
+        raise StateError(
+            f"{target}: incompatible parameters (missing {missing}, differing {differ})"
         )
     expected = {f"{k}_{p}" for k in ("od", "ta", "td") for p in ("prototypes", "weights", "wins")}
     if set(rec.arrays) != expected:

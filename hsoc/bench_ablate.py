@@ -1,7 +1,8 @@
 """``hsoc bench ablate``: what each part of the ``cm`` earns, on worlds nobody tuned on.
 
-A *part* is one named piece of the controller that can be switched off, given as the ``cm``
-parameters that switch it off (:data:`PARTS`; ``learning`` freezes the module untrained). The
+A *part* is one named piece of the controller that can be switched off: one of the ``cm``'s
+optional parts (``controller.parts``, left out with ``"without"``), or ``learning``, which
+freezes the module untrained (:data:`PARTS`). The
 bench runs BARN's protocol (:mod:`hsoc.bench_navigate`, one episode per world, configuration
 and cell, from a fresh controller) for
 
@@ -31,27 +32,17 @@ import time
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from controller.parts import CATALOGUE, DEFAULT_PARTS
 from hsoc import bench_navigate as nav
 from hsoc import experiments as ex
 from hsoc.bench_paper import Progress, _write_json, rewrite_block
 from hsoc.corpus import CorpusError
 
-#: Each part: what it is, and the ``cm`` parameters that switch it off.
-PARTS: dict[str, tuple[str, dict[str, Any]]] = {
-    "gap": ("gap seeking: the open heading nearest the target", {"seek": "target"}),
-    "limiter": ("the forward speed limiter", {"limiter": False}),
-    "switch": ("the switch output neuron (off: the weighted gated_ts)", {"output": "gated_ts"}),
-    "learning": ("learning at events (off: untrained and frozen)", {"learning": False}),
-    "arc": ("OA's arc test for its side", {"oa_arc_sides": False}),
-    "reversal": ("OA's reversal test", {"oa_reversal": False}),
-    "memory": ("OA's scan memory (sparse rangers)", {"oa_memory": 0}),
-    "hold": ("OA's held turn", {"oa_hold": 0}),
-    "yield": ("TS yields its side with the target behind", {"behind_yield_cycles": 0}),
-    "guard": ("the turn guard (sparse rangers)", {"turn_guard_cycles": 0}),
-    "contact": ("OA alone in contact", {"contact_reflex": False}),
-    "mirror": ("OD learns mirrored danger", {"od_mirror": False}),
-    "monotony": ("monotony events", {"monotony_steps": 0}),
-    "contact-learning": ("OD learns in every cycle of contact", {"contact_learning": False}),
+#: Each part that can be switched off, and what it is: today's ``cm``'s optional parts
+#: (``controller.parts``; the switch's "off" is the weighted output neuron), and learning.
+PARTS: dict[str, str] = {
+    **{n: CATALOGUE[n].what for n in DEFAULT_PARTS if not CATALOGUE[n].slot},
+    "learning": "learning at events (off: untrained and frozen)",
 }
 #: The default factorial: the parts that decide most (the issue's question is learning).
 FACTORS = ("gap", "limiter", "switch", "learning")
@@ -71,8 +62,11 @@ DOC_END = "<!-- end of hsoc bench ablate -->"
 def spec_for(off: Sequence[str]) -> str:
     """The ``cm`` spec with the parts ``off`` switched off (``"cm"`` with none)."""
     params: dict[str, Any] = {}
-    for part in off:
-        params.update(PARTS[part][1])
+    without = sorted(p for p in off if p != "learning")
+    if without:
+        params["without"] = without
+    if "learning" in off:
+        params["learning"] = False
     return "cm" if not params else "cm:" + json.dumps(params, sort_keys=True)
 
 
@@ -146,7 +140,7 @@ def effects(
         out.append(
             {
                 "part": part,
-                "what": PARTS[part][0],
+                "what": PARTS[part],
                 "design": "factorial" if part in factors else "leave-one-out",
                 "pairs": sum(len(v) for v in succ.values()),
                 "success": [round(ds, 4), round(dslo, 4), round(dshi, 4)],

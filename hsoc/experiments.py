@@ -71,13 +71,25 @@ ControllerSpec = str | tuple[str, Mapping[str, Any]]
 
 
 def spec_label(spec: ControllerSpec) -> str:
-    """A short, stable label for a controller spec: ``cm`` or ``cm[vigilance=0.8]``."""
+    """A short, stable label for a controller spec: ``cm``, ``cm[vigilance=0.8]`` or
+    ``cm[without=hold+yield]`` (a list of names joined by ``+``; any other list or mapping as
+    compact JSON)."""
+    import json
+
     if isinstance(spec, str):
         return spec
     name, kwargs = spec
     if not kwargs:
         return name
-    inner = ",".join(f"{k}={kwargs[k]}" for k in sorted(kwargs))
+
+    def show(v: Any) -> str:
+        if isinstance(v, list | tuple) and all(isinstance(x, str) for x in v):
+            return "+".join(v)
+        if isinstance(v, list | tuple | dict):
+            return json.dumps(v, sort_keys=True, separators=(",", ":"))
+        return str(v)
+
+    inner = ",".join(f"{k}={show(kwargs[k])}" for k in sorted(kwargs))
     return f"{name}[{inner}]"
 
 
@@ -169,7 +181,7 @@ def run_episode(
     ``curve`` [(step, captures, collisions)] at every event, ``neurons`` {OD, TA, TD} at the end
     (empty for innate controllers), ``steps_per_capture``, ``collisions_per_capture``, for the
     learning CM ``near_misses`` and its halves (``near_misses_first_half``/``_second_half``: its
-    virtual-bumper learning events, ``CoordinationModule.near_miss``), and the run's identity
+    virtual-bumper learning events, the ``near-miss`` part), and the run's identity
     (world, ranger, model, controller, seed, steps_budget, learning); ``capture_steps``: the
     step of every capture, in order.
     """
@@ -504,7 +516,7 @@ def bench_cm_decision(
     of the quietest round (on a shared machine another process only ever adds time), the
     slowest round's median, the 90th percentile over all decisions, and the median of
     ``learn`` at a collision (10 inputs of credit). ``params``: the CM's parameters other
-    than its defaults (``{"oa_arc_sides": True}``, say). Not a test: a figure for the docs.
+    than its defaults (``{"without": ["arc"]}``, say). Not a test: a figure for the docs.
     """
     from controller.cm import CoordinationModule
 
@@ -578,34 +590,34 @@ ABLATIONS: tuple[ControllerSpec, ...] = (
     ("cm", {"rate": 0.5}),
     ("cm", {"weight_rate": 0.1}),
     ("cm", {"weight_rate": 0.6}),
-    ("cm", {"history": 3}),
-    ("cm", {"history": 5}),
-    ("cm", {"history": 20}),
-    ("cm", {"credit_decay": 0.7}),
-    ("cm", {"output": "additive", "contrast": 1.0}),
-    ("cm", {"output": "additive"}),
-    ("cm", {"output": "gated_oa"}),
-    ("cm", {"contrast": 1.0}),
-    ("cm", {"contrast": 2.0}),
-    ("cm", {"contrast": 4.0}),
-    ("cm", {"bias": 0.1}),
-    ("cm", {"bias": 0.5}),
-    ("cm", {"similarity": "l1", "od_width": 0.3}),
-    ("cm", {"similarity": "gaussian", "od_width": 0.15}),
-    ("cm", {"similarity": "dice", "od_width": 0.25}),
-    ("cm", {"similarity": "inclusion", "od_width": 0.25}),
-    ("cm", {"similarity": "or_product"}),
-    ("cm", {"od_spread": 2.0}),
-    ("cm", {"od_sensors": 0}),
+    ("cm", {"credit.history": 3}),
+    ("cm", {"credit.history": 5}),
+    ("cm", {"credit.history": 20}),
+    ("cm", {"credit.decay": 0.7}),
+    ("cm", {"without": ["switch"], "weighted.form": "additive", "weighted.contrast": 1.0}),
+    ("cm", {"without": ["switch"], "weighted.form": "additive"}),
+    ("cm", {"without": ["switch"], "weighted.form": "gated_oa"}),
+    ("cm", {"without": ["switch"]}),
+    ("cm", {"without": ["switch"], "weighted.contrast": 1.0}),
+    ("cm", {"without": ["switch"], "weighted.bias": 0.5}),
+    ("cm", {"switch.span": 0.0}),
+    ("cm", {"switch.span": 1.0}),
+    ("cm", {"neurons.similarity": "l1", "neurons.od_width": 0.3}),
+    ("cm", {"neurons.similarity": "gaussian", "neurons.od_width": 0.15}),
+    ("cm", {"neurons.similarity": "dice", "neurons.od_width": 0.25}),
+    ("cm", {"neurons.similarity": "inclusion", "neurons.od_width": 0.25}),
+    ("cm", {"neurons.similarity": "or_product"}),
+    ("cm", {"neurons.od_spread": 2.0}),
+    ("cm", {"fields.od_sensors": 0}),
     ("cm", {"extinction": 0.0}),
     ("cm", {"extinction": 0.6}),
-    ("cm", {"monotony_steps": 0}),
-    ("cm", {"monotony_steps": 50}),
-    ("cm", {"monotony_steps": 200}),
-    ("cm", {"contact_learning": False}),
-    ("cm", {"snorm": "probsum"}),
-    ("cm", {"ta_spread": 1.0, "td_spread": 1.0}),
-    ("cm", {"capture_history": 30, "capture_decay": 1.0}),
+    ("cm", {"without": ["monotony"]}),
+    ("cm", {"monotony.steps": 50}),
+    ("cm", {"monotony.steps": 200}),
+    ("cm", {"without": ["contact-learning"]}),
+    ("cm", {"neurons.snorm": "probsum"}),
+    ("cm", {"neurons.ta_spread": 1.0, "neurons.td_spread": 1.0}),
+    ("cm", {"credit.capture_history": 30, "credit.capture_decay": 1.0}),
 )
 
 
@@ -772,7 +784,7 @@ def ablation_table(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
 
 
 def parse_spec(text: str) -> ControllerSpec:
-    """A controller spec from the command line: ``cm`` or ``cm:{"monotony_steps": 100}``.
+    """A controller spec from the command line: ``cm`` or ``cm:{"monotony.steps": 100}``.
 
     ValueError (with the text) if the name is not registered or the JSON is not an object.
     """

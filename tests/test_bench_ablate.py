@@ -31,7 +31,7 @@ def test_the_cells_are_the_factorial_and_one_left_out_at_a_time() -> None:
     ctl = ex.make_controller(ex.parse_spec(frozen))
     assert ctl.learning is False  # the spec freezes it
     both = next(spec for spec, off in offs.items() if off == {"gap", "learning"})
-    assert json.loads(both.partition(":")[2]) == {"learning": False, "seek": "target"}
+    assert json.loads(both.partition(":")[2]) == {"learning": False, "without": ["gap"]}
     with pytest.raises(ValueError, match="unknown part"):
         ba.cells(("gap", "wings"), ())
     with pytest.raises(ValueError, match="either a factor"):

@@ -62,12 +62,13 @@ def test_a_learning_controller_instance_carries_its_experience(tmp_path: Path) -
 
 
 def test_specs_with_overrides_are_labelled() -> None:
-    spec = ("cm", {"vigilance": 0.8, "history": 3})
-    assert ex.spec_label(spec) == "cm[history=3,vigilance=0.8]"
+    spec = ("cm", {"vigilance": 0.8, "credit.history": 3})
+    assert ex.spec_label(spec) == "cm[credit.history=3,vigilance=0.8]"
+    assert ex.spec_label(("cm", {"without": ["hold", "yield"]})) == "cm[without=hold+yield]"
     ctl = ex.make_controller(spec)
     assert isinstance(ctl, CoordinationModule) and ctl.vigilance == 0.8
     r = ex.run_episode("open", "laser", "ideal", spec, 0, steps_budget=10)
-    assert r["controller"] == "cm[history=3,vigilance=0.8]"
+    assert r["controller"] == "cm[credit.history=3,vigilance=0.8]"
 
 
 def test_a_grid_in_two_spawned_workers_matches_the_serial_one() -> None:
@@ -111,8 +112,8 @@ def test_decision_timing_helper_reports_microseconds() -> None:
     assert b["neurons"] == 20.0 and b["beams"] == 361.0
     assert 0.0 < b["decision_us_median"] <= b["decision_us_p90"]
     assert b["learn_us_median"] > 0.0
-    # the CM's parameters reach the module timed: the arc test on, and a bad value refused
-    arc = ex.bench_cm_decision(neurons=5, decisions=20, rounds=1, params={"oa_arc_sides": True})
+    # the CM's parameters reach the module timed: the arc test off, and a bad value refused
+    arc = ex.bench_cm_decision(neurons=5, decisions=20, rounds=1, params={"without": ["arc"]})
     assert arc["decision_us_median"] > 0.0
     with pytest.raises(ValueError, match="vigilance"):
         ex.bench_cm_decision(neurons=5, decisions=20, rounds=1, params={"vigilance": 2.0})
@@ -170,7 +171,7 @@ def test_the_grid_command_runs_specs_from_the_command_line(
         "table2 ts vs oa[reach=1.2], run against run: ts better 0, oa[reach=1.2] better 4, "
         "neither 0; sign test p = 1" in out
     )
-    assert ex.parse_spec('cm:{"monotony_steps": 100}') == ("cm", {"monotony_steps": 100})
+    assert ex.parse_spec('cm:{"monotony.steps": 100}') == ("cm", {"monotony.steps": 100})
     for bad, why in (
         ("nosuch", "unknown controller"),
         ("cm:{oops", "not JSON"),
@@ -183,7 +184,8 @@ def test_the_grid_command_runs_specs_from_the_command_line(
     assert "atlantis: no such world" in capsys.readouterr().err
     for spec, why in (
         ('cm:{"monotony_step": 1}', "monotony_step"),
-        ('cm:{"contrast": 0}', "contrast"),
+        ('cm:{"switch.distance": -1}', "switch.distance"),
+        ('cm:{"without": ["wings"]}', "unknown part 'wings'"),
     ):
         with pytest.raises(SystemExit):
             ex.main(["grid", "--worlds", "table2", "--spec", spec])

@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 
 from controller import MAX_TURN, Controller, FixedBlend, Observation, registry
-from controller.cm import OUTPUTS, REFLEX_SILENT, CoordinationModule, SectorPool
+from controller.cm import CoordinationModule, SectorPool
 from controller.fields import decode_bearing
 from controller.innate import Proposal, ts_yield_behind
+from controller.parts import FORMS, REFLEX_SILENT, Reflex, Switch
 
 MAX_RANGE = 5.0
 LASER = np.linspace(-math.pi / 2, math.pi / 2, 361).astype(np.float32)
@@ -53,11 +54,14 @@ WEIGHTED: dict[str, object] = {
 
 def quiet(**kw: object) -> CoordinationModule:
     """A CM without its own monotony and near-miss events, so only the test's events teach it;
-    with the weighted output neuron unless the test says otherwise."""
+    with the weighted output neuron unless the test says otherwise. Configured, as most tests
+    here, by the flat parameters of state formats 1-12 (``CoordinationModule.from_flat``),
+    which name each part's setting as the tests' docstrings do; tests/controller/test_parts.py
+    covers the parts themselves."""
     kw.setdefault("near_miss", 0.0)
     for k, v in WEIGHTED.items():
         kw.setdefault(k, v)
-    return CoordinationModule(monotony_steps=0, **kw)  # type: ignore[arg-type]
+    return CoordinationModule.from_flat(monotony_steps=0, **kw)
 
 
 def snapshot(cm: CoordinationModule) -> list[np.ndarray]:
@@ -140,7 +144,7 @@ def test_with_the_target_behind_ts_yields_its_side_to_oa() -> None:
     )
     for bad in (89.0, 181.0):
         with pytest.raises(ValueError, match="behind_yield"):
-            CoordinationModule(behind_yield=bad)
+            CoordinationModule.from_flat(behind_yield=bad)
 
 
 def test_ts_yields_for_a_few_cycles_per_target_only() -> None:
@@ -160,8 +164,8 @@ def test_ts_yields_for_a_few_cycles_per_target_only() -> None:
     assert cm.step(captured).dhead == pytest.approx(MAX_TURN)  # a new target: yields again
     cm.reset()
     assert cm.step(behind).dhead == pytest.approx(MAX_TURN)  # and a new run
-    with pytest.raises(ValueError, match="behind_yield_cycles"):
-        CoordinationModule(behind_yield_cycles=-1)
+    with pytest.raises(ValueError, match="behind_yield_cycles must be >= 0"):
+        CoordinationModule.from_flat(behind_yield_cycles=-1)
 
 
 def wall_right(angles: np.ndarray, lateral: float) -> np.ndarray:
@@ -224,7 +228,7 @@ def test_the_turn_guard_acts_on_a_few_cycles_per_target_only() -> None:
     assert cm.turn_guards == 0 and cm.step(o).dhead >= 0.0  # and a new run
     for bad in ({"turn_guard_cycles": -1}, {"turn_guard_gap": -1.0}, {"turn_guard_gap": 181.0}):
         with pytest.raises(ValueError, match="turn_guard"):
-            CoordinationModule(**bad)  # type: ignore[arg-type]
+            CoordinationModule.from_flat(**bad)  # type: ignore[arg-type]
 
 
 def test_ts_yield_behind_needs_a_target_behind_and_two_opinions_opposite() -> None:
@@ -238,7 +242,7 @@ def test_ts_yield_behind_needs_a_target_behind_and_two_opinions_opposite() -> No
     assert ts_yield_behind(left, right, back, 180.0) == right  # never
 
 
-@pytest.mark.parametrize("output", [o for o in OUTPUTS if o != "switch"])
+@pytest.mark.parametrize("output", FORMS)
 def test_output_neuron_forms(output: str) -> None:
     cm = quiet(output=output, bias=0.2, contrast=1.0)
     w_oa, w_ts = cm.weigh(0.5, 0.8, 0.5)  # s = y_TA y_TD = 0.4
@@ -272,7 +276,9 @@ def test_the_switch_lets_oa_alone_steer_inside_a_zone_that_learned_danger_widens
     assert act.info["y_OD"] > 0.5
     assert (act.info["w_OA"], act.info["w_TS"]) == (1.0, 0.0)  # 0.7 m is inside the zone now
     stalled = obs(None, bearing=0.2, stall=True)
-    assert cm._switch(stalled, 0.0, 0.0) == (1.0, 0.0)  # in contact: OA alone
+    switch = cm.part("switch")
+    assert isinstance(switch, Switch)
+    assert switch.weights(stalled, 0.0, 0.0, 0.0) == (1.0, 0.0)  # in contact: OA alone
 
 
 def test_risk_makes_oa_lead_and_seeking_makes_ts_lead() -> None:
@@ -361,7 +367,7 @@ def test_a_near_miss_teaches_od_once_per_approach_before_any_collision() -> None
     """The virtual bumper: the path closing to within ``near_miss`` of the body (radius 0.25 m)
     teaches OD the approach as a collision would -- once, until the path opens again -- and
     leaves TA/TD, the collision counter and the monotony clock alone."""
-    cm = CoordinationModule(near_miss=0.15, monotony_steps=0)
+    cm = CoordinationModule.from_flat(near_miss=0.15, monotony_steps=0)
     cm.learn("capture", obs(bearing=0.3))  # TA/TD know something, to see they are left alone
     ta, td = cm.ta.state(), cm.td.state()
     approach = [obs(wall_ahead(LASER, d)) for d in (1.0, 0.8, 0.6, 0.45)]
@@ -384,18 +390,18 @@ def test_a_near_miss_teaches_od_once_per_approach_before_any_collision() -> None
 
 
 def test_near_misses_keep_the_monotony_clock_and_never_fire_frozen_or_off() -> None:
-    cm = CoordinationModule(near_miss=0.15, monotony_steps=4)
+    cm = CoordinationModule.from_flat(near_miss=0.15, monotony_steps=4)
     for d in (0.6, 0.38, 0.38, 0.38):  # a near miss on the 2nd decision, monotony on the 4th
         cm.step(obs(wall_ahead(LASER, d)))
     assert cm.near_misses == 1 and cm.monotonies == 1
-    frozen = CoordinationModule(near_miss=0.15)
+    frozen = CoordinationModule.from_flat(near_miss=0.15)
     frozen.learning = False
     off = quiet()
     for c in (frozen, off):
         for d in (0.6, 0.38, 0.3):
             c.step(obs(wall_ahead(LASER, d)))
         assert c.near_misses == 0 and c.od.size == 0
-    pressed = CoordinationModule(near_miss=0.15, contact_learning=False)
+    pressed = CoordinationModule.from_flat(near_miss=0.15, contact_learning=False)
     pressed.step(obs(wall_ahead(LASER, 0.26), stall=True))  # contact is a collision's business
     assert pressed.near_misses == 0 and pressed.od.size == 0
 
@@ -437,7 +443,8 @@ def test_where_od_is_silent_oa_steers_once_the_path_closes() -> None:
         return cm
 
     with_reflex, without = trained(), trained(oa_reflex=0.0)
-    assert with_reflex.oa_reflex == 0.75 and REFLEX_SILENT == 0.1
+    reflex = with_reflex.part("reflex")
+    assert isinstance(reflex, Reflex) and reflex.distance == 0.75 and REFLEX_SILENT == 0.1
     act, plain = with_reflex.step(near), without.step(near)
     assert act.info["y_OD"] < REFLEX_SILENT and act.info["w_TS"] > act.info["w_OA"]
     oa_turn = with_reflex.oa.last_dhead
@@ -471,7 +478,7 @@ def test_contact_teaches_od_every_cycle_while_stalled() -> None:
 
 
 def test_monotony_fires_after_a_quiet_spell() -> None:
-    cm = CoordinationModule(monotony_steps=5)
+    cm = CoordinationModule.from_flat(monotony_steps=5)
     for _ in range(4):
         cm.step(obs(bearing=1.0))
     assert cm.monotonies == 0
@@ -494,7 +501,7 @@ def test_frozen_it_acts_but_never_learns() -> None:
         cm.step(obs(wall_ahead(LASER, 0.26), stall=True))
         cm.learn("collision")
         cm.learn("capture")
-    frozen_monotony = CoordinationModule(monotony_steps=2)
+    frozen_monotony = CoordinationModule.from_flat(monotony_steps=2)
     frozen_monotony.learning = False
     for _ in range(5):
         frozen_monotony.step(obs())
@@ -513,7 +520,7 @@ def test_it_is_deterministic() -> None:
     ]
     runs = []
     for _ in range(2):
-        cm = CoordinationModule(monotony_steps=25)
+        cm = CoordinationModule.from_flat(monotony_steps=25)
         acts = []
         for i, o in enumerate(seq):
             if i % 30 == 29:
@@ -569,14 +576,16 @@ def test_unknown_events_and_bad_parameters_are_refused() -> None:
         {"similarity": "cosine"},
     ):
         with pytest.raises(ValueError):
-            CoordinationModule(**kw)  # type: ignore[arg-type]
+            CoordinationModule.from_flat(**kw)  # type: ignore[arg-type]
 
 
 def test_params_are_the_constructor_arguments() -> None:
-    cm = CoordinationModule(vigilance=0.8, history=7)
+    cm = CoordinationModule(vigilance=0.8, **{"credit.history": 7})
     p = cm.params()
-    assert p["vigilance"] == 0.8 and p["history"] == 7
+    assert p["vigilance"] == 0.8 and p["credit.history"] == 7
     assert CoordinationModule(**p).params() == p
+    flat = CoordinationModule.from_flat(vigilance=0.8, history=7)
+    assert flat.params() == p  # the flat names of formats 1-12 describe the same module
 
 
 def test_oa_hold_keeps_the_last_turn_while_oa_proposes_none() -> None:

@@ -18,8 +18,9 @@ import pytest
 from controller.cm import CoordinationModule
 from hsoc.experiments import run_episode
 
-#: The weighted output neuron and what worked with it (cm's defaults of versions 4-11).
-WEIGHTED = {"output": "gated_ts", "seek": "target", "limiter": False, "oa_reflex": 0.75}
+#: The weighted output neuron and what worked with it (cm's defaults of versions 4-11): TS on
+#: the target's bearing, no limiter, OA's reflex where OD is silent.
+WEIGHTED = {"plus": ["weighted", {"reflex": {"distance": 0.75}}], "without": ["gap", "limiter"]}
 
 
 @pytest.mark.parametrize("seed", [0, 1])
@@ -45,10 +46,14 @@ def test_cm_learns_table3_all_captures_few_collisions_fewer_later(seed: int) -> 
 def test_the_virtual_bumper_and_the_reflex_act_before_the_first_collision(first: str) -> None:
     """With the weighted output neuron, same seed, same targets: learning at near misses, or
     OA's reflex where OD is silent, each alone collides less than the module with neither
-    (learning at collisions only, ``near_miss=0``, the paper's rule, without the reflex), and
-    captures as much."""
-    neither = {**WEIGHTED, "near_miss": 0.0, "oa_reflex": 0.0}
-    one = {**neither, first: {"near_miss": 0.15, "oa_reflex": 0.75}[first]}  # its former default
+    (learning at collisions only, the paper's rule, without the reflex), and captures as
+    much."""
+    neither = {"plus": ["weighted"], "without": ["gap", "limiter"]}
+    part = {
+        "near_miss": {"near-miss": {"distance": 0.15}},
+        "oa_reflex": {"reflex": {"distance": 0.75}},
+    }
+    one = {**neither, "plus": ["weighted", part[first]]}  # at its former default
     paper = run_episode("table3", "laser", "ideal", ("cm", neither), 0)
     early = run_episode("table3", "laser", "ideal", ("cm", one), 0)
     assert paper["near_misses"] == 0 and paper["collisions"] >= 1, paper

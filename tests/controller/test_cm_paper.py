@@ -100,7 +100,7 @@ class Recorder:
         self.stepped.append(changed(before, self.ctl))
         self.decisions += 1
         self.contact += obs.stall
-        info, b = act.info, self.ctl.bias
+        info, b = act.info, self.ctl.params()["bias"]
         # OA is the innate module as first built: the same proposal as a plain one
         p_oa = self.plain_oa.propose(obs)
         assert info["dhead_oa"] == p_oa.dhead
@@ -130,9 +130,11 @@ def test_it_is_registered_and_has_every_addition_off() -> None:
     assert ctl.name == "CM-paper"
     assert list(ctl.params()) == list(PAPER_PARAM_NAMES)
     assert not set(ADDITIONS_OFF) & set(PAPER_PARAM_NAMES)  # none can be switched back on
-    for k, v in ADDITIONS_OFF.items():
-        assert getattr(ctl, k) == v, k
-    assert ctl.history == ctl.capture_history == 1 and ctl.od_sensors == 0
+    assert ADDITIONS_OFF and not {p.name for p in ctl.parts} & set(ADDITIONS_OFF)
+    assert sorted(p.slot for p in ctl.parts) == ["credit", "fields", "neurons", "output"]
+    mine = ctl.params()
+    assert mine["history"] == mine["capture_history"] == 1 and mine["od_sensors"] == 0
+    assert ctl.extinction == ctl.decay == 0.0 and ctl.oa.contact_turn is False
     oa = ctl.oa
     assert not (oa.arc_sides or oa.reversal or oa.contact_turn) and oa.memory.cycles == 0
     with pytest.raises(TypeError):
@@ -161,7 +163,7 @@ def test_the_output_is_the_additive_neuron_on_a_hand_worked_case() -> None:
     expected = (0.25 * math.radians(15.0) - 0.45 * 0.2) / 0.7
     assert act.dhead == pytest.approx(expected, abs=1e-6)
     # the CM's own output neuron (gated, contrast 4) with the same networks turns elsewhere
-    cm = CoordinationModule(od_sensors=0, monotony_steps=0, near_miss=0.0)
+    cm = CoordinationModule(plus=["weighted"], without=["monotony"], **{"fields.od_sensors": 0})
     for mine, theirs in ((ctl.od, cm.od), (ctl.ta, cm.ta), (ctl.td, cm.td)):
         theirs.load(*mine.state())
     assert abs(cm.step(o).dhead - expected) > 0.01
@@ -194,7 +196,7 @@ def test_none_of_the_additions_fires(recorded: tuple[Recorder, dict[str, object]
     intro = rec.ctl.introspect()
     assert all(intro[k] == 0.0 for k in ADDITION_COUNTERS), intro
     world, ranger, model, seed, budget = RUN
-    cm = CoordinationModule(near_miss=0.15)  # today's cm with its virtual bumper on
+    cm = CoordinationModule(plus=["near-miss"])  # today's cm with its virtual bumper on
     run_episode(world, ranger, model, cm, seed, budget)
     fired = cm.introspect()
     assert fired["monotonies"] > 0 and fired["near_misses"] > 0, fired

@@ -107,7 +107,7 @@ def test_the_cm_and_ramp_take_the_parts_by_name() -> None:
         ctl.reset()
         slowed = ctl.step(obs(wall_scan(0.8, (0.4, 1.2))))
         assert slowed.vel < 0.3  # the wall 0.8 m ahead is inside the limiter's slow distance
-    plain = CoordinationModule(seek="target", limiter=False)
+    plain = CoordinationModule(without=["gap", "limiter"])
     assert plain.gap is None and plain.step(o).vel == 0.3
 
 

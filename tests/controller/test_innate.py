@@ -560,7 +560,7 @@ def test_the_arc_rule_reaches_oa_through_every_controller_built_on_it() -> None:
     reversal test off."""
     assert ObstacleAvoidance().arc_sides
     assert not ObstacleAvoidance(arc_sides=False).arc_sides
-    for make in (FixedBlend, PriorityArbitration, CoordinationModule):
+    for make in (FixedBlend, PriorityArbitration, CoordinationModule.from_flat):
         assert make().oa.arc_sides
         assert not make(oa_arc_sides=False).oa.arc_sides
         assert make().oa.arc_short == pytest.approx(ObstacleAvoidance().arc_short)
@@ -568,7 +568,7 @@ def test_the_arc_rule_reaches_oa_through_every_controller_built_on_it() -> None:
         assert make(oa_arc_short=90.0).oa.arc_short == pytest.approx(math.radians(90.0))
         assert make().oa.reversal and not make(oa_reversal=False).oa.reversal
     with pytest.raises(ValueError, match="oa_arc_short"):
-        CoordinationModule(oa_arc_short=200.0)
+        CoordinationModule.from_flat(oa_arc_short=200.0)
 
 
 # -- the scan memory ----------------------------------------------------------------------------
@@ -699,7 +699,7 @@ def test_every_controller_built_on_oa_reads_the_scan_through_its_memory(memory: 
     first = post_scan(SONAR, START, POST)
     lost = post_scan(SONAR, TURNED, POST)
     ctls = [
-        CoordinationModule(oa_memory=memory),
+        CoordinationModule.from_flat(oa_memory=memory),
         PriorityArbitration(oa_memory=memory),
         FixedBlend(oa_memory=memory),
     ]

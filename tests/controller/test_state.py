@@ -20,9 +20,12 @@ from hypothesis.extra.numpy import arrays
 
 from controller import Observation
 from controller.cm import CoordinationModule
+from controller.cm_flat import to_flat
 from controller.state import (
+    FLAT_VERSION,
     FORMAT,
     HEADER,
+    MIGRATIONS,
     VERSION,
     StateError,
     load_controller,
@@ -42,7 +45,8 @@ def experienced(seed: int = 0, steps: int = 60, **params: Any) -> CoordinationMo
     """A module that has been through collisions, captures, contacts, near misses and
     monotony (every 9th cycle the way is clear, which re-arms the near miss)."""
     rng = np.random.default_rng(seed)
-    cm = CoordinationModule(monotony_steps=20, **{"near_miss": 0.15, **params})
+    flat = {"monotony_steps": 20, "near_miss": 0.15, **params}  # format 12's names
+    cm = CoordinationModule.from_flat(**flat)
     for i in range(steps):
         ranges = rng.uniform(0.2, 3.0, 361)
         if i % 9 == 4:
@@ -113,7 +117,7 @@ def test_any_learned_state_round_trips_bit_exactly(
     vigilance: float,
     bias: float,
 ) -> None:
-    cm = CoordinationModule(vigilance=vigilance, bias=bias)
+    cm = CoordinationModule(vigilance=vigilance, plus=[{"weighted": {"bias": bias}}])
     for net in (cm.od, cm.ta, cm.td):
         net.load(values[:m], weights[:m], wins[:m])
     cm.collisions, cm.captures, cm.monotonies, cm.contacts, cm.decisions = counters
@@ -210,7 +214,12 @@ def test_incompatible_files_are_refused(tmp_path: Path) -> None:
             {"params": {k: v for k, v in params.items() if k != "vigilance"}},
             "incompatible parameters",
         ),
-        "invalid": ({"params": {**params, "output": "max"}}, "invalid parameters"),
+        "flat": ({"params": {**params, "output": "max"}}, "incompatible parameters"),
+        "invalid": ({"params": {**params, "switch.distance": -1.0}}, "invalid parameters"),
+        "setting": (
+            {"params": {k: v for k, v in params.items() if k != "switch.span"}},
+            r"incompatible parameters \(missing \['switch.span'\]",
+        ),
     }
     for name, (changes, match) in cases.items():
         bad = tmp_path / f"{name}.state"
@@ -307,7 +316,10 @@ def _write_version(src: Path, dst: Path, version: int, drop: tuple[str, ...] = (
     from controller.state import _digest
 
     rec = load_state(src)
-    params = {k: v for k, v in rec.params.items() if k not in drop}
+    params = dict(rec.params)
+    if version <= FLAT_VERSION and rec.controller == "CM":
+        params = to_flat(params)  # an older build's flat parameters
+    params = {k: v for k, v in params.items() if k not in drop}
     counters = {k: v for k, v in rec.counters.items() if k not in drop}
     save_state(dst, rec.controller, params, rec.arrays, counters)
     with np.load(dst) as npz:
@@ -333,84 +345,58 @@ V4_NEW = ("od_mirror", "tie_break", "contact_reflex", *V5_NEW)
 V1_NEW = ("oa_hold", "monotony_extinction", "near_miss", "near_misses", *V4_NEW)
 
 
-@pytest.mark.parametrize("version", [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11])
+@pytest.mark.parametrize("version", [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12])
 def test_an_older_file_loads_and_acts_as_it_was_saved(tmp_path: Path, version: int) -> None:
-    """Version 2 added ``oa_hold`` and ``monotony_extinction``, version 3 ``near_miss`` and
-    the counter ``near_misses``, version 4 ``od_mirror``, ``tie_break`` and
-    ``contact_reflex``, version 5 ``behind_yield`` and ``behind_yield_cycles``, version 6
-    ``turn_guard_cycles`` and ``turn_guard_gap``, version 7 ``oa_arc_sides``, version 8
-    ``oa_memory``, version 9 ``oa_reflex``, version 10 ``oa_arc_short``, version 11
-    ``oa_reversal``, version 12 ``seek`` and ``limiter``; an older state (written before
-    them) still loads, with what its build did (no hold, the old monotony rule, no near
-    misses, no mirrored learning, the plain mean on a tie, no contact reflex, TS never
-    yielding, no turn guard, OA's sides by the disk alone, no scan memory, no reflex where
-    OD is silent, the arc test's 90 deg, no reversal test, TS on the target's bearing and no
-    speed limiter), so the module acts exactly as the one that saved it -- with the laser
-    and with the sonars, moving -- and anything else is refused."""
-    assert VERSION == 12
-    # as versions 1-11 did: TS on the bearing, no limiter, the gated output neuron
-    old_oa: dict[str, object] = {"seek": "target", "limiter": False, "output": "gated_ts"}
-    cm = experienced(**old_oa)
-    drop: tuple[str, ...] = V12_NEW
-    if version <= 10:
-        old_oa["oa_reversal"] = False  # as versions 1-10 did
-        cm, drop = experienced(**old_oa), V11_NEW
-    if version <= 9:
-        old_oa["oa_arc_short"] = 90.0  # as versions 1-9 did
-        cm, drop = experienced(**old_oa), V10_NEW
-    if version <= 8:
-        old_oa["oa_reflex"] = 0.0  # as versions 1-8 did
-        cm, drop = experienced(**old_oa), V9_NEW
-    if version <= 7:
-        old_oa["oa_memory"] = 0  # as versions 1-7 did
-        cm, drop = experienced(**old_oa), V8_NEW
-    if version <= 6:
-        old_oa["oa_arc_sides"] = False  # as versions 1-6 did
-        cm, drop = experienced(**old_oa), V7_NEW
-    if version <= 5:
-        cm.turn_guard_cycles = 0  # as versions 1-5 did
-        drop = V6_NEW
-    if version <= 4:
-        cm.behind_yield, cm.behind_yield_cycles = 180.0, 0  # as versions 1-4 did
-        drop = V5_NEW
-    if version <= 3:
-        cm.od_mirror, cm.tie_break, cm.contact_reflex = False, "mean", False
-        drop = V4_NEW
+    """Formats 1-12 held flat parameters; each version added some (version 2 ``oa_hold`` and
+    ``monotony_extinction``, 3 ``near_miss`` and the counter ``near_misses``, 4 ``od_mirror``,
+    ``tie_break`` and ``contact_reflex``, 5 ``behind_yield`` and ``behind_yield_cycles``, 6
+    ``turn_guard_cycles`` and ``turn_guard_gap``, 7 ``oa_arc_sides``, 8 ``oa_memory``, 9
+    ``oa_reflex``, 10 ``oa_arc_short``, 11 ``oa_reversal``, 12 ``seek``, ``limiter`` and the
+    switch's distances). An older file still loads, with what its build did for what it lacks
+    (:data:`MIGRATIONS`: no hold, the old monotony rule, no near misses, ..., TS on the bearing
+    and no speed limiter), turned into parts, so the module acts exactly as the one that saved
+    it -- with the laser and with the sonars, moving -- and anything else is refused."""
+    assert VERSION == 13 and FLAT_VERSION == 12
+    # a module as that version's build made it: the values it lacked, as its build had them
+    then = dict(MIGRATIONS[version])
+    if version <= 11:
+        then["output"] = "gated_ts"  # the switch came with version 12
+    cm = experienced(**then)
+    drop: tuple[str, ...] = tuple(MIGRATIONS[version])
     if version <= 2:
-        cm.near_miss, cm.near_misses = 0.0, 0
-        drop = ("near_miss", "near_misses", *V4_NEW)
-    if version == 1:
-        cm.oa_hold, cm.monotony_extinction = 0, "match"
-        drop = V1_NEW
-    new = tmp_path / "v12.state"
+        cm.near_misses = 0  # the counter came with version 3
+        drop = (*drop, "near_misses")
+    new = tmp_path / "v13.state"
     cm.save(new)
     old = tmp_path / f"v{version}.state"
     _write_version(new, old, version, drop=drop)
     before = old.read_bytes()
     back = load_controller(old)
     assert old.read_bytes() == before  # a load never writes
-    assert back.seek == "target" and back.gap is None and back.limiter is False
+    names = {p.name for p in back.parts}
+    if version <= 11:
+        assert not names & {"gap", "limiter", "switch"} and back.gap is None
     if version <= 10:
-        assert back.oa_reversal is False and back.oa.reversal is False
+        assert "reversal" not in names and back.oa.reversal is False
     if version <= 9:
-        assert back.oa_arc_short == 90.0 and back.oa.arc_short == pytest.approx(math.pi / 2)
+        arc = back.part("arc")
+        assert arc is None or back.oa.arc_short == pytest.approx(math.pi / 2)
     if version <= 8:
-        assert back.oa_reflex == 0.0
+        assert "reflex" not in names
     if version <= 7:
-        assert back.oa_memory == 0 and back.oa.memory.cycles == 0
+        assert "memory" not in names and back.oa.memory.cycles == 0
     if version <= 6:
-        assert back.oa_arc_sides is False and back.oa.arc_sides is False
+        assert "arc" not in names and back.oa.arc_sides is False
     if version <= 5:
-        assert back.turn_guard_cycles == 0 and back.turn_guard_gap == 5.0
+        assert "guard" not in names
     if version <= 4:
-        assert back.behind_yield == 180.0 and back.behind_yield_cycles == 0
+        assert "yield" not in names
     if version <= 3:
-        assert back.od_mirror is False and back.tie_break == "mean"
-        assert back.contact_reflex is False
+        assert not names & {"mirror", "contact"} and back.params()["weighted.tie"] == "mean"
     if version <= 2:
-        assert back.near_miss == 0.0 and back.near_misses == 0
+        assert "near-miss" not in names and back.near_misses == 0
     if version == 1:
-        assert back.oa_hold == 0 and back.monotony_extinction == "match"
+        assert "hold" not in names and back.params()["monotony.extinction"] == "match"
     assert_same_state(cm, back)
     cm.reset()  # the transient state (field ring, OA's side) is not saved
     rng = np.random.default_rng(5)
@@ -430,12 +416,13 @@ def test_an_older_file_loads_and_acts_as_it_was_saved(tmp_path: Path, version: i
             back.learn("collision")
     assert_same_state(cm, back)
     # an old file cannot know a newer parameter; a version-0 file is unknown
-    bad = tmp_path / "old-with-new.state"
-    _write_version(new, bad, version)
-    _refused(bad, f"version {version} file with parameter ")
+    if MIGRATIONS[version]:
+        bad = tmp_path / "old-with-new.state"
+        _write_version(new, bad, version)
+        _refused(bad, f"version {version} file with parameter ")
     zero = tmp_path / "v0.state"
     _write_version(new, zero, 0, drop=V1_NEW)
-    _refused(zero, "format version 0; this build reads 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12")
+    _refused(zero, "format version 0; this build reads 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13")
     # a version-3 or later file must have the version-3 counter
     nocount = tmp_path / "v4-no-counter.state"
     _write_version(new, nocount, 4, drop=("near_misses", *V5_NEW))
@@ -452,6 +439,7 @@ def test_an_older_file_loads_and_acts_as_it_was_saved(tmp_path: Path, version: i
         (9, V9_NEW, "'oa_reflex'"),
         (10, V10_NEW, "'oa_arc_short'"),
         (11, V11_NEW, "'oa_reversal'"),
+        (12, ("seek",), "'seek'"),
     ):
         lacking = tmp_path / f"v{v}-lacking.state"
         _write_version(new, lacking, v, drop=lacks)
@@ -463,12 +451,12 @@ def test_a_file_keeps_its_own_arc_test_whatever_the_default(tmp_path: Path, arc:
     """The arc test became the default after version-7 files were first written: a file
     records ``oa_arc_sides``, so a module learned without it loads without it (and decides as
     it did), and one learned with it loads with it."""
-    assert CoordinationModule().oa_arc_sides is True  # today's default
+    assert CoordinationModule().part("arc") is not None  # today's default
     cm = experienced(oa_arc_sides=arc)
     path = tmp_path / "cm.state"
     cm.save(path)
     back = load_controller(path)
-    assert back.oa_arc_sides is arc and back.oa.arc_sides is arc
+    assert (back.part("arc") is not None) is arc and back.oa.arc_sides is arc
     assert_same_state(cm, back)
     for seed in range(3):  # and the two decide alike from here on
         rng = np.random.default_rng(seed)
