@@ -32,7 +32,7 @@ import time
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from controller.parts import CATALOGUE, DEFAULT_PARTS
+from controller.parts import CATALOGUE, DEFAULT_PARTS, droppable
 from hsoc import bench_navigate as nav
 from hsoc import experiments as ex
 from hsoc.bench_paper import Progress, _write_json, rewrite_block
@@ -41,7 +41,7 @@ from hsoc.corpus import CorpusError
 #: Each part that can be switched off, and what it is: today's ``cm``'s optional parts
 #: (``controller.parts``; the switch's "off" is the weighted output neuron), and learning.
 PARTS: dict[str, str] = {
-    **{n: CATALOGUE[n].what for n in DEFAULT_PARTS if not CATALOGUE[n].slot},
+    **{n: CATALOGUE[n].what for n in DEFAULT_PARTS if droppable(n)},
     "learning": "learning at events (off: untrained and frozen)",
 }
 #: The default factorial: the parts that decide most (the issue's question is learning).

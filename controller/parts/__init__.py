@@ -97,6 +97,7 @@ __all__ = [
     "Weighted",
     "Yield",
     "build",
+    "droppable",
     "flat",
 ]
 
@@ -192,6 +193,14 @@ def _name(spec: PartSpec) -> str:
     raise ValueError(f"a part is a name, a Part or {{name: {{param: ...}}}}, got {spec!r}")
 
 
+def droppable(name: str) -> bool:
+    """Whether ``without`` may leave the part ``name`` out: any optional part, and a slot's
+    part other than the slot's default (the slot then takes its default: no switch, the
+    weighted neuron)."""
+    cls = CATALOGUE[name]
+    return not cls.slot or SLOT_DEFAULTS[cls.slot] is not cls
+
+
 def build(
     parts: Iterable[PartSpec] | str | None = None,
     without: Iterable[str] = (),
@@ -230,8 +239,8 @@ def build(
     for name in without:
         if name not in CATALOGUE:
             raise ValueError(f"unknown part {name!r} in without; known: {', '.join(CATALOGUE)}")
-        slot = CATALOGUE[name].slot
-        if slot and SLOT_DEFAULTS[slot] is CATALOGUE[name]:
+        if not droppable(name):
+            slot = CATALOGUE[name].slot
             raise ValueError(f"{name!r} fills the {slot} slot: set its parameters, do not drop it")
         given.pop(name, None)
     filled = {CATALOGUE[n].slot for n in given if n in CATALOGUE and CATALOGUE[n].slot}
