@@ -37,6 +37,7 @@ import shutil
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -94,6 +95,17 @@ class Plan:
     seeds: tuple[int, ...] = (0,)
     budget: int = BUDGET
     quick: bool = False
+    #: ``--train``: the corpus the learning controllers first learn through, its worlds, and
+    #: each trained arm's label -> the controller it trains (``cm@barn-train:40`` -> ``cm``)
+    train: str | None = None
+    train_worlds: tuple[WorldSpec, ...] = ()
+    trained: tuple[tuple[str, str], ...] = ()
+
+    @property
+    def block(self) -> str:
+        """The name of this bench's block in a Markdown file: the corpus, and the train
+        corpus after an ``@``."""
+        return self.corpus if self.train is None else f"{self.corpus}@{self.train}"
 
 
 def make_plan(
@@ -104,8 +116,15 @@ def make_plan(
     budget: int = BUDGET,
     quick: bool = False,
     barn_dir: str | None = None,
+    train: str | None = None,
 ) -> Plan:
-    """A plan for ``corpus``; ``CorpusError``/``ValueError`` for a bad corpus or controller."""
+    """A plan for ``corpus``; ``CorpusError``/``ValueError`` for a bad corpus or controller.
+
+    ``train``: a corpus every learning controller of the plan (one that saves a state: ``cm``,
+    ``cm-paper``) first learns through, one run per world in its order and per configuration,
+    from a fresh module; its trained arm (``cm@TRAIN``) then runs every test cell from that
+    state, still learning, beside the fresh one. The train worlds must not be test worlds.
+    """
     from controller import registry
 
     specs = resolve(corpus, barn_dir=barn_dir)
@@ -122,7 +141,30 @@ def make_plan(
         cfgs = tuple(c for c in cfgs if c in QUICK_CONFIGS) or cfgs[:1]
     if seeds < 1 or budget < 1:
         raise ValueError("seeds and budget must be >= 1")
-    return Plan(corpus, tuple(specs), chosen, cfgs, tuple(range(seeds)), budget, quick)
+    if train is None:
+        return Plan(corpus, tuple(specs), chosen, cfgs, tuple(range(seeds)), budget, quick)
+    train_specs = resolve(train, barn_dir=barn_dir)
+    if quick:
+        train_specs = evenly(train_specs, QUICK_WORLDS)
+    both = sorted({w.name for w in specs} & {w.name for w in train_specs})
+    if both:
+        raise ValueError(f"train and test worlds overlap: {', '.join(both[:5])}")
+    learners = [c for c in chosen if hasattr(ex.make_controller(ex.parse_spec(c)), "save")]
+    if not learners:
+        raise ValueError("--train needs a learning controller (cm, cm-paper)")
+    trained = tuple((f"{c}@{train}", c) for c in learners)
+    return Plan(
+        corpus,
+        tuple(specs),
+        chosen + tuple(label for label, _ in trained),
+        cfgs,
+        tuple(range(seeds)),
+        budget,
+        quick,
+        train,
+        tuple(train_specs),
+        trained,
+    )
 
 
 # ---------------------------------------------------------------- analysis (once per world)
@@ -195,17 +237,20 @@ def score(success: bool, time_s: float | None, reference_m: float) -> float:
 
 def episode(world: Any, cell: tuple[Any, ...]) -> dict[str, Any]:
     """One run of ``cell`` = (world name, controller, ranger, model, seed, budget, shortest,
-    reference) in ``world``; the run's metrics."""
-    name, ctl, ranger, model, seed, budget, shortest, reference = cell
+    reference[, spec, state]) in ``world``; the run's metrics. A trained arm's cell adds the
+    controller it is (``spec``) and the state file it starts from."""
+    name, ctl, ranger, model, seed, budget, shortest, reference = cell[:8]
+    spec, state = cell[8:] if len(cell) > 8 else (ctl, None)
     r = ex.run_episode(
         world,
         ranger,
         model,
-        ex.parse_spec(ctl),
+        ex.parse_spec(spec),
         seed,
         steps_budget=budget,
         start_jitter=None,
         stop_on_collision=True,
+        state=state,
     )
     success = r["collisions"] == 0 and r["captures"] == r["targets_total"]
     collision = r["collisions"] > 0
@@ -231,6 +276,49 @@ def episode(world: Any, cell: tuple[Any, ...]) -> dict[str, Any]:
     }
 
 
+def train_one(job: tuple[str, str, str, tuple[WorldSpec, ...], int, str]) -> dict[str, Any]:
+    """One learning controller's experience: a fresh ``spec`` runs every train world once in
+    order (seed = its index, no start jitter, learning on, going on after a collision), then
+    saves its state to ``path``; what it met on the way."""
+    spec, ranger, model, train_worlds, budget, path = job
+    ctl = ex.make_controller(ex.parse_spec(spec))
+    captures = collisions = 0
+    for i, ws in enumerate(train_worlds):
+        world = _world(ws)
+        steps = budget if ws.barn_index is not None else world_budget(budget, ws.reference_m)
+        r = ex.run_episode(world, ranger, model, ctl, i, steps_budget=steps, start_jitter=None)
+        captures += r["captures"]
+        collisions += r["collisions"]
+    ctl.save(path)  # type: ignore[attr-defined]
+    return {
+        "controller": spec,
+        "config": config_label(ranger, model),
+        "runs": len(train_worlds),
+        "captures": captures,
+        "collisions": collisions,
+        "neurons": {k: int(v) for k, v in ctl.introspect().items() if k.startswith("n_")},
+    }
+
+
+def train_all(
+    plan: Plan,
+    folder: str,
+    workers: int = ex.MAX_WORKERS,
+    progress: Callable[[int, int], None] | None = None,
+) -> tuple[dict[tuple[str, str, str], str], list[dict[str, Any]]]:
+    """Every trained arm's state per configuration, learned in ``folder``: (label, ranger,
+    model) -> state file, and what each training met."""
+    jobs, where = [], {}
+    for label, spec in plan.trained:
+        for ranger, model in plan.configs:
+            safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", f"{label}_{ranger}_{model}")
+            path = os.path.join(folder, f"{safe}.state")
+            jobs.append((spec, ranger, model, plan.train_worlds, plan.budget, path))
+            where[(label, ranger, model)] = path
+    met = ex.map_cells(train_one, jobs, workers=workers, progress=progress)
+    return where, met
+
+
 def _local_cell(job: tuple[WorldSpec, tuple[Any, ...]]) -> dict[str, Any]:
     """A local worker's cell: load the world (cached per process), run it."""
     spec, cell = job
@@ -240,7 +328,12 @@ def _local_cell(job: tuple[WorldSpec, tuple[Any, ...]]) -> dict[str, Any]:
 # ---------------------------------------------------------------- running
 
 
-def _cells(plan: Plan, worlds: Mapping[str, Mapping[str, Any]]) -> list[tuple[WorldSpec, tuple]]:
+def _cells(
+    plan: Plan,
+    worlds: Mapping[str, Mapping[str, Any]],
+    states: Mapping[tuple[str, str, str], str] | None = None,
+) -> list[tuple[WorldSpec, tuple]]:
+    trained = dict(plan.trained)
     out = []
     for spec in plan.worlds:
         info = worlds[spec.name]
@@ -249,7 +342,7 @@ def _cells(plan: Plan, worlds: Mapping[str, Mapping[str, Any]]) -> list[tuple[Wo
         for ranger, model in plan.configs:
             for ctl in plan.controllers:
                 for seed in plan.seeds:
-                    cell = (
+                    cell: tuple[Any, ...] = (
                         spec.name,
                         ctl,
                         ranger,
@@ -261,6 +354,8 @@ def _cells(plan: Plan, worlds: Mapping[str, Mapping[str, Any]]) -> list[tuple[Wo
                         info["shortest_m"],
                         info["reference_m"],
                     )
+                    if ctl in trained:  # a trained arm: its controller and its state
+                        cell += (trained[ctl], (states or {})[(ctl, ranger, model)])
                     out.append((spec, cell))
     return out
 
@@ -269,11 +364,14 @@ def run_local(
     plan: Plan,
     workers: int = ex.MAX_WORKERS,
     progress: Callable[[int, int], None] | None = None,
+    states: Mapping[tuple[str, str, str], str] | None = None,
 ) -> tuple[dict[str, dict[str, Any]], list[dict[str, Any]]]:
-    """Analyse every world, then run every cell in up to ``workers`` local processes."""
+    """Analyse every world, then run every cell in up to ``workers`` local processes
+    (``states``: the trained arms' state files, :func:`train_all`)."""
     infos = ex.map_cells(analyse, list(plan.worlds), workers=workers)
     worlds = {i["name"]: i for i in infos}
-    runs = ex.map_cells(_local_cell, _cells(plan, worlds), workers=workers, progress=progress)
+    cells = _cells(plan, worlds, states)
+    runs = ex.map_cells(_local_cell, cells, workers=workers, progress=progress)
     return worlds, runs
 
 
@@ -416,14 +514,27 @@ def document(
     wall: float,
     engine: str,
     code: Mapping[str, Any] | None = None,
+    training: Sequence[Mapping[str, Any]] = (),
 ) -> dict[str, Any]:
     """The results document: plan, split, code version (``code``: taken at the start, see
-    :func:`code_at_start_and_end`), worlds, summaries, every run."""
+    :func:`code_at_start_and_end`), worlds, summaries, every run; with ``--train``, what each
+    training met."""
     splits = sorted({w["split"] for w in worlds.values()})
+    train = None
+    if plan.train is not None:
+        train = {
+            "corpus": plan.train,
+            "worlds": [w.name for w in plan.train_worlds],
+            "split": sorted({w.split for w in plan.train_worlds}),
+            "arms": dict(plan.trained),
+            "met": list(training),
+        }
     return {
         "bench": "navigate",
         "meta": {
             "corpus": plan.corpus,
+            "block": plan.block,
+            "train": train,
             "controllers": list(plan.controllers),
             "configs": [config_label(*c) for c in plan.configs],
             "seeds": list(plan.seeds),
@@ -513,12 +624,24 @@ def _header(doc: Mapping[str, Any]) -> str:
         code += " (dirty)"
     if m["code"].get("changed_during_run"):
         code += " (CHANGED DURING THE RUN: not a result)"
+    trained = ""
+    if m.get("train"):
+        t = m["train"]
+        met = "; ".join(
+            f"{x['controller']} {x['config']}: {x['captures']} captures, {x['collisions']} "
+            f"collisions"
+            for x in t["met"]
+        )
+        trained = (
+            f"; the @ arms first learned through {t['corpus']} ({len(t['worlds'])} worlds, "
+            f"{', '.join(t['split'])}; {met})"
+        )
     return (
         f"corpus {m['corpus']}: {n_worlds} worlds ({', '.join(m['split']['worlds_in'])}), "
         f"{len(m['controllers'])} controllers, {len(m['configs'])} configurations, "
         f"{len(m['seeds'])} seed(s), budget {m['budget_steps']} steps (BARN's; other worlds: "
         f"{BUDGET_FACTOR:g}x a longer reference path's); {m['runs']} runs in "
-        f"{m['wall_s']} s ({m['engine']}); code {code}"
+        f"{m['wall_s']} s ({m['engine']}); code {code}{trained}"
     )
 
 
@@ -538,7 +661,9 @@ def _pair_rows(doc: Mapping[str, Any]) -> tuple[list[str], list[list[str]]]:
         by.setdefault(key, {})[r["controller"]] = (int(r["captures"]), int(r["collision"]))
     head = ["pair", "config", "pairs", "first better", "second better", "neither", "p (first)"]
     rows = []
-    for a, b in PAIRS:
+    arms = (doc["meta"].get("train") or {}).get("arms", {})
+    pairs_of = [*PAIRS, *((a, b) for a, b in arms.items()), *((a, "ramp") for a in arms)]
+    for a, b in pairs_of:
         if a not in ctls or b not in ctls:
             continue
         for ranger, model in sorted({(k[1], k[2]) for k in by}):
@@ -643,7 +768,7 @@ def update_doc(path: str, doc: Mapping[str, Any], png: str | None = None) -> Non
     """Rewrite ``path``'s block for this corpus with the Markdown tables; ``png`` is copied
     beside it, to ``img/navigate_<corpus>.png``, and linked. ``ValueError`` when the file has
     no such block (it is never appended blindly)."""
-    corpus = doc["meta"]["corpus"]
+    corpus = doc["meta"].get("block", doc["meta"]["corpus"])
     begin, end = DOC_BEGIN.format(corpus=corpus), DOC_END.format(corpus=corpus)
     with open(path, encoding="utf-8") as f:
         text = f.read()
@@ -680,9 +805,11 @@ def main(
     barn_dir: str | None = None,
     doc_file: str | None = None,
     from_file: str | None = None,
+    train: str | None = None,
 ) -> int:
     """``hsoc bench navigate``: plan, run (locally or on a cluster), print, write the files;
-    ``from_file``: print (and ``--doc``) a saved navigate.json instead of running."""
+    ``from_file``: print (and ``--doc``) a saved navigate.json instead of running; ``train``:
+    the learning controllers' trained arms (:func:`make_plan`)."""
     if from_file is not None:
         try:
             with open(from_file, encoding="utf-8") as f:
@@ -703,24 +830,35 @@ def main(
         print(json.dumps(saved) if as_json else fmt(saved))
         return 0
     try:
-        plan = make_plan(corpus, controllers, configs, seeds, budget, quick, barn_dir)
+        if train is not None and cluster is not None:
+            raise ValueError("--train runs on this machine: leave out --cluster")
+        plan = make_plan(corpus, controllers, configs, seeds, budget, quick, barn_dir, train)
     except (CorpusError, ValueError) as e:
         print(f"hsoc bench navigate: {e}", file=sys.stderr)
         return 2
     progress = Progress("bench navigate", quiet=as_json)
     code = code_version()
     t0 = time.monotonic()
+    training: list[dict[str, Any]] = []
     try:
         if cluster is not None:
             worlds, runs = run_cluster(plan, cluster, progress, cluster_timeout)
             engine = f"dask {cluster}"
         else:
-            worlds, runs = run_local(plan, workers, progress)
+            with tempfile.TemporaryDirectory(prefix="hsoc-train-") as folder:
+                states = None
+                if plan.train is not None:
+                    states, training = train_all(
+                        plan, out_dir or folder, workers, Progress("bench navigate: train")
+                    )
+                worlds, runs = run_local(plan, workers, progress, states)
             engine = f"{min(workers, ex.MAX_WORKERS)} local processes"
     except (ConnectionError, ImportError, OSError) as e:
         print(f"hsoc bench navigate: {e}", file=sys.stderr)
         return 2
-    doc = document(plan, worlds, runs, time.monotonic() - t0, engine, code_at_start_and_end(code))
+    doc = document(
+        plan, worlds, runs, time.monotonic() - t0, engine, code_at_start_and_end(code), training
+    )
     notes = []
     if out_dir is not None:
         os.makedirs(out_dir, exist_ok=True)
@@ -737,7 +875,7 @@ def main(
         except (OSError, ValueError) as e:
             print(f"hsoc bench navigate: {e}", file=sys.stderr)
             return 2
-        notes.append(f"rewrote the {plan.corpus} block of {doc_file}")
+        notes.append(f"rewrote the {plan.block} block of {doc_file}")
     if as_json:
         print(json.dumps(doc))
     else:

@@ -900,6 +900,7 @@ def cmd_bench_navigate(args: argparse.Namespace) -> int:
         barn_dir=args.barn_dir,
         doc_file=args.doc,
         from_file=args.load,
+        train=args.train,
     )
 
 
@@ -1115,6 +1116,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     nav.add_argument(
         "--load", metavar="FILE", default=None, help="print (and --doc) a saved navigate.json"
+    )
+    nav.add_argument(
+        "--train",
+        metavar="CORPUS",
+        default=None,
+        help="each learning controller first learns through this corpus (one run per world), "
+        "then runs the test worlds from that state beside a fresh one (e.g. barn-train:40)",
     )
     nav.set_defaults(func=cmd_bench_navigate)
     ablate.add_argument(

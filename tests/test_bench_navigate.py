@@ -338,3 +338,41 @@ def test_a_longer_task_gets_a_longer_budget() -> None:
     assert bn.world_budget(1000, 40.0) == 4000
     assert bn.world_budget(1000, None) == 1000
     assert bn.world_budget(5000, 40.0) == 5000
+
+
+def test_train_gives_each_learner_an_arm_that_starts_from_its_experience(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``--train``: cm first learns through the train world (one run per configuration), saves
+    its state in the out folder, and its ``cm@TRAIN`` arm runs the test world from it beside the
+    fresh cm and ramp, compared run for run with both; train and test worlds must differ."""
+    from controller.state import load_controller
+
+    test, train = str(BARN / "world_0.world.gz"), str(BARN / "world_6.world.gz")
+    code = bn.main(
+        test,
+        controllers=["cm", "ramp"],
+        configs=[("laser", "ideal")],
+        train=train,
+        out_dir=str(tmp_path),
+        as_json=True,
+    )
+    assert code == 0
+    doc = json.loads(capsys.readouterr().out)
+    arm = f"cm@{train}"
+    assert doc["meta"]["controllers"] == ["cm", "ramp", arm]
+    assert doc["meta"]["block"] == f"{test}@{train}"
+    t = doc["meta"]["train"]
+    assert t["arms"] == {arm: "cm"} and t["worlds"] == ["barn-6"]
+    (met,) = t["met"]
+    assert met["controller"] == "cm" and met["runs"] == 1 and met["captures"] == 1
+    (state,) = tmp_path.glob("*.state")
+    learned = load_controller(state)
+    assert learned.captures == 1 and learned.ta.size >= 1  # the experience the arm starts from
+    assert sorted(r["controller"] for r in doc["runs"]) == sorted(["cm", "ramp", arm])
+    _, rows = bn._pair_rows(doc)
+    assert [r[0] for r in rows] == ["cm vs ramp", f"{arm} vs cm", f"{arm} vs ramp"]
+    assert bn.main(test, controllers=["cm"], train=test) == 2
+    assert "train and test worlds overlap: barn-0" in capsys.readouterr().err
+    assert bn.main(test, controllers=["ramp"], train=train) == 2
+    assert "needs a learning controller" in capsys.readouterr().err
