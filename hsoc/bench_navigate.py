@@ -308,6 +308,7 @@ def train_all(
 ) -> tuple[dict[tuple[str, str, str], str], list[dict[str, Any]]]:
     """Every trained arm's state per configuration, learned in ``folder``: (label, ranger,
     model) -> state file, and what each training met."""
+    os.makedirs(folder, exist_ok=True)
     jobs, where = [], {}
     for label, spec in plan.trained:
         for ranger, model in plan.configs:

@@ -354,7 +354,7 @@ def test_train_gives_each_learner_an_arm_that_starts_from_its_experience(
         controllers=["cm", "ramp"],
         configs=[("laser", "ideal")],
         train=train,
-        out_dir=str(tmp_path),
+        out_dir=str(tmp_path / "new"),  # made when missing
         as_json=True,
     )
     assert code == 0
@@ -366,7 +366,7 @@ def test_train_gives_each_learner_an_arm_that_starts_from_its_experience(
     assert t["arms"] == {arm: "cm"} and t["worlds"] == ["barn-6"]
     (met,) = t["met"]
     assert met["controller"] == "cm" and met["runs"] == 1 and met["captures"] == 1
-    (state,) = tmp_path.glob("*.state")
+    (state,) = (tmp_path / "new").glob("*.state")
     learned = load_controller(state)
     assert learned.captures == 1 and learned.ta.size >= 1  # the experience the arm starts from
     assert sorted(r["controller"] for r in doc["runs"]) == sorted(["cm", "ramp", arm])
