@@ -45,7 +45,6 @@ from .fields import (
     target_direction_field,
     target_distance_field,
 )
-from .gap import GapSeeking
 from .innate import (
     DEFAULT_SPEED,
     FRONT_LIMIT,
@@ -59,6 +58,7 @@ from .networks import FuzzyNetwork
 from .parts import (
     Credit,
     Fields,
+    Gap,
     Learner,
     Limiter,
     Monotony,
@@ -268,7 +268,8 @@ class CoordinationModule:
                 oa_options.update(p.oa_options())
         self.oa = ObstacleAvoidance(speed=self.speed, reach=self.reach, **oa_options)
         self.ts = TargetSeeking(speed=self.speed, n_direction=f.n_direction)
-        self.gap = GapSeeking(speed=self.speed) if "gap" in by_name else None
+        gap = by_name.get("gap")
+        self.gap = cast(Gap, gap).behaviour(self.speed) if gap is not None else None
         self._credits = self._credit.credits("collision")
         self._capture_credits = self._credit.credits("capture")
         self._ring_size = max(len(self._credits), len(self._capture_credits))

@@ -18,6 +18,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from .fields import DEFAULT_D_MAX, DEFAULT_REACH, N_SENSORS
+from .gap import DEFAULT_LOOKAHEAD, DEFAULT_MARGIN, DEFAULT_STEP
 from .innate import ARC_SHORT_DEG, DEFAULT_SPEED, MEMORY_CYCLES, NO_BEHIND_YIELD, TIE_BREAKS
 from .limiter import DEFAULT_SLOW_DISTANCE, DEFAULT_SLOW_SPEED, DEFAULT_STOP_DISTANCE
 from .parts import FORMS, MONOTONY_EXTINCTIONS
@@ -259,6 +260,8 @@ def to_flat(params: Mapping[str, Any]) -> dict[str, Any]:
         raise ValueError("every flat CM turned in contact: a module without 'contact-turn'")
     if "limiter" in names and any(s[k] != v for k, v in _LIMITER.items()):
         raise ValueError("the flat 'limiter' had the SpeedLimiter's defaults only")
+    if "gap" in names and any(s[k] != v for k, v in _GAP.items()):
+        raise ValueError("the flat seek='gap' had GapSeeking's defaults only")
     f = dict(FLAT_DEFAULTS)
     f.update({k: s[k] for k in _OWN})
     for key, (part, param) in _SLOTS.items():
@@ -294,6 +297,8 @@ def to_flat(params: Mapping[str, Any]) -> dict[str, Any]:
     return f
 
 
+#: GapSeeking's defaults: the only gap seeking the flat parameters could describe.
+_GAP = {"gap.lookahead": DEFAULT_LOOKAHEAD, "gap.margin": DEFAULT_MARGIN, "gap.step": DEFAULT_STEP}
 #: The speed limiter's defaults: the only limiter the flat parameters could describe.
 _LIMITER = {
     "limiter.slow_distance": DEFAULT_SLOW_DISTANCE,

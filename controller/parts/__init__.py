@@ -161,8 +161,8 @@ PartSpec = Part | str | Mapping[str, Mapping[str, Any]]
 
 
 def _one(spec: PartSpec) -> Part:
-    if isinstance(spec, Part):
-        return spec
+    if isinstance(spec, Part):  # a fresh copy: a part's per-run state is its module's own
+        return _make(spec.name, spec.params())
     if isinstance(spec, str):
         return _make(spec, {})
     if isinstance(spec, Mapping) and len(spec) == 1:

@@ -6,6 +6,7 @@ import math
 from typing import TYPE_CHECKING, Any
 
 from ..base import Observation
+from ..gap import DEFAULT_LOOKAHEAD, DEFAULT_MARGIN, DEFAULT_STEP, GapSeeking
 from ..innate import ARC_SHORT_DEG, MEMORY_CYCLES, NO_BEHIND_YIELD, Proposal, ts_yield_behind
 from .base import Part, _check
 
@@ -83,10 +84,27 @@ class ContactTurn(OAOption):
 
 class Gap(Part):
     """The seeking turn is :class:`~controller.gap.GapSeeking`'s open heading nearest the
-    target, not TS's raw bearing (TA and TD still read the target itself)."""
+    target, not TS's raw bearing (TA and TD still read the target itself): the body's corridor
+    free for ``lookahead`` m with ``margin`` m to spare, headings every ``step`` degrees."""
 
     name = "gap"
     what = "gap seeking: the open heading nearest the target"
+    PARAMS = ("lookahead", "margin", "step")
+
+    def __init__(
+        self,
+        lookahead: float = DEFAULT_LOOKAHEAD,
+        margin: float = DEFAULT_MARGIN,
+        step: float = DEFAULT_STEP,
+    ) -> None:
+        GapSeeking(lookahead, margin, step)  # its own checks, with its messages
+        self.lookahead = float(lookahead)
+        self.margin = float(margin)
+        self.step = float(step)
+
+    def behaviour(self, speed: float) -> GapSeeking:
+        """The seeking behaviour this part configures, at the module's ``speed``."""
+        return GapSeeking(self.lookahead, self.margin, self.step, speed=speed)
 
 
 class ProposalPart(Part):

@@ -218,3 +218,20 @@ def test_a_spec_configures_the_parts() -> None:
     assert "hold" not in names and "reflex" in names
     assert ctl.part("switch") == Switch(distance=0.6)
     assert ex.spec_label(spec) == "cm[plus=reflex,switch.distance=0.6,without=hold]"
+
+
+def test_a_part_object_is_copied_so_two_modules_never_share_its_state() -> None:
+    hold = Hold(cycles=3)
+    a, b = CoordinationModule(plus=[hold]), CoordinationModule(plus=[hold])
+    assert a.part("hold") == b.part("hold") == hold
+    assert a.part("hold") is not hold and a.part("hold") is not b.part("hold")
+
+
+def test_gap_seeking_takes_its_settings_from_its_part() -> None:
+    cm = CoordinationModule(**{"gap.lookahead": 2.0, "gap.step": 5.0})
+    assert cm.gap is not None and cm.gap.lookahead == 2.0 and cm.gap.step_deg == 5.0
+    assert cm.gap.speed == cm.speed
+    with pytest.raises(ValueError, match="lookahead"):
+        CoordinationModule(**{"gap.lookahead": 0.0})
+    with pytest.raises(ValueError, match="GapSeeking's defaults"):
+        to_flat(cm.params())
