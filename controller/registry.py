@@ -45,6 +45,30 @@ def factory(name: str) -> Callable[..., Controller]:
     return built
 
 
+#: Planning layers a name may end with (``cm+gradient``: the cm steered along a gradient plan
+#: over its own map, ``controller.planned``).
+PLANNERS = ("gradient",)
+
+
+def split(name: str) -> tuple[str, str | None]:
+    """``"cm+gradient"`` -> ``("cm", "gradient")``, ``"cm"`` -> ``("cm", None)``; ValueError
+    for an unknown controller or planner."""
+    base, plus, planner = name.partition("+")
+    factory(base)
+    if not plus:
+        return base, None
+    if planner not in PLANNERS:
+        raise ValueError(f"unknown planner {planner!r} in {name!r}; known: {', '.join(PLANNERS)}")
+    return base, planner
+
+
 def make(name: str, **params: Any) -> Controller:
-    """A fresh controller called ``name`` built with ``params``; ValueError for an unknown name."""
-    return factory(name)(**params)
+    """A fresh controller called ``name`` built with ``params`` (a ``+gradient`` name: wrapped
+    in the planning layer); ValueError for an unknown name."""
+    base, planner = split(name)
+    ctl = factory(base)(**params)
+    if planner is None:
+        return ctl
+    from .planned import Planned
+
+    return Planned(ctl)

@@ -793,8 +793,13 @@ def parse_spec(text: str) -> ControllerSpec:
     from controller import registry
 
     name, sep, params = text.partition(":")
-    if name not in registry.names():
-        raise ValueError(f"{text!r}: unknown controller {name!r}; known: {registry.names()}")
+    try:
+        registry.split(name)
+    except ValueError:
+        raise ValueError(
+            f"{text!r}: unknown controller {name!r}; known: {registry.names()}, "
+            f"each optionally +{'|+'.join(registry.PLANNERS)}"
+        ) from None
     if not sep:
         return name
     try:

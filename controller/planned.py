@@ -1,0 +1,174 @@
+"""The planning layer: a reactive controller steered toward a waypoint on a planned path.
+
+Saphira was layered: Konolige's gradient planner kept a path over a grid, and the reactive
+behaviours followed it. :class:`Planned` wraps any controller that seeks a target (``cm``,
+``ramp``, ``vfhplus``, ...) the same way. Each cycle:
+
+1. the scan goes into the occupancy grid from the reported pose (``controller.occupancy``);
+2. the path to the target is replanned (``controller.gradient``) every ``replan`` cycles
+   (2 Hz at the defaults), at once when the target moves (a capture), and when a point of the
+   path has come within the lethal distance of what the grid now holds;
+3. the inner controller sees the waypoint instead of the target: its target bearing and
+   distance, which TS and the CM's TA and TD read, are the waypoint's. When the target is
+   nearer than ``near`` and in line of sight, or when the grid shows no way, it sees the
+   target itself.
+
+Everything else of the observation (the scan, the events, the pose) is passed on as is, and
+``learn`` goes to the inner controller. Typical use::
+
+    ctl = Planned(CoordinationModule())
+    act = ctl.step(obs)                  # act.info["waypoint_x"], ["waypoint_y"], ["plan_m"]
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+from typing import Any
+
+import numpy as np
+
+from .base import Action, Controller, Observation
+from .gradient import GradientPlanner, _clear_line
+from .occupancy import OccupancyGrid
+
+#: Replan every this many cycles (0.1 s each): the issue's 2 Hz at least.
+REPLAN = 5
+#: The target itself is steered for when nearer than this (m) and in line of sight.
+NEAR = 1.5
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+class Planned:
+    """``inner`` steered toward the waypoint of a gradient plan over the robot's own map."""
+
+    def __init__(
+        self,
+        inner: Controller,
+        grid: OccupancyGrid | None = None,
+        planner: GradientPlanner | None = None,
+        replan: int = REPLAN,
+        near: float = NEAR,
+    ) -> None:
+        if replan < 1 or not near >= 0.0:
+            raise ValueError(f"need replan >= 1 and near >= 0, got {replan}, {near}")
+        self.inner = inner
+        self.name = f"{inner.name}+gradient"
+        self.grid = grid if grid is not None else OccupancyGrid()
+        self.planner = planner if planner is not None else GradientPlanner()
+        self.replan, self.near = int(replan), float(near)
+        self.plans = 0
+        self.unreachable = 0  # plans that found no way
+        self.reset()
+
+    # the inner controller's learning switch, for make_controller and the client
+    @property
+    def learning(self) -> bool:
+        return bool(getattr(self.inner, "learning", False))
+
+    @learning.setter
+    def learning(self, on: bool) -> None:
+        if hasattr(self.inner, "learning"):
+            self.inner.learning = on
+
+    def reset(self) -> None:
+        self.inner.reset()
+        self.grid.reset()
+        self.path: np.ndarray | None = None
+        self._goal: tuple[float, float] | None = None
+        self._age = 0
+        self._last: dict[str, float] = {}
+
+    def step(self, obs: Observation) -> Action:
+        if obs.pose is None or obs.target_bearing is None or obs.target_distance is None:
+            return self.inner.step(obs)
+        x, y, th = obs.pose
+        self.grid.update(obs.pose, obs.ranges, obs.angles, obs.max_range)
+        b, d = obs.target_bearing, obs.target_distance
+        goal = (x + d * math.cos(th + b), y + d * math.sin(th + b))
+        moved = self._goal is None or math.dist(goal, self._goal) > self.grid.cell
+        self._age += 1
+        if moved or self._age >= self.replan or self._blocked():
+            self.path = self.planner.plan(self.grid, (x, y), goal)
+            self._goal, self._age = goal, 0
+            self.plans += 1
+            self.unreachable += self.path is None
+        target = goal
+        if self.path is not None and not (d < self.near and self._in_sight((x, y), goal)):
+            target = self.planner.waypoint(self.path, (x, y))
+        seen = dataclasses.replace(
+            obs,
+            target_bearing=_wrap(math.atan2(target[1] - y, target[0] - x) - th),
+            target_distance=math.dist(target, (x, y)),
+        )
+        act = self.inner.step(seen)
+        self._last = {
+            "waypoint_x": target[0],
+            "waypoint_y": target[1],
+            "plan_m": math.nan if self.path is None else _length(self.path),
+            "plans": float(self.plans),
+            "unreachable": float(self.unreachable),
+        }
+        act.info.update(self._last)
+        return act
+
+    def learn(self, event: str, obs: Observation | None = None) -> None:
+        self.inner.learn(event, obs)
+
+    def introspect(self) -> dict[str, float]:
+        return {**self.inner.introspect(), **self._last}
+
+    def _cell(self, p: tuple[float, float]) -> tuple[float, float]:
+        i, j = self.grid.cell_of(*p)
+        return float(i), float(j)
+
+    def _in_sight(self, a: tuple[float, float], b: tuple[float, float]) -> bool:
+        lethal = self.planner.lethal
+        (i0, j0), (i1, j1) = self._cell(a), self._cell(b)
+        h, w = lethal.shape
+        if not (0 <= i0 < h and 0 <= i1 < h and 0 <= j0 < w and 0 <= j1 < w):
+            return False
+        if lethal.shape != self.grid.shape:
+            return False
+        return bool(_clear_line(lethal, i0, j0, i1, j1))
+
+    def _blocked(self) -> bool:
+        """Whether a point of the path (past the robot's own body) has come within the
+        lethal distance of a cell the grid now holds occupied."""
+        if self.path is None:
+            return False
+        occ = self.grid.occupied()
+        lethal = (self.planner.radius + self.planner.margin) / self.grid.cell
+        r = math.ceil(lethal)
+        di, dj = np.mgrid[-r : r + 1, -r : r + 1]
+        disc = np.hypot(di, dj) < lethal
+        h, w = occ.shape
+        for p in _dense(self.path, self.grid.cell * 2)[1:]:
+            if math.dist(p, self.path[0]) < lethal * self.grid.cell:
+                continue  # where the robot is now: it may be squeezing past
+            i, j = self.grid.cell_of(float(p[0]), float(p[1]))
+            if i - r < 0 or j - r < 0 or i + r >= h or j + r >= w:
+                continue
+            if (occ[i - r : i + r + 1, j - r : j + r + 1] & disc).any():
+                return True
+        return False
+
+    def describe(self) -> dict[str, Any]:
+        return {"inner": self.inner.name, "replan": self.replan, "near": self.near}
+
+
+def _length(path: np.ndarray) -> float:
+    return float(np.hypot(*np.diff(path, axis=0).T).sum())
+
+
+def _dense(path: np.ndarray, spacing: float) -> np.ndarray:
+    """The path's points every ``spacing`` m along it."""
+    out = [path[0]]
+    for a, b in itertools.pairwise(path):
+        n = max(1, math.ceil(math.dist(a, b) / spacing))
+        out.extend(a + (b - a) * (k / n) for k in range(1, n + 1))
+    return np.asarray(out)

@@ -1,0 +1,119 @@
+"""The planning layer: a reactive controller steered along a gradient plan (controller.planned)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from controller import Action, Observation, registry
+from controller.cm import CoordinationModule
+from controller.planned import Planned
+from hsoc import experiments as ex
+
+
+class Seeker:
+    """Records the target it is shown and drives straight on."""
+
+    name = "seeker"
+
+    def __init__(self) -> None:
+        self.shown: list[tuple[float | None, float | None]] = []
+
+    def reset(self) -> None:
+        self.shown.clear()
+
+    def step(self, obs: Observation) -> Action:
+        self.shown.append((obs.target_bearing, obs.target_distance))
+        return Action(dhead=0.0, vel=0.3)
+
+    def learn(self, event: str, obs: Observation | None = None) -> None:
+        pass
+
+    def introspect(self) -> dict[str, float]:
+        return {}
+
+
+def wall_scan(x_wall: float, half: float, pose: tuple[float, float, float]) -> np.ndarray:
+    """Laser ranges from ``pose`` to a wall segment x = x_wall, |y| <= half."""
+    angles = np.radians(np.linspace(-90.0, 90.0, 361))
+    x, y, th = pose
+    out = np.full(angles.size, 30.0)
+    for k, a in enumerate(th + angles):
+        c = math.cos(a)
+        if c > 1e-9:
+            t = (x_wall - x) / c
+            if t > 0 and abs(y + t * math.sin(a)) <= half:
+                out[k] = t
+    return out
+
+
+def test_the_inner_controller_sees_a_waypoint_around_a_wall_and_the_target_when_near() -> None:
+    """A wall 2 m ahead between the robot and a target 5 m straight ahead: the inner
+    controller is shown a waypoint off to one side of the wall, not the target's bearing 0;
+    with the target near and in sight it is shown the target itself."""
+    seeker = Seeker()
+    ctl = Planned(seeker)
+    pose = (0.0, 0.0, 0.0)
+    angles = np.radians(np.linspace(-90.0, 90.0, 361)).astype(np.float32)
+    obs = Observation(
+        ranges=wall_scan(2.0, 1.5, pose).astype(np.float32),
+        angles=angles,
+        max_range=30.0,
+        target_bearing=0.0,
+        target_distance=5.0,
+        pose=pose,
+    )
+    act = ctl.step(obs)
+    bearing, distance = seeker.shown[-1]
+    assert bearing is not None and distance is not None
+    assert abs(bearing) > math.radians(20.0)  # around the wall's end, not into it
+    assert distance == pytest.approx(ctl.planner.lookahead, abs=0.05)
+    assert act.info["plan_m"] > 5.0 and act.info["plans"] == 1.0
+    near = Observation(
+        ranges=np.full(361, 30.0, dtype=np.float32),
+        angles=angles,
+        max_range=30.0,
+        target_bearing=0.3,
+        target_distance=1.0,
+        pose=(3.0, 2.0, 0.0),
+    )
+    ctl.step(near)
+    assert seeker.shown[-1] == pytest.approx((0.3, 1.0))  # near and in sight: the target
+    assert (
+        Planned(Seeker())
+        .step(Observation(ranges=near.ranges, angles=angles, max_range=30.0, pose=None))
+        .vel
+        == 0.3
+    )  # no pose: passed through
+
+
+@pytest.mark.parametrize(("ranger", "model"), [("laser", "ideal"), ("sonar", "realistic")])
+def test_the_barrier_room_is_solved_with_the_planner_where_the_cm_circles(
+    ranger: str, model: str
+) -> None:
+    """The shipped ``trap``: a barrier between the robot and its targets. The cm alone captures
+    none in 8000 steps (measured in all four configurations); steered along the gradient
+    plan over the map it builds, it captures all five with at most 2 collisions (measured:
+    all five in all four configurations, 0-1 collisions, in about 1,500 steps)."""
+    alone = ex.run_episode("trap", ranger, model, CoordinationModule(), 0, steps_budget=3000)
+    assert alone["captures"] == 0
+    r = ex.run_episode("trap", ranger, model, "cm+gradient", 0, steps_budget=3000)
+    assert r["captures"] == r["targets_total"] == 5 and r["collisions"] <= 2, r
+
+
+def test_a_planner_is_named_after_the_controller() -> None:
+    ctl = registry.make("cm+gradient")
+    assert isinstance(ctl, Planned) and isinstance(ctl.inner, CoordinationModule)
+    assert ctl.name == "CM+gradient"
+    assert ex.parse_spec('ramp+gradient:{"switch_distance": 0.5}') == (
+        "ramp+gradient",
+        {"switch_distance": 0.5},
+    )
+    built = ex.make_controller(ex.parse_spec('cm+gradient:{"learning": false}'))
+    assert isinstance(built, Planned) and built.learning is False
+    with pytest.raises(ValueError, match="unknown planner 'astar'"):
+        registry.make("cm+astar")
+    with pytest.raises(ValueError, match="unknown controller"):
+        ex.parse_spec("nosuch+gradient")
