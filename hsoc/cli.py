@@ -303,7 +303,22 @@ def _add_client_args(p: argparse.ArgumentParser, standalone: bool = True) -> Non
     if standalone:
         p.add_argument("--robot", default=DEFAULT_ROBOT, help="robot id (default r1)")
         p.add_argument("--seed", type=int, default=0, help="reset a simulator with this seed")
-    p.add_argument("--controller", choices=registry.names(), default="blend")
+
+    def controller_name(text: str) -> str:
+        try:
+            registry.split(text)
+        except ValueError as e:
+            raise argparse.ArgumentTypeError(str(e)) from None
+        return text
+
+    p.add_argument(
+        "--controller",
+        type=controller_name,
+        default="blend",
+        metavar="NAME",
+        help=f"one of {', '.join(registry.names())}; NAME+gradient steers it along a "
+        "gradient plan over the map it builds (default blend)",
+    )
     p.add_argument("--steps", type=int, default=5000, help="decision budget; 0 = until done")
     p.add_argument("--no-reset", action="store_true", help="do not reset a simulator first")
     p.add_argument(

@@ -117,3 +117,12 @@ def test_a_planner_is_named_after_the_controller() -> None:
         registry.make("cm+astar")
     with pytest.raises(ValueError, match="unknown controller"):
         ex.parse_spec("nosuch+gradient")
+
+
+def test_the_client_takes_a_planned_controller_by_name() -> None:
+    from hsoc.cli import build_parser
+
+    args = build_parser().parse_args(["client", "--controller", "cm+gradient"])
+    assert args.controller == "cm+gradient"
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["client", "--controller", "cm+astar"])
