@@ -74,11 +74,10 @@ from .parts import (
     build,
     flat,
 )
+from .parts.base import _count
 
 #: The events every module learns at; its parts add theirs ("monotony", "near_miss").
 BASE_EVENTS = ("collision", "capture")
-#: Every event some part may fire, for callers that list them.
-EVENTS = ("collision", "capture", "monotony", "near_miss")
 
 
 class SectorPool:
@@ -191,7 +190,7 @@ class CoordinationModule:
         self.rate = float(rate)
         self.weight_rate = float(weight_rate)
         self.v0 = float(v0)
-        self.capacity = int(capacity)
+        self.capacity = _count("capacity", capacity, 1, 100_000)
         self.prune_below = float(prune_below)
         self.decay = float(decay)
         self.extinction = float(extinction)

@@ -171,6 +171,22 @@ def _nonneg(flat: Mapping[str, Any], key: str) -> Any:
     return value
 
 
+#: Flat parameters format 12 turned into whole numbers with ``int()``.
+_COUNTS = (
+    "history",
+    "capture_history",
+    "od_sensors",
+    "monotony_steps",
+    "oa_hold",
+    "behind_yield_cycles",
+    "turn_guard_cycles",
+    "oa_memory",
+    "capacity",
+    "n_direction",
+    "n_distance",
+)
+
+
 def _validate(f: Mapping[str, Any]) -> None:
     """The checks format 12's constructor made on parameters whose part may be left out."""
     checks = (
@@ -178,7 +194,6 @@ def _validate(f: Mapping[str, Any]) -> None:
         ("turn_guard_gap", 0.0 <= f["turn_guard_gap"] <= 180.0, "in [0, 180] degrees"),
         ("oa_arc_short", 0.0 <= f["oa_arc_short"] <= 180.0, "in [0, 180] degrees"),
         ("near_miss", math.isfinite(f["near_miss"]), "finite"),
-        ("oa_reflex", math.isfinite(f["oa_reflex"]), "finite"),
         ("output", f["output"] in (*FORMS, "switch"), f"one of {(*FORMS, 'switch')}"),
         ("bias", f["bias"] >= 0.0 and math.isfinite(f["bias"]), ">= 0"),
         ("contrast", f["contrast"] > 0.0 and math.isfinite(f["contrast"]), "> 0"),
@@ -204,6 +219,11 @@ def from_flat(params: Mapping[str, Any]) -> dict[str, Any]:
     if unknown:
         raise ValueError(f"unknown flat parameter {unknown[0]!r}")
     f = {**FLAT_DEFAULTS, **params}
+    for key in _COUNTS:  # format 12 took int() of them: 0.5 cycles was 0, off
+        value = f[key]
+        if not isinstance(value, int | float) or not math.isfinite(value):
+            raise ValueError(f"{key} must be a whole number, got {value!r}")
+        f[key] = int(value)
     _validate(f)
     parts: list[Any] = []
     if f["oa_arc_sides"]:

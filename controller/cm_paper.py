@@ -191,6 +191,11 @@ class PaperCM(CoordinationModule):
             reach=reach,
         )
 
+    @classmethod
+    def from_flat(cls, **flat: Any) -> CoordinationModule:
+        """Not for ``cm-paper``: its own parameters are its constructor's."""
+        raise TypeError("PaperCM takes its own parameters (PAPER_PARAM_NAMES), not flat ones")
+
     def learn(self, event: str, obs: Observation | None = None) -> None:
         """Reinforce at a paper event: "collision" (OD) or "capture" (TA, TD); nothing if frozen.
 

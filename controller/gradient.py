@@ -14,8 +14,9 @@ navigation function downhill. Here:
    16-neighbourhood: the 8 neighbours and the 8 knight moves, whose directions every 26.6 deg
    keep grid paths within 3 % of straight lines; a move may not cut the corner of an
    infinite cell), toward the robot, A*-guided and stopped once the robot's cell is settled;
-3. **the path** is the steepest descent from the robot's cell, followed by parent links to
-   the goal, then pulled taut (a point is dropped when the body can go straight past it);
+3. **the path** follows the search's parent links from the robot's cell down to the goal,
+   then is pulled taut (a point is dropped when going straight past it costs no more than
+   the chain it replaces: the grid's zigzags go, the clearance the cost paid for stays);
 4. **the waypoint** a reactive controller steers for is the point ``lookahead`` m along the
    path; the goal itself when it is nearer than that and in line of sight.
 
@@ -129,17 +130,24 @@ def _dijkstra(
 
 
 @njit(cache=True, nogil=True)
-def _clear_line(lethal: np.ndarray, i0: float, j0: float, i1: float, j1: float) -> bool:
-    """Whether the segment between two cell positions crosses no lethal cell (sampled every
-    quarter cell)."""
+def _line_cost(cost: np.ndarray, i0: float, j0: float, i1: float, j1: float) -> float:
+    """The cost of going straight between two cell positions: the cells' costs integrated
+    along the segment (sampled every quarter cell; inf when it crosses a lethal cell), in the
+    units of the navigation function."""
     n = int(max(abs(i1 - i0), abs(j1 - j0)) * 4.0) + 1
+    total = 0.0
     for k in range(n + 1):
         t = k / n
-        i = math.floor(i0 + (i1 - i0) * t + 0.5)
-        j = math.floor(j0 + (j1 - j0) * t + 0.5)
-        if lethal[i, j]:
-            return False
-    return True
+        c = cost[math.floor(i0 + (i1 - i0) * t + 0.5), math.floor(j0 + (j1 - j0) * t + 0.5)]
+        if c == _INF:
+            return _INF
+        total += c * (0.5 if k == 0 or k == n else 1.0)
+    return total * math.hypot(i1 - i0, j1 - j0) / n
+
+
+def _clear_line(lethal: np.ndarray, i0: float, j0: float, i1: float, j1: float) -> bool:
+    """Whether the segment between two cell positions crosses no lethal cell."""
+    return bool(_line_cost(np.where(lethal, _INF, 1.0), i0, j0, i1, j1) < _INF)
 
 
 class GradientPlanner:
@@ -160,7 +168,8 @@ class GradientPlanner:
         self.radius, self.margin = float(radius), float(margin)
         self.safe, self.weight = float(safe), float(weight)
         self.lookahead = float(lookahead)
-        #: the last plan's cost-to-goal per cell (inf: not reached) and lethal mask
+        #: the last plan's cost-to-goal per cell (inf: not reached; exact for the cells the
+        #: search settled, an upper bound on the others) and lethal mask
         self.value: np.ndarray = np.zeros((0, 0))
         self.lethal: np.ndarray = np.zeros((0, 0), dtype=bool)
 
@@ -208,7 +217,7 @@ class GradientPlanner:
         while cells[-1] != g[0] * w + g[1]:
             cells.append(int(parent[cells[-1]]))
         ij = np.array([(k // w, k % w) for k in cells], dtype=np.float64)
-        ij = self._taut(ij)
+        ij = self._taut(ij, cost, value[np.asarray(cells)])
         pts = np.column_stack(
             ((ij[:, 1] + grid.origin[0] + 0.5) * c, (ij[:, 0] + grid.origin[1] + 0.5) * c)
         )
@@ -236,15 +245,19 @@ class GradientPlanner:
                         best = (d, (a, b))
         return None if best is None else best[1]
 
-    def _taut(self, ij: np.ndarray) -> np.ndarray:
-        """The chain of cells pulled taut: from each kept point, the farthest later point in a
-        straight line through no lethal cell (module docstring, step 3)."""
+    def _taut(self, ij: np.ndarray, cost: np.ndarray, value: np.ndarray) -> np.ndarray:
+        """The chain of cells pulled taut: from each kept point, the farthest later point that
+        a straight line reaches at no more cost than the chain between them (``value``, the
+        navigation function along the chain, gives the chain's cost): the zigzags of the grid
+        go, and a shortcut never buys length with clearance the cost paid for (module
+        docstring, step 3)."""
         keep = [0]
         k = 0
         while k < len(ij) - 1:
             far = k + 1
             for m in range(len(ij) - 1, k + 1, -1):
-                if _clear_line(self.lethal, ij[k, 0], ij[k, 1], ij[m, 0], ij[m, 1]):
+                line = _line_cost(cost, ij[k, 0], ij[k, 1], ij[m, 0], ij[m, 1])
+                if line <= value[k] - value[m] + 1e-6:
                     far = m
                     break
             keep.append(far)

@@ -202,7 +202,9 @@ class OccupancyGrid:
         phi = th + np.asarray(angles, dtype=np.float64)
         finite = np.isfinite(d)
         hit = finite & (d < max_range) & (d < self.mark_range) & (d > 0.0)
+        # +inf: nothing seen, clear to clear_range; NaN: no reading, touch nothing
         clear = np.where(finite, np.minimum(d, self.clear_range), self.clear_range)
+        clear = np.where(np.isnan(d), 0.0, clear)
         clear = np.where(hit, d, clear)  # a hit beam clears up to its reading
         r = self.clear_range + self.cell
         self.cover(x - r, y - r, x + r, y + r)

@@ -61,14 +61,18 @@ class Planned:
         self.grid = grid if grid is not None else OccupancyGrid()
         self.planner = planner if planner is not None else GradientPlanner()
         self.replan, self.near = int(replan), float(near)
+        #: plans made, and plans that found no way, since construction (``reset`` keeps them)
         self.plans = 0
-        self.unreachable = 0  # plans that found no way
+        self.unreachable = 0
         self.reset()
 
     # the inner controller's learning switch, for make_controller and the client
     @property
     def learning(self) -> bool:
-        return bool(getattr(self.inner, "learning", False))
+        """The inner controller's; AttributeError when it does not learn (``hasattr`` False)."""
+        if not hasattr(self.inner, "learning"):
+            raise AttributeError(f"{self.inner.name} does not learn")
+        return bool(self.inner.learning)
 
     @learning.setter
     def learning(self, on: bool) -> None:

@@ -354,7 +354,7 @@ def load_controller(path: str | os.PathLike[str]) -> CoordinationModule:
         )
     try:
         ctl = CoordinationModule.from_flat(**params) if flat else cls(**params)
-    except (TypeError, ValueError) as e:
+    except (TypeError, ValueError, OverflowError) as e:
         raise StateError(f"{target}: invalid parameters: {e}") from e
     if not flat and ctl.params() != params:  # a part's setting missing, or one too many
         built = ctl.params()

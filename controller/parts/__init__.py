@@ -228,6 +228,14 @@ def build(
         if name in given:
             raise ValueError(f"part {name!r} is listed twice")
         given[name] = spec
+    plus = list(plus)
+    plus_names = [_name(spec) for spec in plus]
+    twice = sorted({n for n in plus_names if plus_names.count(n) > 1})
+    if twice:
+        raise ValueError(f"part {twice[0]!r} is listed twice in plus")
+    both = sorted(set(plus_names) & set(without))
+    if both:
+        raise ValueError(f"part {both[0]!r} is both in plus and in without")
     for spec in plus:
         name = _name(spec)
         if name not in CATALOGUE:

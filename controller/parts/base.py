@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any, ClassVar
 
 
@@ -41,3 +42,18 @@ class Part:
 def _check(ok: bool, message: str) -> None:
     if not ok:
         raise ValueError(message)
+
+
+#: The largest count a part takes: cycles and steps (a day at 10 Hz is 864,000) ...
+MAX_CYCLES = 10_000_000
+#: ... and sizes that become arrays (sensors, fields kept for credit).
+MAX_SIZE = 10_000
+
+
+def _count(key: str, value: Any, lo: int, hi: int = MAX_CYCLES) -> int:
+    """``value`` as a whole number in ``[lo, hi]``; ValueError naming ``key`` otherwise (a
+    state file's ``Infinity`` or ``1e300`` included)."""
+    ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+    if not ok or value != int(value) or not lo <= value <= hi:
+        raise ValueError(f"{key} must be a whole number in [{lo}, {hi}], got {value!r}")
+    return int(value)

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Any
 from ..base import Observation
 from ..gap import DEFAULT_LOOKAHEAD, DEFAULT_MARGIN, DEFAULT_STEP, GapSeeking
 from ..innate import ARC_SHORT_DEG, MEMORY_CYCLES, NO_BEHIND_YIELD, Proposal, ts_yield_behind
-from .base import Part, _check
+from .base import Part, _check, _count
 
 if TYPE_CHECKING:
     from ..cm import CoordinationModule
@@ -61,8 +61,7 @@ class Memory(OAOption):
     PARAMS = ("cycles",)
 
     def __init__(self, cycles: int = MEMORY_CYCLES) -> None:
-        _check(cycles >= 1, f"memory.cycles must be >= 1, got {cycles!r}")
-        self.cycles = int(cycles)
+        self.cycles = _count("memory.cycles", cycles, 1)
 
     def oa_options(self) -> dict[str, Any]:
         return {"memory_cycles": self.cycles}
@@ -125,8 +124,7 @@ class Hold(ProposalPart):
     PARAMS = ("cycles",)
 
     def __init__(self, cycles: int = 10) -> None:
-        _check(cycles >= 1, f"hold.cycles must be >= 1, got {cycles!r}")
-        self.cycles = int(cycles)
+        self.cycles = _count("hold.cycles", cycles, 1)
         self.reset()
 
     def reset(self) -> None:
@@ -161,9 +159,8 @@ class Yield(ProposalPart):
             90.0 <= behind < NO_BEHIND_YIELD,
             f"yield.behind must be in [90, {NO_BEHIND_YIELD:g}) degrees, got {behind!r}",
         )
-        _check(cycles >= 1, f"yield.cycles must be >= 1, got {cycles!r}")
         self.behind = float(behind)
-        self.cycles = int(cycles)
+        self.cycles = _count("yield.cycles", cycles, 1)
         self.reset()
 
     def reset(self) -> None:

@@ -9,7 +9,7 @@ import numpy as np
 
 from ..base import Observation
 from ..fields import DEFAULT_D_MAX, N_SENSORS
-from .base import Part, _check
+from .base import MAX_SIZE, Part, _check, _count
 
 if TYPE_CHECKING:
     from ..cm import CoordinationModule
@@ -95,12 +95,11 @@ class Monotony(Learner):
     events = ("monotony",)
 
     def __init__(self, steps: int = 40, extinction: str = "firing") -> None:
-        _check(steps >= 1, f"monotony.steps must be >= 1, got {steps!r}")
         _check(
             extinction in MONOTONY_EXTINCTIONS,
             f"monotony.extinction must be one of {MONOTONY_EXTINCTIONS}, got {extinction!r}",
         )
-        self.steps = int(steps)
+        self.steps = _count("monotony.steps", steps, 1)
         self.extinction = extinction
         self.reset()
 
@@ -147,12 +146,11 @@ class Credit(Part):
         capture_history: int = 10,
         capture_decay: float = 0.85,
     ) -> None:
-        _check(history >= 1 and capture_history >= 1, "credit histories must be >= 1")
         for key, val in (("decay", decay), ("capture_decay", capture_decay)):
             _check(0.0 <= val <= 1.0, f"credit.{key} must be in [0, 1], got {val!r}")
-        self.history = int(history)
+        self.history = _count("credit.history", history, 1, MAX_SIZE)
         self.decay = float(decay)
-        self.capture_history = int(capture_history)
+        self.capture_history = _count("credit.capture_history", capture_history, 1, MAX_SIZE)
         self.capture_decay = float(capture_decay)
 
     def credits(self, event: str) -> list[float]:
@@ -179,12 +177,11 @@ class Fields(Part):
         n_distance: int = N_SENSORS,
         d_max: float = DEFAULT_D_MAX,
     ) -> None:
-        _check(od_sensors == 0 or od_sensors >= 2, f"fields.od_sensors: 0 or >= 2, {od_sensors!r}")
-        _check(n_direction >= 2 and n_distance >= 2, "fields: need >= 2 target sensors each")
+        _check(od_sensors != 1, "fields.od_sensors must be 0 (the raw beams) or >= 2")
         _check(d_max > 0.0 and math.isfinite(d_max), f"fields.d_max must be > 0 m, got {d_max!r}")
-        self.od_sensors = int(od_sensors)
-        self.n_direction = int(n_direction)
-        self.n_distance = int(n_distance)
+        self.od_sensors = _count("fields.od_sensors", od_sensors, 0, MAX_SIZE)
+        self.n_direction = _count("fields.n_direction", n_direction, 2, MAX_SIZE)
+        self.n_distance = _count("fields.n_distance", n_distance, 2, MAX_SIZE)
         self.d_max = float(d_max)
 
 

@@ -10,7 +10,7 @@ import numpy as np
 from ..base import Observation
 from ..innate import FRONT_LIMIT, TIE_BREAKS, Proposal, oa_on_tie
 from ..limiter import DEFAULT_SLOW_DISTANCE, DEFAULT_SLOW_SPEED, DEFAULT_STOP_DISTANCE, SpeedLimiter
-from .base import Part, _check
+from .base import Part, _check, _count
 
 if TYPE_CHECKING:
     from ..cm import CoordinationModule
@@ -50,10 +50,7 @@ class Switch(Output):
     PARAMS = ("distance", "span")
 
     def __init__(self, distance: float = 0.45, span: float = 0.5) -> None:
-        _check(
-            distance >= 0.0 and math.isfinite(distance),
-            f"switch.distance must be >= 0 m, got {distance!r}",
-        )
+        _check(distance >= 0.0, f"switch.distance must be >= 0 m, got {distance!r}")
         _check(span >= 0.0 and math.isfinite(span), f"switch.span must be >= 0 m, got {span!r}")
         self.distance = float(distance)
         self.span = float(span)
@@ -151,9 +148,8 @@ class TurnGuard(Override):
     PARAMS = ("cycles", "gap")
 
     def __init__(self, cycles: int = 1000, gap: float = 5.0) -> None:
-        _check(cycles >= 1, f"guard.cycles must be >= 1, got {cycles!r}")
         _check(0.0 <= gap <= 180.0, f"guard.gap must be in [0, 180] degrees, got {gap!r}")
-        self.cycles = int(cycles)
+        self.cycles = _count("guard.cycles", cycles, 1)
         self.gap = float(gap)
         self._gap = math.radians(self.gap)
         #: cycles the guard changed the output since the last reset
@@ -207,10 +203,7 @@ class Reflex(Override):
     PARAMS = ("distance",)
 
     def __init__(self, distance: float = 0.75) -> None:
-        _check(
-            distance > 0.0 and math.isfinite(distance),
-            f"reflex.distance must be > 0 m, got {distance!r}",
-        )
+        _check(distance > 0.0, f"reflex.distance must be > 0 m, got {distance!r}")
         self.distance = float(distance)
 
     def override(

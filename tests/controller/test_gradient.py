@@ -65,13 +65,14 @@ def test_the_navigation_function_gives_the_shortest_path_on_a_known_map(name: st
 
 
 @pytest.mark.parametrize("name", WORLDS)
-def test_the_intrinsic_cost_buys_clearance_with_a_little_length(name: str) -> None:
-    """With its margin and intrinsic cost (the defaults) the path keeps off the walls where
-    there is room: a few per cent longer on average (measured 1-7 %), a leg that squeezes past
-    an obstacle up to a fifth (table4: 22 %)."""
+def test_the_intrinsic_cost_buys_clearance_with_length(name: str) -> None:
+    """With its margin and intrinsic cost (the defaults) the path keeps 0.3 m more off the
+    walls where there is room, and pays for it in length: on average 1-12 % longer than the
+    disc's shortest path (the open trap 4 %, the paper's furnished rooms 9-12 %), a leg that
+    squeezes between obstacles up to a third (table4: 32 %)."""
     ratios = legs(load_world(name), GradientPlanner())
     print(name, [round(r, 3) for r in ratios])
-    assert ratios and sum(ratios) / len(ratios) <= 1.08 and max(ratios) <= 1.25, ratios
+    assert ratios and sum(ratios) / len(ratios) <= 1.15 and max(ratios) <= 1.4, ratios
 
 
 def test_no_path_through_a_wall_and_none_when_walled_in() -> None:

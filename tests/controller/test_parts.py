@@ -123,7 +123,7 @@ def test_a_parts_list_is_kept_in_stage_order_with_every_slot_filled() -> None:
         ({"plus": ["wings"]}, "unknown part 'wings' in plus"),
         ({"settings": {"reflex.distance": 0.5}}, "not in the parts"),
         ({"settings": {"wings.span": 1.0}}, "unknown part 'wings'"),
-        ({"settings": {"hold.cycles": 0}}, "hold.cycles must be >= 1"),
+        ({"settings": {"hold.cycles": 0}}, r"hold.cycles must be a whole number in \[1, "),
         ({"settings": {"switch.distance": -1.0}}, "switch.distance must be >= 0"),
         ({"settings": {"weighted.form": "max"}, "plus": ["weighted"]}, "weighted.form"),
         ({"settings": {"yield.behind": 180.0}}, r"yield.behind must be in \[90, 180\)"),
@@ -235,3 +235,18 @@ def test_gap_seeking_takes_its_settings_from_its_part() -> None:
         CoordinationModule(**{"gap.lookahead": 0.0})
     with pytest.raises(ValueError, match="GapSeeking's defaults"):
         to_flat(cm.params())
+
+
+def test_contradictions_and_absurd_counts_are_refused() -> None:
+    with pytest.raises(ValueError, match="both in plus and in without"):
+        CoordinationModule(plus=["gap"], without=["gap"])
+    with pytest.raises(ValueError, match="listed twice in plus"):
+        CoordinationModule(plus=["reflex", {"reflex": {"distance": 0.5}}])
+    for key, bad in (("hold.cycles", math.inf), ("credit.history", 1e9), ("hold.cycles", 2.5)):
+        with pytest.raises(ValueError, match=key):
+            CoordinationModule(**{key: bad})
+    with pytest.raises(ValueError, match="capacity"):
+        CoordinationModule(capacity=math.inf)  # type: ignore[arg-type]
+    # format 12 took int() of its counts: half a cycle of hold was no hold
+    assert CoordinationModule.from_flat(oa_hold=0.5).part("hold") is None
+    assert CoordinationModule.from_flat(oa_reflex=math.inf).part("reflex") is not None

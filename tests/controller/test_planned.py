@@ -113,6 +113,8 @@ def test_a_planner_is_named_after_the_controller() -> None:
     )
     built = ex.make_controller(ex.parse_spec('cm+gradient:{"learning": false}'))
     assert isinstance(built, Planned) and built.learning is False
+    with pytest.raises(ValueError, match="does not learn"):
+        ex.make_controller(ex.parse_spec('ramp+gradient:{"learning": false}'))
     with pytest.raises(ValueError, match="unknown planner 'astar'"):
         registry.make("cm+astar")
     with pytest.raises(ValueError, match="unknown controller"):

@@ -216,6 +216,8 @@ def test_incompatible_files_are_refused(tmp_path: Path) -> None:
         ),
         "flat": ({"params": {**params, "output": "max"}}, "incompatible parameters"),
         "invalid": ({"params": {**params, "switch.distance": -1.0}}, "invalid parameters"),
+        "infinite": ({"params": {**params, "hold.cycles": math.inf}}, "invalid parameters"),
+        "huge": ({"params": {**params, "fields.n_direction": 10**9}}, "invalid parameters"),
         "setting": (
             {"params": {k: v for k, v in params.items() if k != "switch.span"}},
             r"incompatible parameters \(missing \['switch.span'\]",
