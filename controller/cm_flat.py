@@ -17,11 +17,12 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
+from .cm import OWN_PARAMS
 from .fields import DEFAULT_D_MAX, DEFAULT_REACH, N_SENSORS
 from .gap import DEFAULT_LOOKAHEAD, DEFAULT_MARGIN, DEFAULT_STEP
 from .innate import ARC_SHORT_DEG, DEFAULT_SPEED, MEMORY_CYCLES, NO_BEHIND_YIELD, TIE_BREAKS
 from .limiter import DEFAULT_SLOW_DISTANCE, DEFAULT_SLOW_SPEED, DEFAULT_STOP_DISTANCE
-from .parts import FORMS, MONOTONY_EXTINCTIONS
+from .parts import FORMS, MONOTONY_EXTINCTIONS, Neurons
 
 #: The flat parameters of format 12 and their defaults there, in that format's order.
 FLAT_DEFAULTS: dict[str, Any] = {
@@ -82,19 +83,6 @@ FLAT_DEFAULTS: dict[str, Any] = {
 }
 FLAT_NAMES = tuple(FLAT_DEFAULTS)
 
-#: Flat parameters that are the module's own today, unchanged.
-_OWN = (
-    "vigilance",
-    "rate",
-    "weight_rate",
-    "v0",
-    "capacity",
-    "prune_below",
-    "decay",
-    "extinction",
-    "speed",
-    "reach",
-)
 #: Flat parameters that moved into a slot part: flat name -> (part, its parameter).
 _SLOTS: dict[str, tuple[str, str]] = {
     "history": ("credit", "history"),
@@ -105,23 +93,7 @@ _SLOTS: dict[str, tuple[str, str]] = {
     "n_direction": ("fields", "n_direction"),
     "n_distance": ("fields", "n_distance"),
     "d_max": ("fields", "d_max"),
-    **{
-        k: ("neurons", k)
-        for k in (
-            "similarity",
-            "target_similarity",
-            "od_width",
-            "ta_width",
-            "td_width",
-            "od_spread",
-            "ta_spread",
-            "td_spread",
-            "tnorm",
-            "snorm",
-            "background",
-            "od_update",
-        )
-    },
+    **{k: ("neurons", k) for k in Neurons.PARAMS},
 }
 #: Where each other flat parameter went: a part and its parameter, for :func:`hint`.
 _MOVED: dict[str, str] = {
@@ -267,7 +239,7 @@ def from_flat(params: Mapping[str, Any]) -> dict[str, Any]:
     for key, (part, param) in _SLOTS.items():
         slots.setdefault(part, {})[param] = f[key]
     parts.extend({name: kw} for name, kw in slots.items())
-    return {"parts": parts, **{k: f[k] for k in _OWN}}
+    return {"parts": parts, **{k: f[k] for k in OWN_PARAMS}}
 
 
 def to_flat(params: Mapping[str, Any]) -> dict[str, Any]:
@@ -283,7 +255,7 @@ def to_flat(params: Mapping[str, Any]) -> dict[str, Any]:
     if "gap" in names and any(s[k] != v for k, v in _GAP.items()):
         raise ValueError("the flat seek='gap' had GapSeeking's defaults only")
     f = dict(FLAT_DEFAULTS)
-    f.update({k: s[k] for k in _OWN})
+    f.update({k: s[k] for k in OWN_PARAMS})
     for key, (part, param) in _SLOTS.items():
         f[key] = s[f"{part}.{param}"]
     f["oa_arc_sides"] = "arc" in names

@@ -25,7 +25,6 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
-from typing import Any
 
 import numpy as np
 
@@ -160,9 +159,6 @@ class Planned:
             if (occ[i - r : i + r + 1, j - r : j + r + 1] & disc).any():
                 return True
         return False
-
-    def describe(self) -> dict[str, Any]:
-        return {"inner": self.inner.name, "replan": self.replan, "near": self.near}
 
 
 def _length(path: np.ndarray) -> float:
