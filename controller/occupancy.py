@@ -94,10 +94,14 @@ def _scan_update(
                 continue
             seen[i, j] = 1
             grid[i, j] = max(grid[i, j] + l_free, l_min)
-    for i in range(h):
-        for j in range(w):
-            if seen[i, j] == 2:
-                grid[i, j] = min(grid[i, j] + l_occ, l_max)
+    for r in range(phi.size):  # each hit cell once
+        if not hit[r]:
+            continue
+        j = math.floor((x0 + math.cos(phi[r]) * reading[r]) / cell) - ox
+        i = math.floor((y0 + math.sin(phi[r]) * reading[r]) / cell) - oy
+        if 0 <= i < h and 0 <= j < w and seen[i, j] == 2:
+            seen[i, j] = 3
+            grid[i, j] = min(grid[i, j] + l_occ, l_max)
 
 
 class OccupancyGrid:

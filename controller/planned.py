@@ -18,18 +18,21 @@ Everything else of the observation (the scan, the events, the pose) is passed on
 
     ctl = Planned(CoordinationModule())
     act = ctl.step(obs)                  # act.info["waypoint_x"], ["waypoint_y"], ["plan_m"]
+
+``act.info["map_ms"]`` is what the layer itself cost that cycle: the grid update and, when it
+replanned, the plan (``hsoc bench perf`` reports its p99).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import math
+import time
 
 import numpy as np
 
 from .base import Action, Controller, Observation
-from .gradient import GradientPlanner, _clear_line
+from .gradient import GradientPlanner
 from .occupancy import OccupancyGrid
 
 #: Replan every this many cycles (0.1 s each): the issue's 2 Hz at least.
@@ -90,6 +93,7 @@ class Planned:
         if obs.pose is None or obs.target_bearing is None or obs.target_distance is None:
             return self.inner.step(obs)
         x, y, th = obs.pose
+        t0 = time.perf_counter()
         self.grid.update(obs.pose, obs.ranges, obs.angles, obs.max_range)
         b, d = obs.target_bearing, obs.target_distance
         goal = (x + d * math.cos(th + b), y + d * math.sin(th + b))
@@ -100,6 +104,7 @@ class Planned:
             self._goal, self._age = goal, 0
             self.plans += 1
             self.unreachable += self.path is None
+        map_ms = (time.perf_counter() - t0) * 1e3
         target = goal
         if self.path is not None and not (d < self.near and self._in_sight((x, y), goal)):
             target = self.planner.waypoint(self.path, (x, y))
@@ -115,6 +120,7 @@ class Planned:
             "plan_m": math.nan if self.path is None else _length(self.path),
             "plans": float(self.plans),
             "unreachable": float(self.unreachable),
+            "map_ms": map_ms,
         }
         act.info.update(self._last)
         return act
@@ -125,50 +131,14 @@ class Planned:
     def introspect(self) -> dict[str, float]:
         return {**self.inner.introspect(), **self._last}
 
-    def _cell(self, p: tuple[float, float]) -> tuple[float, float]:
-        i, j = self.grid.cell_of(*p)
-        return float(i), float(j)
-
     def _in_sight(self, a: tuple[float, float], b: tuple[float, float]) -> bool:
-        lethal = self.planner.lethal
-        (i0, j0), (i1, j1) = self._cell(a), self._cell(b)
-        h, w = lethal.shape
-        if not (0 <= i0 < h and 0 <= i1 < h and 0 <= j0 < w and 0 <= j1 < w):
-            return False
-        if lethal.shape != self.grid.shape:
-            return False
-        return bool(_clear_line(lethal, i0, j0, i1, j1))
+        return self.planner.in_sight(self.grid, a, b)
 
     def _blocked(self) -> bool:
-        """Whether a point of the path (past the robot's own body) has come within the
-        lethal distance of a cell the grid now holds occupied."""
-        if self.path is None:
-            return False
-        occ = self.grid.occupied()
-        lethal = (self.planner.radius + self.planner.margin) / self.grid.cell
-        r = math.ceil(lethal)
-        di, dj = np.mgrid[-r : r + 1, -r : r + 1]
-        disc = np.hypot(di, dj) < lethal
-        h, w = occ.shape
-        for p in _dense(self.path, self.grid.cell * 2)[1:]:
-            if math.dist(p, self.path[0]) < lethal * self.grid.cell:
-                continue  # where the robot is now: it may be squeezing past
-            i, j = self.grid.cell_of(float(p[0]), float(p[1]))
-            if i - r < 0 or j - r < 0 or i + r >= h or j + r >= w:
-                continue
-            if (occ[i - r : i + r + 1, j - r : j + r + 1] & disc).any():
-                return True
-        return False
+        """Whether the path (past the robot's own body) has come within the lethal distance
+        of a cell the grid now holds occupied."""
+        return self.path is not None and self.planner.blocked(self.grid, self.path)
 
 
 def _length(path: np.ndarray) -> float:
     return float(np.hypot(*np.diff(path, axis=0).T).sum())
-
-
-def _dense(path: np.ndarray, spacing: float) -> np.ndarray:
-    """The path's points every ``spacing`` m along it."""
-    out = [path[0]]
-    for a, b in itertools.pairwise(path):
-        n = max(1, math.ceil(math.dist(a, b) / spacing))
-        out.extend(a + (b - a) * (k / n) for k in range(1, n + 1))
-    return np.asarray(out)

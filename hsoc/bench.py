@@ -11,7 +11,11 @@ Figures printed (and returned for ``--json``):
 - SIP->command latency p50/p99 between two processes (the server timestamps the SIP it publishes
   and the first command that answers it);
 - the same two-process loop with each process pinned to a core of its own (``--cpus``), where
-  this process may use two or more, and its ratio to the unpinned loop of the same run.
+  this process may use two or more, and its ratio to the unpinned loop of the same run;
+- the planning layer (``cm+gradient``) through BARN's world 250 on a 20 x 20 m grid at 5 cm
+  (400 x 400 cells): what the layer costs per cycle (grid update, and replan when it plans)
+  p50/p99 and the p99 of replanning cycles, against issue 29's 10 ms limit and the 100 ms cycle
+  in the same run, and the whole decision's p99.
 """
 
 from __future__ import annotations
@@ -27,6 +31,13 @@ import numpy as np
 
 from hsoc import affinity
 from hsoc.zconf import ZenohOptions, open_session
+
+#: Issue 29's limit: grid update plus replan on a 400 x 400 grid, p99 over a BARN run (ms).
+PLANNING_LIMIT_MS = 10.0
+#: The decision cycle (ms): 10 Hz.
+CYCLE_MS = 100.0
+#: The planning bench's grid (m a side): 400 x 400 cells at 5 cm.
+PLANNING_GRID_M = 20.0
 
 #: Issue 27's floor: a BARN world must step at >= 3,000 steps/s with the 361-beam laser (30x
 #: real time at 10 Hz, so a 100 s BARN run of the bench's sweep costs ~0.3 s of simulation).
@@ -238,6 +249,69 @@ def bench_simulator(steps: int) -> dict[str, float]:
     return out
 
 
+class _Timed:
+    """A controller that keeps, per decision, its wall time and what the planning layer
+    reported it cost (``map_ms``) and whether it replanned."""
+
+    def __init__(self, inner: Any) -> None:
+        self.inner, self.name = inner, inner.name
+        self.decision_ms: list[float] = []
+        self.map_ms: list[float] = []
+        self.replanned: list[bool] = []
+
+    def reset(self) -> None:
+        self.inner.reset()
+
+    def learn(self, event: str, obs: Any = None) -> None:
+        self.inner.learn(event, obs)
+
+    def introspect(self) -> dict[str, float]:
+        return dict(self.inner.introspect())
+
+    def step(self, obs: Any) -> Any:
+        plans = self.inner.plans
+        t0 = time.perf_counter()
+        act = self.inner.step(obs)
+        self.decision_ms.append((time.perf_counter() - t0) * 1e3)
+        self.map_ms.append(float(act.info["map_ms"]))
+        self.replanned.append(self.inner.plans > plans)
+        return act
+
+
+def bench_planning(steps: int) -> dict[str, float]:
+    """The planning layer's cost per cycle through BARN's world 250 (module docstring)."""
+    from controller import registry
+    from controller.occupancy import OccupancyGrid
+    from controller.planned import Planned
+    from hsoc import experiments as ex
+    from server.sim.bench import barn_world
+
+    planned = Planned(registry.make("cm"), grid=OccupancyGrid(size=PLANNING_GRID_M))
+    ctl = _Timed(planned)
+    warm = Planned(registry.make("cm"))  # compiles / loads the kernels outside the timing
+    ex.run_episode(barn_world(), "laser", "ideal", warm, 0, steps_budget=20, start_jitter=None)
+    r = ex.run_episode(
+        barn_world(), "laser", "ideal", ctl, 0, steps_budget=steps, start_jitter=None
+    )
+    layer = np.asarray(ctl.map_ms)
+    replans = layer[np.asarray(ctl.replanned)]
+    p99 = float(np.percentile(layer, 99))
+    return {
+        "planning_grid_cells": int(planned.grid.logodds.size),
+        "planning_cycles": int(layer.size),
+        "planning_replans": int(replans.size),
+        "planning_captured": int(r["captures"]),
+        "planning_layer_p50_ms": round(float(np.percentile(layer, 50)), 2),
+        "planning_layer_p99_ms": round(p99, 2),
+        "planning_replan_cycles_p99_ms": round(float(np.percentile(replans, 99)), 2),
+        "planning_decision_p99_ms": round(float(np.percentile(ctl.decision_ms, 99)), 2),
+        "planning_p99_vs_10ms_limit": round(p99 / PLANNING_LIMIT_MS, 2),
+        "planning_decision_p99_vs_cycle": round(
+            float(np.percentile(ctl.decision_ms, 99)) / CYCLE_MS, 3
+        ),
+    }
+
+
 def run_perf(quick: bool = False, out: IO[str] | None = sys.stdout) -> dict[str, Any]:
     """Measure everything; print a table to ``out`` (if given); return the figures."""
     n_sim = 2000 if quick else 20000
@@ -247,6 +321,10 @@ def run_perf(quick: bool = False, out: IO[str] | None = sys.stdout) -> dict[str,
     sections = [
         ("simulator (clutter30, 30 obstacles; BARN world 250)", lambda: bench_simulator(n_sim)),
         ("controllers (361-beam laser field)", lambda: bench_controllers(n_ctl)),
+        (
+            "planning layer (cm+gradient, BARN world 250, 400 x 400 grid)",
+            lambda: bench_planning(300 if quick else 1500),
+        ),
         ("lockstep loop, one process", lambda: bench_loop_in_process(n_loop)),
         ("lockstep loop, two processes over zenoh", lambda: bench_loop_two_processes(n_loop)),
         ("the same, each process pinned to a core (--cpus)", lambda: bench_loop_pinned(n_loop)),

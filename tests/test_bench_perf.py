@@ -36,6 +36,11 @@ def test_bench_perf_reports_every_figure() -> None:
         "culled_vs_brute_force",
         "sim_barn_laser_ideal_steps_per_s",
         "barn_vs_3000_floor",
+        "planning_layer_p50_ms",
+        "planning_layer_p99_ms",
+        "planning_replan_cycles_p99_ms",
+        "planning_decision_p99_ms",
+        "planning_p99_vs_10ms_limit",
     ]
     if len(START) >= 2 and hasattr(os, "sched_setaffinity"):
         keys += [
@@ -46,3 +51,6 @@ def test_bench_perf_reports_every_figure() -> None:
     for k in keys:
         assert isinstance(fig.get(k), int | float) and math.isfinite(fig[k]) and fig[k] > 0, k
     assert fig["latency_p50_us"] <= fig["latency_p99_us"]
+    assert fig["planning_layer_p50_ms"] <= fig["planning_layer_p99_ms"]
+    assert fig["planning_grid_cells"] >= 400 * 400  # the 20 x 20 m at 5 cm
+    assert 0 < fig["planning_replans"] < fig["planning_cycles"]
