@@ -306,7 +306,6 @@ def _intrinsic_cost(
                 out[a0 + i, b0 + j] = (
                     _INF if r < lethal else 1.0 + weight * (1.0 - (r - lethal) / safe)
                 )
-    return out
 
 
 @njit(cache=True, nogil=True)
