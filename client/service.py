@@ -56,6 +56,7 @@ from protocol.runs import (
     RunStopped,
     RunSummary,
     Telemetry,
+    acting_name,
     decode_run,
     encode_run,
     field_of,
@@ -123,9 +124,12 @@ def new_run_id() -> str:
 # ---------------------------------------------------------------- controllers and their state
 
 
-def controller_with_state(name: str, load_from: Path | None = None, learning: bool = True) -> Any:
+def controller_with_state(
+    name: str, load_from: Path | None = None, learning: bool = True, planner: str = "none"
+) -> Any:
     """The controller called ``name``, restored from ``load_from`` if given (ValueError naming
-    the file and the reason if it cannot be), frozen when ``learning`` is False."""
+    the file and the reason if it cannot be), frozen when ``learning`` is False, steered by
+    ``planner`` ("none" or one of ``controller.registry.PLANNERS``)."""
     from controller import registry
 
     controller: Any = registry.make(name)
@@ -138,7 +142,7 @@ def controller_with_state(name: str, load_from: Path | None = None, learning: bo
             raise ValueError(str(e)) from None
     if not learning and hasattr(controller, "learning"):
         controller.learning = False
-    return controller
+    return registry.with_planner(controller, planner)
 
 
 class StateCheckpoint:
@@ -263,7 +267,7 @@ class Runner:
         req = self.req
         try:
             self.controller = controller_with_state(
-                req.controller, self._initial_state(), req.learning
+                req.controller, self._initial_state(), req.learning, req.planner
             )
         except ValueError as e:
             raise RunFailed(str(e), field="initial_state") from None
@@ -381,7 +385,7 @@ class Runner:
         return RunSummary(
             run_id=self.run_id,
             robot=req.robot,
-            controller=req.controller,
+            controller=acting_name(req.controller, req.planner),
             status=self.status,
             source=self.source,
             client=self.client,
@@ -627,7 +631,7 @@ class Runner:
             captures=live.captures,
             collisions=live.collisions,
             client=self.client,
-            controller=self.req.controller,
+            controller=acting_name(self.req.controller, self.req.planner),
             t=time.time(),
             pose=live.pose,
             targets_total=self._targets_total,
@@ -663,7 +667,7 @@ class Runner:
         return ActiveRun(
             run_id=self.run_id,
             robot=self.req.robot,
-            controller=self.req.controller,
+            controller=acting_name(self.req.controller, self.req.planner),
             step=self.live.steps,
             captures=self.live.captures,
             collisions=self.live.collisions,

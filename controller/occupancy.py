@@ -164,6 +164,21 @@ class OccupancyGrid:
         """(H, W) float32: each cell's probability of an obstacle (0.5 unknown)."""
         return (1.0 / (1.0 + np.exp(-self.logodds))).astype(np.float32)
 
+    def clear(self, x: float, y: float, radius: float) -> None:
+        """Forget what the grid holds within ``radius`` of the frame point ``(x, y)`` (back to
+        unknown): where the robot's body is, nothing else can be."""
+        if self.logodds.size == 0:
+            return
+        r = math.ceil(radius / self.cell)
+        i, j = self.cell_of(x, y)
+        h, w = self.logodds.shape
+        i0, i1, j0, j1 = max(0, i - r), min(h, i + r + 1), max(0, j - r), min(w, j + r + 1)
+        if i0 >= i1 or j0 >= j1:
+            return
+        di, dj = np.mgrid[i0 - i : i1 - i, j0 - j : j1 - j]
+        block = self.logodds[i0:i1, j0:j1]
+        block[np.hypot(di, dj) * self.cell < radius] = 0.0
+
     def cover(self, x0: float, y0: float, x1: float, y1: float) -> None:
         """Grow the grid, by whole ``grow`` blocks, until it holds the frame box
         ``[x0, x1] x [y0, y1]``; a first call makes it ``size`` m around the box's centre."""

@@ -27,13 +27,20 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import time
+from collections.abc import Callable, Mapping
+from typing import Any
 
 import numpy as np
 
 from .base import Action, Controller, Observation
 from .gradient import GradientPlanner
 from .occupancy import OccupancyGrid
+from .recovery import Recovery
+
+#: ``Planned``'s default recovery (a fresh ``Recovery``); None asks for none.
+DEFAULT: Any = object()
 
 #: Replan every this many cycles (0.1 s each): the issue's 2 Hz at least.
 REPLAN = 5
@@ -55,6 +62,7 @@ class Planned:
         planner: GradientPlanner | None = None,
         replan: int = REPLAN,
         near: float = NEAR,
+        recovery: Recovery | None = DEFAULT,
     ) -> None:
         if replan < 1 or not near >= 0.0:
             raise ValueError(f"need replan >= 1 and near >= 0, got {replan}, {near}")
@@ -63,10 +71,30 @@ class Planned:
         self.grid = grid if grid is not None else OccupancyGrid()
         self.planner = planner if planner is not None else GradientPlanner()
         self.replan, self.near = int(replan), float(near)
+        #: what a stalled robot does (``controller.recovery``); None: nothing
+        self.recovery = Recovery() if recovery is DEFAULT else recovery
         #: plans made, and plans that found no way, since construction (``reset`` keeps them)
         self.plans = 0
         self.unreachable = 0
         self.reset()
+
+    @classmethod
+    def from_settings(cls, inner: Controller, settings: Mapping[str, Any]) -> Planned:
+        """``inner`` planned with ``settings``: this layer's ``replan`` and ``near``,
+        ``recovery`` (false: none), and the planner's ``radius``, ``margin``, ``safe``,
+        ``weight`` and ``lookahead`` (``cm+gradient:{"planner.safe": 0.5}`` in a spec);
+        TypeError naming an unknown one."""
+        own = {k: settings[k] for k in ("replan", "near") if k in settings}
+        planner_keys = ("radius", "margin", "safe", "weight", "lookahead")
+        planner = GradientPlanner(**{k: settings[k] for k in planner_keys if k in settings})
+        unknown = set(settings) - {"replan", "near", "recovery", *planner_keys}
+        if unknown:
+            raise TypeError(
+                f"unknown planner setting(s) {', '.join(sorted(unknown))}; known: replan, "
+                f"near, recovery, {', '.join(planner_keys)}"
+            )
+        recovery = Recovery() if settings.get("recovery", True) else None
+        return cls(inner, planner=planner, recovery=recovery, **own)
 
     # the inner controller's learning switch, for make_controller and the client
     @property
@@ -81,6 +109,14 @@ class Planned:
         if hasattr(self.inner, "learning"):
             self.inner.learning = on
 
+    @property
+    def save(self) -> Callable[[str | os.PathLike[str]], None]:
+        """The inner controller's ``save`` (its learned state; the map is not kept: it is
+        the robot's surroundings of one run). AttributeError when it has none, so that
+        ``hasattr(ctl, "save")`` says whether a planned controller learns."""
+        inner_save: Callable[[str | os.PathLike[str]], None] = self.inner.save  # type: ignore[attr-defined]
+        return inner_save
+
     def reset(self) -> None:
         self.inner.reset()
         self.grid.reset()
@@ -88,6 +124,10 @@ class Planned:
         self._goal: tuple[float, float] | None = None
         self._age = 0
         self._last: dict[str, float] = {}
+        #: the grid showed no way even after a recovery: until the target moves
+        self.gave_up = False
+        if self.recovery is not None:
+            self.recovery.reset()
 
     def step(self, obs: Observation) -> Action:
         if obs.pose is None or obs.target_bearing is None or obs.target_distance is None:
@@ -98,32 +138,49 @@ class Planned:
         b, d = obs.target_bearing, obs.target_distance
         goal = (x + d * math.cos(th + b), y + d * math.sin(th + b))
         moved = self._goal is None or math.dist(goal, self._goal) > self.grid.cell
+        if moved:
+            self.gave_up = False
         self._age += 1
         if moved or self._age >= self.replan or self._blocked():
-            self.path = self.planner.plan(self.grid, (x, y), goal)
-            self._goal, self._age = goal, 0
-            self.plans += 1
-            self.unreachable += self.path is None
+            self._plan((x, y), goal)
         map_ms = (time.perf_counter() - t0) * 1e3
         target = goal
         if self.path is not None and not (d < self.near and self._in_sight((x, y), goal)):
             target = self.planner.waypoint(self.path, (x, y))
-        seen = dataclasses.replace(
-            obs,
-            target_bearing=_wrap(math.atan2(target[1] - y, target[0] - x) - th),
-            target_distance=math.dist(target, (x, y)),
-        )
-        act = self.inner.step(seen)
+        act = None
+        rec = self.recovery
+        if rec is not None:
+            act = rec.step(obs.pose, target, self.grid, self.planner.radius)
+            if rec.replan_now:  # the cells under the robot cleared, and a plan from there
+                self.grid.clear(x, y, self.planner.radius + self.planner.margin)
+                self._plan((x, y), goal)
+                self.gave_up = self.path is None
+        if act is None:
+            seen = dataclasses.replace(
+                obs,
+                target_bearing=_wrap(math.atan2(target[1] - y, target[0] - x) - th),
+                target_distance=math.dist(target, (x, y)),
+            )
+            act = self.inner.step(seen)
         self._last = {
             "waypoint_x": target[0],
             "waypoint_y": target[1],
             "plan_m": math.nan if self.path is None else _length(self.path),
             "plans": float(self.plans),
             "unreachable": float(self.unreachable),
+            "map_scans": float(self.grid.scans),
             "map_ms": map_ms,
+            "recoveries": float(0 if rec is None else rec.count),
+            "gave_up": float(self.gave_up),
         }
         act.info.update(self._last)
         return act
+
+    def _plan(self, here: tuple[float, float], goal: tuple[float, float]) -> None:
+        self.path = self.planner.plan(self.grid, here, goal)
+        self._goal, self._age = goal, 0
+        self.plans += 1
+        self.unreachable += self.path is None
 
     def learn(self, event: str, obs: Observation | None = None) -> None:
         self.inner.learn(event, obs)

@@ -64,11 +64,26 @@ def split(name: str) -> tuple[str, str | None]:
 
 def make(name: str, **params: Any) -> Controller:
     """A fresh controller called ``name`` built with ``params`` (a ``+gradient`` name: wrapped
-    in the planning layer); ValueError for an unknown name."""
+    in the planning layer, whose settings are the ``planner.*`` params); ValueError for an
+    unknown name."""
     base, planner = split(name)
-    ctl = factory(base)(**params)
-    if planner is None:
+    prefix = "planner."
+    settings = {k[len(prefix) :]: v for k, v in params.items() if k.startswith(prefix)}
+    if settings and planner is None:
+        raise TypeError(f"{name!r} has no planner for {', '.join(prefix + k for k in settings)}")
+    inner = factory(base)(**{k: v for k, v in params.items() if not k.startswith(prefix)})
+    return with_planner(inner, planner, settings)
+
+
+def with_planner(
+    ctl: Controller, planner: str | None, settings: dict[str, Any] | None = None
+) -> Controller:
+    """``ctl`` steered by ``planner`` (one of :data:`PLANNERS`; None or "none": as it is),
+    with the planning layer's ``settings`` (``controller.planned.Planned.from_settings``)."""
+    if planner is None or planner == "none":
         return ctl
+    if planner not in PLANNERS:
+        raise ValueError(f"unknown planner {planner!r}; known: none, {', '.join(PLANNERS)}")
     from .planned import Planned
 
-    return Planned(ctl)
+    return Planned.from_settings(ctl, settings or {})

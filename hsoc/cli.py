@@ -316,8 +316,15 @@ def _add_client_args(p: argparse.ArgumentParser, standalone: bool = True) -> Non
         type=controller_name,
         default="blend",
         metavar="NAME",
-        help=f"one of {', '.join(registry.names())}; NAME+gradient steers it along a "
-        "gradient plan over the map it builds (default blend)",
+        help=f"one of {', '.join(registry.names())}; NAME+gradient is short for NAME "
+        "--planner gradient (default blend)",
+    )
+    p.add_argument(
+        "--planner",
+        choices=["none", *registry.PLANNERS],
+        default=None,
+        help="gradient: steer the controller along a gradient plan over the map the client "
+        "builds from the scans (docs/CONTROLLER.md, the planning layer); default none",
     )
     p.add_argument("--steps", type=int, default=5000, help="decision budget; 0 = until done")
     p.add_argument("--no-reset", action="store_true", help="do not reset a simulator first")
@@ -352,6 +359,18 @@ def _add_client_args(p: argparse.ArgumentParser, standalone: bool = True) -> Non
     )
 
 
+def _controller_and_planner(args: argparse.Namespace) -> tuple[str, str]:
+    """``--controller`` and ``--planner`` as a run request takes them: ``cm+gradient`` is
+    ``cm`` with the gradient planner; ValueError when the two say different things."""
+    from controller import registry
+
+    base, suffix = registry.split(args.controller)
+    planner = getattr(args, "planner", None)
+    if suffix is not None and planner is not None and planner != suffix:
+        raise ValueError(f"--controller {args.controller} and --planner {planner} disagree")
+    return base, planner or suffix or "none"
+
+
 def _data_dir_arg(args: argparse.Namespace) -> str | None:
     return getattr(args, "data_dir", None)
 
@@ -366,11 +385,14 @@ def _run_client(args: argparse.Namespace, session: object, stop: threading.Event
     from client.service import RunFailed, Runner, declare_run_publishers
     from protocol.runs import LEARNING_CONTROLLERS, RunRequest
 
+    try:
+        controller, planner = _controller_and_planner(args)
+    except ValueError as e:
+        print(f"hsoc: {e}", file=sys.stderr)
+        return 2
     state = getattr(args, "state", None)
-    if state is not None and args.controller not in LEARNING_CONTROLLERS:
-        print(
-            f"hsoc: --state: controller {args.controller!r} has no learned state", file=sys.stderr
-        )
+    if state is not None and controller not in LEARNING_CONTROLLERS:
+        print(f"hsoc: --state: controller {controller!r} has no learned state", file=sys.stderr)
         return 2
     try:
         history = History(_data_dir_arg(args))
@@ -382,7 +404,8 @@ def _run_client(args: argparse.Namespace, session: object, stop: threading.Event
     try:
         req = RunRequest(
             robot=args.robot,
-            controller=args.controller,
+            controller=controller,
+            planner=planner,
             seed=None if args.no_reset else args.seed,
             steps=args.steps,
             learning=not getattr(args, "freeze", False),
@@ -554,8 +577,13 @@ def cmd_up(args: argparse.Namespace) -> int:
 
     from client.history import HistoryError
     from client.service import RunFailed, RunService
-    from protocol.runs import RunRequest
+    from protocol.runs import LEARNING_CONTROLLERS, RunRequest, acting_name
 
+    try:
+        controller, planner = _controller_and_planner(args)
+    except ValueError as e:
+        print(f"hsoc: {e}", file=sys.stderr)
+        return 2
     if getattr(args, "state", None) is not None:
         print(
             "hsoc up: --state is for `hsoc client`; here every run's learned state is kept in "
@@ -589,7 +617,7 @@ def cmd_up(args: argparse.Namespace) -> int:
             where = ", ".join(args.listen or [DEFAULT_ENDPOINT])
             print(
                 f"hsoc up: robot {args.robot} in world {args.world} ({args.ranger}, "
-                f"{args.model}), controller {args.controller}; zenoh on {where}",
+                f"{args.model}), controller {acting_name(controller, planner)}; zenoh on {where}",
                 flush=True,
             )
             if not args.no_web:
@@ -611,7 +639,8 @@ def cmd_up(args: argparse.Namespace) -> int:
             while not stop.is_set():
                 req = RunRequest(
                     robot=args.robot,
-                    controller=args.controller,
+                    controller=controller,
+                    planner=planner,
                     seed=None if args.no_reset else args.seed,
                     steps=args.steps,
                     learning=not args.freeze,
@@ -646,7 +675,7 @@ def cmd_up(args: argparse.Namespace) -> int:
                 if args.once:
                     break
                 args.seed += 1
-                if args.controller == "cm":
+                if controller in LEARNING_CONTROLLERS:
                     learned = run_id
                 print(
                     f"hsoc up: next run, seed {args.seed}"

@@ -34,6 +34,9 @@ MODELS = ("ideal", "realistic")
 RANGERS = ("laser", "sonar", "ideal")
 #: controller.registry's names (a test keeps the two equal; protocol/ imports no controller).
 CONTROLLERS = ("blend", "cm", "cm-paper", "dwa", "oa", "priority", "ramp", "ts", "vfh", "vfhplus")
+#: The planning layers a run may put over its controller (controller.registry's PLANNERS and
+#: "none"; a test keeps the two equal).
+PLANNERS = ("none", "gradient")
 #: Controllers with a learned state (saved per run, loadable as ``initial_state``).
 LEARNING_CONTROLLERS = ("cm", "cm-paper")
 #: Error reply codes: bad_request (a field is wrong), unknown_robot, busy (the robot runs or is
@@ -56,11 +59,13 @@ class RunRequest:
 
     ``steps`` 0 runs until the target sequence is done; ``seed`` None does not reset the
     simulator; ``initial_state`` is the id of an earlier run whose learned state the controller
-    starts from (learning controllers only).
+    starts from (learning controllers only); ``planner`` "gradient" steers the controller along
+    a gradient plan over the map the client builds from the scans (issue 29).
     """
 
     robot: str
     controller: str = "cm"
+    planner: str = "none"
     world: str | None = None
     model: str | None = None
     ranger: str | None = None
@@ -114,7 +119,8 @@ class RunSummary:
     """One run in a listing (and the ``run/changed`` publication when a run starts or ends).
 
     Times are Unix seconds; ``ended`` is None while running. ``budget`` is the requested step
-    budget (0: until done); ``steps`` the decisions taken so far.
+    budget (0: until done); ``steps`` the decisions taken so far. ``controller`` is the name
+    the run acted as: ``cm``, or ``cm+gradient`` for a request with a planner.
     """
 
     run_id: str
@@ -292,6 +298,11 @@ def _opt_num(r: _Reader, key: str) -> float | None:
     return r.number(key)
 
 
+def acting_name(controller: str, planner: str) -> str:
+    """The name a run records for ``controller`` under ``planner``: ``cm``, ``cm+gradient``."""
+    return controller if planner == "none" else f"{controller}+{planner}"
+
+
 def _choice(r: _Reader, key: str, allowed: tuple[str, ...], default: Any = ...) -> Any:
     v = r.raw(key, default)
     if v is None and default is None:
@@ -363,6 +374,7 @@ def _enc_request(p: RunRequest) -> dict[str, Any]:
     return {
         "robot": p.robot,
         "controller": p.controller,
+        "planner": p.planner,
         "world": p.world,
         "model": p.model,
         "ranger": p.ranger,
@@ -382,6 +394,7 @@ def _dec_request(r: _Reader) -> RunRequest:
     return RunRequest(
         robot=_ident(r, "robot", "robot id"),
         controller=_choice(r, "controller", CONTROLLERS, "cm"),
+        planner=_choice(r, "planner", PLANNERS, "none"),
         world=_ident(r, "world", "world name", None),
         model=_choice(r, "model", MODELS, None),
         ranger=_choice(r, "ranger", RANGERS, None),

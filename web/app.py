@@ -330,6 +330,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         return {
             "worlds": world_names(),
             "controllers": registry.names(),
+            "planners": ["none", *registry.PLANNERS],
             "models": ["ideal", "realistic"],
             "rangers": ["laser", "sonar", "ideal"],
         }
@@ -354,6 +355,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         req = RunRequest(
             robot=body.robot,
             controller=body.controller,
+            planner=body.planner,
             world=body.world,
             model=body.model,
             ranger=body.ranger,

@@ -26,6 +26,8 @@ Controller = Annotated[
     AfterValidator(_known_controller),
     Field(json_schema_extra={"enum": list(CONTROLLERS)}),
 ]
+#: protocol.runs.PLANNERS (a test keeps the two equal).
+Planner = Literal["none", "gradient"]
 Model = Literal["ideal", "realistic"]
 Ranger = Literal["laser", "sonar", "ideal"]
 Status = Literal["running", "finished", "stopped", "interrupted", "failed"]
@@ -57,6 +59,7 @@ class RunBody(_Body):
 
     robot: Ident
     controller: Controller = "cm"
+    planner: Planner = "none"
     world: Ident | None = None
     model: Model | None = None
     ranger: Ranger | None = None

@@ -9,6 +9,7 @@ from controller import registry
 from protocol import ProtocolError
 from protocol.runs import (
     CONTROLLERS,
+    PLANNERS,
     ActiveRun,
     ClientStatus,
     RunError,
@@ -70,6 +71,7 @@ def _summary() -> RunSummary:
             operator="ann",
             until_done=False,
         ),
+        RunRequest(robot="r1", controller="cm", planner="gradient"),
         RunStarted(run_id="x-1", robot="r1"),
         RunStop(run_id="x-1"),
         RunStop(robot="r1"),
@@ -120,6 +122,7 @@ def _req(**fields: object) -> bytes:
         ({"steps": 10**9}, "steps", "must be <="),
         ({"steps": "many"}, "steps", "must be an integer"),
         ({"controller": "telepathy"}, "controller", "not one of"),
+        ({"planner": "astar"}, "planner", "not one of"),
         ({"model": "cartoon"}, "model", "not one of"),
         ({"ranger": "radar"}, "ranger", "not one of"),
         ({"world": "../etc/passwd"}, "world", "is invalid"),
@@ -158,3 +161,16 @@ def test_empty_payloads_take_the_defaults_where_there_are_any() -> None:
 
 def test_the_controller_list_is_the_registry() -> None:
     assert list(CONTROLLERS) == registry.names()
+
+
+def test_the_planner_list_is_the_registrys_and_the_dashboards() -> None:
+    from typing import get_args
+
+    from web.models import Planner
+
+    assert PLANNERS == ("none", *registry.PLANNERS) == get_args(Planner)
+
+
+def test_a_request_without_a_planner_has_none() -> None:
+    """Requests of before the planner field decode as they did: no planner."""
+    assert decode_run(_req(), RunRequest).planner == "none"

@@ -128,3 +128,33 @@ def test_the_client_takes_a_planned_controller_by_name() -> None:
     assert args.controller == "cm+gradient"
     with pytest.raises(SystemExit):
         build_parser().parse_args(["client", "--controller", "cm+astar"])
+
+
+def test_the_planning_layer_takes_its_settings_from_a_spec() -> None:
+    ctl = ex.make_controller(
+        ex.parse_spec('cm+gradient:{"planner.safe": 0.5, "planner.recovery": false}')
+    )
+    assert isinstance(ctl, Planned) and ctl.planner.safe == 0.5 and ctl.recovery is None
+    assert registry.make("cm+gradient").recovery is not None  # type: ignore[attr-defined]
+    with pytest.raises(TypeError, match=r"unknown planner setting.*safty"):
+        registry.make("cm+gradient", **{"planner.safty": 0.5})
+    with pytest.raises(TypeError, match=r"no planner for planner\.safe"):
+        registry.make("cm", **{"planner.safe": 0.5})
+
+
+def test_the_command_line_takes_the_planner_as_an_option_or_a_suffix() -> None:
+    from hsoc.cli import _controller_and_planner, build_parser
+
+    def pick(*argv: str) -> tuple[str, str]:
+        return _controller_and_planner(build_parser().parse_args(["client", *argv]))
+
+    assert pick("--controller", "cm") == ("cm", "none")
+    assert pick("--controller", "cm", "--planner", "gradient") == ("cm", "gradient")
+    assert pick("--controller", "cm+gradient") == ("cm", "gradient")
+    assert pick("--controller", "cm+gradient", "--planner", "gradient") == ("cm", "gradient")
+    with pytest.raises(ValueError, match="disagree"):
+        pick("--controller", "cm+gradient", "--planner", "none")
+    up = build_parser().parse_args(["up", "--planner", "gradient"])
+    assert _controller_and_planner(up) == ("cm", "gradient")
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["client", "--planner", "astar"])

@@ -324,3 +324,52 @@ def test_a_lockstep_robot_waits_for_a_slow_client_without_a_watchdog_stop() -> N
             w.close()
     finally:
         stop(server)
+
+
+def test_the_planners_map_survives_a_server_restart_mid_run(tmp_path: object) -> None:
+    """``hsoc client --planner gradient`` keeps its map and plan across a server killed and
+    restarted mid-run: the map took every one of the run's scans (a reset when the server
+    came back would have left it those since), and the run recorded what acted."""
+    from client.history import History
+
+    port = free_port()
+    args = ("--world", "trap", "--clock", "realtime", "--speedup", "5")
+    server = start_server(port, *args)
+    steps = 700
+    client = start(
+        "client",
+        "--connect",
+        endpoint(port),
+        "--controller",
+        "cm",
+        "--planner",
+        "gradient",
+        "--steps",
+        str(steps),
+        "--json",
+        "--timeout",
+        "20",
+        "--data-dir",
+        str(tmp_path),
+    )
+    try:
+        with session_to(port) as s:
+            w = Watcher(s)
+            assert wait_until(lambda: len(w.sips) > 250 and w.sips[-1].controller, 40)
+            w.close()
+        kill9(server)
+        time.sleep(1.5)
+        server = start_server(port, *args)
+        out, err = finish(client, 120)
+        assert client.returncode == 0, err
+        result = json.loads(out.strip().splitlines()[-1])
+        assert result["server_losses"] == 1 and result["steps"] == steps, result
+        record = History(str(tmp_path)).record(result["run_id"])
+        assert record is not None and record.summary.controller == "cm+gradient"
+        ctl = record.metrics["controller"]
+        assert ctl["map_scans"] == steps, ctl
+        assert ctl["plans"] >= steps / 5, ctl
+    finally:
+        for p in (client, server):
+            if p.poll() is None:
+                kill9(p)

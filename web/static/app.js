@@ -380,6 +380,8 @@ async function loadOptions() {
     const sc = $("#run-controller"), fc = $("#f-controller"), sw = $("#run-world");
     for (const c of o.controllers) { sc.append(el("option", { value: c, text: c })); fc.append(el("option", { value: c, text: c })); }
     sc.value = "cm";
+    const sp = $("#run-planner");
+    for (const p of o.planners || []) if (p !== "none") sp.append(el("option", { value: p, text: p }));
     const files = $("#run-world-files");  // shipped worlds first, then the daemons' files
     for (const w of o.worlds) sw.insertBefore(el("option", { value: w, text: w }), files);
   } catch (e) { /* the form stays minimal */ }
@@ -401,6 +403,7 @@ async function startRun(ev) {
   const body = {
     robot: app.selected,
     controller: $("#run-controller").value,
+    planner: $("#run-planner").value,
     seed: Number($("#run-seed").value),
     steps: Number($("#run-steps").value),
     learning: $("#run-learning").checked,
