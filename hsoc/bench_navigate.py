@@ -790,6 +790,19 @@ def update_doc(path: str, doc: Mapping[str, Any], png: str | None = None) -> Non
 # ---------------------------------------------------------------- the command
 
 
+def planned(specs: Sequence[str] | None, planner: str) -> list[str] | None:
+    """``specs`` (None: :data:`CONTROLLERS`) each steered by ``planner``: ``dwa:{...}`` ->
+    ``dwa+gradient:{...}``; a spec that names a planner already keeps its own. "none": as
+    they are."""
+    if planner == "none":
+        return None if specs is None else list(specs)
+    out = []
+    for spec in CONTROLLERS if specs is None else specs:
+        name, colon, rest = spec.partition(":")
+        out.append(spec if "+" in name else f"{name}+{planner}{colon}{rest}")
+    return out
+
+
 def main(
     corpus: str,
     controllers: Sequence[str] | None = None,

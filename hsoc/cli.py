@@ -925,12 +925,12 @@ def _configs(text: str) -> list[tuple[str, str]]:
 
 def cmd_bench_navigate(args: argparse.Namespace) -> int:
     from hsoc.bench_navigate import main as main_navigate
+    from hsoc.bench_navigate import planned
 
+    chosen = (args.controllers.split(",") if args.controllers else []) + (args.controller or [])
     return main_navigate(
         args.worlds,
-        controllers=(args.controllers.split(",") if args.controllers else [])
-        + (args.controller or [])
-        or None,
+        controllers=planned(chosen or None, args.planner),
         configs=args.configs,
         seeds=args.seeds,
         budget=args.budget,
@@ -1135,6 +1135,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="SPEC",
         help="one more controller with parameters, NAME:{JSON}, e.g. 'dwa:{\"horizon\": 2}' "
         "(repeatable; its label is the text as given)",
+    )
+    nav.add_argument(
+        "--planner",
+        choices=["none", "gradient"],
+        default="none",
+        help="gradient: every controller steered along the gradient plan (NAME+gradient); "
+        "mix both with NAME+gradient in --controllers (default none)",
     )
     nav.add_argument(
         "--configs", type=_configs, default=None, help="RANGER:MODEL,... (default: all four)"
