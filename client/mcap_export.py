@@ -20,6 +20,8 @@ topic                     schema                      messages
 ``/robot/trajectory``     ``foxglove.PosesInFrame``   the whole path, once, at the start
 ``/world``                ``foxglove.SceneUpdate``    bounds, obstacles, numbered targets, once
 ``/world/events``         ``foxglove.SceneUpdate``    a marker at each collision and capture
+``/plan/map``             ``foxglove.Grid``           the planner's map (% occupied, 255 unknown)
+``/plan/path``            ``foxglove.PosesInFrame``   the planned path, at each ``plan`` event
 ``/run/log``              ``foxglove.Log``            every event as a log line (level by kind)
 ``/run/events``           ``hsoc.RunEvent``           every event: step, t, kind, x, y, th, data
 ``/run/curve``            ``hsoc.LearningCurve``      step, captures, collisions at each of them
@@ -38,6 +40,7 @@ and an ``hsoc.run`` metadata record.
 
 from __future__ import annotations
 
+import base64
 import contextlib
 import io
 import json
@@ -51,7 +54,9 @@ import msgpack
 from mcap.writer import CompressionType, Writer
 
 from protocol import keys
+from protocol.errors import ProtocolError
 from protocol.packets import PROTOCOL_VERSION
+from protocol.plan import map_from_dict
 from protocol.runs import RunRecord, decode_run, record_dict
 
 #: Seconds per decision: the SIP cycle of every hsoc robot (10 Hz).
@@ -195,6 +200,25 @@ SCENE_UPDATE = _obj(
     ),
     entities=_array(_ENTITY),
 )
+GRID = _obj(
+    "foxglove.Grid",
+    timestamp=_TIME,
+    frame_id={"type": "string"},
+    pose=_POSE,
+    column_count={"type": "integer", "minimum": 0},
+    cell_size=_obj("foxglove.Vector2", **_num("x", "y")),
+    row_stride={"type": "integer", "minimum": 0},
+    cell_stride={"type": "integer", "minimum": 0},
+    fields=_array(
+        _obj(
+            "foxglove.PackedElementField",
+            name={"type": "string"},
+            offset={"type": "integer", "minimum": 0},
+            type={"title": "foxglove.NumericType", "oneOf": [{"title": "UINT8", "const": 1}]},
+        )
+    ),
+    data={"type": "string", "contentEncoding": "base64"},
+)
 _OPT_NUM = {"type": ["number", "null"]}
 RUN_EVENT = _obj(
     "hsoc.RunEvent",
@@ -226,6 +250,8 @@ CHANNELS: dict[str, dict[str, Any]] = {
     "/robot/trajectory": POSES_IN_FRAME,
     "/world": SCENE_UPDATE,
     "/world/events": SCENE_UPDATE,
+    "/plan/map": GRID,
+    "/plan/path": POSES_IN_FRAME,
     "/run/log": LOG,
     "/run/events": RUN_EVENT,
     "/run/curve": LEARNING_CURVE,
@@ -334,6 +360,43 @@ def _marker(kind: str, i: int, t: float, x: float, y: float) -> dict[str, Any]:
     return {"deletions": [], "entities": [_entity(f"{kind}-{i}", t, spheres=[shape])]}
 
 
+def _plan_messages(put: Any, t: float, data: Mapping[str, Any]) -> None:
+    """The ``/plan/path`` (and, when the event keeps one, ``/plan/map``) of a plan event;
+    a malformed map is left out (ProtocolError from ``protocol.plan``: nothing half-drawn)."""
+    path = data.get("path")
+    if isinstance(path, list):
+        poses = [
+            _pose(float(q[0]), float(q[1]))
+            for q in path
+            if isinstance(q, list | tuple)
+            and len(q) == 2
+            and all(isinstance(c, int | float) and math.isfinite(c) for c in q)
+        ]
+        put("/plan/path", t, {"timestamp": _stamp(t), "frame_id": WORLD_FRAME, "poses": poses})
+    if "map" not in data:
+        return
+    try:
+        cell, (x0, y0), cells = map_from_dict(data["map"])
+    except ProtocolError:
+        return
+    w = cells.shape[1]
+    put(
+        "/plan/map",
+        t,
+        {
+            "timestamp": _stamp(t),
+            "frame_id": WORLD_FRAME,
+            "pose": _pose(x0, y0),
+            "column_count": w,
+            "cell_size": {"x": cell, "y": cell},
+            "row_stride": w,
+            "cell_stride": 1,
+            "fields": [{"name": "occupancy", "offset": 0, "type": 1}],
+            "data": base64.b64encode(cells.tobytes()).decode("ascii"),
+        },
+    )
+
+
 def _log_message(e: Mapping[str, Any]) -> str:
     pose = e.get("pose")
     where = f" at ({pose[0]:.2f}, {pose[1]:.2f})" if pose else ""
@@ -419,6 +482,9 @@ def write_mcap(
     for i, e in enumerate(rec["events"]):
         t = at(e["step"])
         pose = e.get("pose")
+        if e["kind"] == "plan":  # the planning layer's: a path, sometimes a map; not a log line
+            _plan_messages(put, t, e.get("data") or {})
+            continue
         put(
             "/run/events",
             t,

@@ -43,6 +43,7 @@ from client.history import History, HistoryError, RunRecorder
 from client.robot import Back, ClientError, ControlRefused, Lost, NoServerError, RobotClient
 from controller.state import StateError
 from protocol import Cmd, Event, EventKind, ProtocolError, RobotInfo, keys
+from protocol.plan import MAX_CELLS, MAX_PATH, PlanMap, encode_plan, pack_cells, plan_map_dict
 from protocol.runs import (
     LEARNING_CONTROLLERS,
     ActiveRun,
@@ -81,6 +82,18 @@ MAX_TRAJECTORY = 30_000
 #: With MAX_TRAJECTORY this keeps a whole record (~95 B an event, ~35 B a pose, ~12 B a curve
 #: point) inside the codec's 4 MiB payload limit (~3.2 MiB at worst).
 MAX_EVENTS = 20_000
+#: The plan's map and path are published this often (Hz). The run record keeps them as
+#: ``plan`` events, within a budget that keeps a record well under the protocol's 4 MiB: the
+#: path (its first ``PLAN_RECORD_POINTS`` points) every ``PLAN_RECORD_S`` seconds, at most
+#: ``MAX_PLAN_EVENTS`` times; the map (zlib, at most ``MAX_RECORDED_MAP`` bytes) with the
+#: first, then with every ``PLAN_MAP_EVERY``-th, ``MAX_PLAN_MAPS`` - 1 times, and at the end.
+PLAN_HZ = 1.0
+PLAN_RECORD_S = 5.0
+PLAN_RECORD_POINTS = 100
+MAX_PLAN_EVENTS = 300
+PLAN_MAP_EVERY = 12
+MAX_PLAN_MAPS = 5
+MAX_RECORDED_MAP = 256 * 1024
 #: How long a run/start waits for the robot's info, its control grant and the new settings.
 START_TIMEOUT_S = 5.0
 #: How long a run/stop (and close) waits for the run's thread to end.
@@ -197,8 +210,7 @@ class Runner:
         history: History | None,
         state_file: Path | None = None,
         wait_server: float = 30.0,
-        telemetry: Any = None,
-        changed: Any = None,
+        publishers: RunPublishers | None = None,
         progress: Callable[[RunResult], None] | None = None,
         worlds: WorldsDir | None = None,
     ) -> None:
@@ -217,8 +229,14 @@ class Runner:
         self.state_file = state_file
         self.wait_server = wait_server
         self.run_id = new_run_id()
-        self.telemetry_pub = telemetry
-        self.changed_pub = changed
+        self.telemetry_pub = None if publishers is None else publishers.telemetry
+        self.changed_pub = None if publishers is None else publishers.changed
+        self.plan_pub = None if publishers is None else publishers.plan
+        self._next_plan = 0.0
+        self._next_plan_record = 0.0
+        self._plan_seq = 0
+        self._plan_records = 0
+        self._plan_maps = 0
         self.info: RobotInfo | None = None
         self.controller: Any = None
         self.recorder: RunRecorder | None = None
@@ -452,6 +470,8 @@ class Runner:
 
     def _finish(self, error: str | None) -> RunSummary:
         r = self.result
+        if r is not None and hasattr(self.controller, "plan_view"):
+            self._publish_plan(r, record=True, with_map=True)  # the map as the run left it
         if r is not None:
             self._sync_curve(r)
             self.live.steps, self.live.captures, self.live.collisions = (
@@ -604,6 +624,11 @@ class Runner:
         if now >= self._next_tel:
             self._next_tel = now + 1.0 / TELEMETRY_HZ
             self._publish_telemetry()
+        if now >= self._next_plan and hasattr(self.controller, "plan_view"):
+            self._next_plan = now + 1.0 / PLAN_HZ
+            self._publish_plan(r, record=now >= self._next_plan_record)
+            if now >= self._next_plan_record:
+                self._next_plan_record = now + PLAN_RECORD_S
         if rec is not None and now >= self._next_flush:
             self._next_flush = now + FLUSH_S
             self._sync_curve(r)
@@ -654,6 +679,63 @@ class Runner:
             self.publish_errors += 1
             log.debug("telemetry not published: %s", e)
 
+    def plan_map(self) -> PlanMap:
+        """The planning layer's map and path now (``protocol.plan``)."""
+        v = self.controller.plan_view()
+        grid = v["grid"]
+        self._plan_seq += 1
+        return PlanMap(
+            run_id=self.run_id,
+            robot=self.req.robot,
+            t=time.time(),
+            cell=float(v["cell"]),
+            origin=(float(v["origin"][0]), float(v["origin"][1])),
+            width=int(grid.shape[1]),
+            height=int(grid.shape[0]),
+            cells=pack_cells(grid),
+            path=[(round(x, 3), round(y, 3)) for x, y in v["path"][:MAX_PATH]],
+            waypoint=v["waypoint"],
+            seq=self._plan_seq,
+        )
+
+    def _publish_plan(self, r: RunResult, record: bool, with_map: bool = False) -> None:
+        """Publish the plan's map and path; with ``record`` also keep them in the run record
+        as a ``plan`` event, within the budget of ``PLAN_RECORD_S`` and the rest; with
+        ``with_map`` the map whatever the count (the run's last)."""
+        try:
+            pm = self.plan_map()
+        except Exception as e:  # a bug of the view must not end the run
+            self.publish_errors += 1
+            log.debug("plan view failed: %s", e)
+            return
+        if self.plan_pub is not None and pm.width * pm.height <= MAX_CELLS:
+            try:
+                self.plan_pub.put(encode_plan(pm))
+            except Exception as e:
+                self.publish_errors += 1
+                log.debug("plan not published: %s", e)
+        if not record or self.recorder is None or self._events_n >= MAX_EVENTS:
+            return
+        if self._plan_records >= MAX_PLAN_EVENTS and not with_map:
+            return
+        self._events_n += 1
+        self._plan_records += 1
+        path = [list(q) for q in pm.path[:PLAN_RECORD_POINTS]]
+        data: dict[str, Any] = {"path": path, "waypoint": pm.waypoint}
+        due = self._plan_records % PLAN_MAP_EVERY == 1 and self._plan_maps < MAX_PLAN_MAPS - 1
+        if (due or with_map) and len(pm.cells) <= MAX_RECORDED_MAP:
+            self._plan_maps += 1
+            data["map"] = plan_map_dict(pm)
+        self.recorder.event(
+            RunEvent(
+                step=r.steps,
+                t=round(time.monotonic() - self._t0, 4),
+                kind="plan",
+                pose=r.final_pose,
+                data=data,
+            )
+        )
+
     def _publish_changed(self) -> None:
         if self.changed_pub is None or self.summary is None:
             return
@@ -675,15 +757,31 @@ class Runner:
         )
 
 
-def declare_run_publishers(session: zenoh.Session, name: str) -> tuple[Any, Any]:
-    """The telemetry (ring-friendly, DROP) and run/changed (BLOCK) publishers of ``name``."""
-    tel = session.declare_publisher(
-        keys.telemetry(name), congestion_control=zenoh.CongestionControl.DROP
+@dataclass(slots=True)
+class RunPublishers:
+    """A client's run publications: telemetry and the plan (DROP: latest wins), run/changed
+    (BLOCK: none may be lost)."""
+
+    telemetry: Any
+    changed: Any
+    plan: Any
+
+    def undeclare(self) -> None:
+        for pub in (self.telemetry, self.changed, self.plan):
+            try:
+                pub.undeclare()
+            except Exception:  # the session may be closing
+                pass
+
+
+def declare_run_publishers(session: zenoh.Session, name: str) -> RunPublishers:
+    """The run publishers of client ``name`` (:class:`RunPublishers`)."""
+    drop, block = zenoh.CongestionControl.DROP, zenoh.CongestionControl.BLOCK
+    return RunPublishers(
+        telemetry=session.declare_publisher(keys.telemetry(name), congestion_control=drop),
+        changed=session.declare_publisher(keys.run_changed(name), congestion_control=block),
+        plan=session.declare_publisher(keys.plan(name), congestion_control=drop),
     )
-    changed = session.declare_publisher(
-        keys.run_changed(name), congestion_control=zenoh.CongestionControl.BLOCK
-    )
-    return tel, changed
 
 
 # ---------------------------------------------------------------- the daemon
@@ -739,8 +837,7 @@ class RunService:
         self._entities: list[Any] = []
         self._workers: list[threading.Thread] = []
         self._token: Any = None
-        self._tel: Any = None
-        self._changed: Any = None
+        self._pubs: RunPublishers | None = None
         self._closed = False
         self._started = False
 
@@ -751,7 +848,7 @@ class RunService:
             return self
         self._started = True
         s, n = self.session, self.name
-        self._tel, self._changed = declare_run_publishers(s, n)
+        self._pubs = declare_run_publishers(s, n)
         cq, rq = self._control_q, self._read_q
 
         def handler(q: queue.Queue[tuple[str, Any] | None], kind: str) -> Callable[[Any], None]:
@@ -765,8 +862,9 @@ class RunService:
             return on_query
 
         self._entities = [
-            self._tel,
-            self._changed,
+            self._pubs.telemetry,
+            self._pubs.changed,
+            self._pubs.plan,
             s.declare_queryable(keys.client_status(n), handler(rq, "status")),
             s.declare_queryable(keys.run_start(n), handler(cq, "start")),
             s.declare_queryable(keys.run_stop(n), handler(cq, "stop")),
@@ -917,8 +1015,7 @@ class RunService:
             source="daemon",
             history=self.history,
             wait_server=self.wait_server,
-            telemetry=self._tel,
-            changed=self._changed,
+            publishers=self._pubs,
             worlds=self.worlds,
         )
         try:

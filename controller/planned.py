@@ -185,6 +185,25 @@ class Planned:
     def learn(self, event: str, obs: Observation | None = None) -> None:
         self.inner.learn(event, obs)
 
+    def plan_view(self) -> dict[str, Any]:
+        """The map and the plan as a viewer draws them: ``grid`` (H, W) uint8, each cell's
+        probability of an obstacle in percent, 255 where never seen (row 0 the lowest ``y``);
+        ``origin`` the frame point (m) of cell (0, 0)'s corner; ``cell`` (m); ``path`` the
+        planned points (m; empty without a plan); ``waypoint`` the point steered for."""
+        lo = self.grid.logodds
+        pct = np.rint(100.0 / (1.0 + np.exp(-lo))).astype(np.uint8)
+        pct[lo == 0.0] = 255
+        c = self.grid.cell
+        path = [] if self.path is None else [(float(x), float(y)) for x, y in self.path]
+        wp = (self._last["waypoint_x"], self._last["waypoint_y"]) if self._last else None
+        return {
+            "grid": pct,
+            "origin": (self.grid.origin[0] * c, self.grid.origin[1] * c),
+            "cell": c,
+            "path": path,
+            "waypoint": wp,
+        }
+
     def introspect(self) -> dict[str, float]:
         return {**self.inner.introspect(), **self._last}
 

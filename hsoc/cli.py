@@ -400,7 +400,7 @@ def _run_client(args: argparse.Namespace, session: object, stop: threading.Event
         print(f"hsoc: {e}", file=sys.stderr)
         return 2
     robot = RobotClient(session, args.robot, name=args.name)  # type: ignore[arg-type]
-    tel, changed = declare_run_publishers(session, robot.name)  # type: ignore[arg-type]
+    pubs = declare_run_publishers(session, robot.name)  # type: ignore[arg-type]
     try:
         req = RunRequest(
             robot=args.robot,
@@ -421,8 +421,7 @@ def _run_client(args: argparse.Namespace, session: object, stop: threading.Event
             source="cli",
             history=history,
             state_file=None if state is None else Path(state),
-            telemetry=tel,
-            changed=changed,
+            publishers=pubs,
             progress=progress,
         )
         loading = state is not None and os.path.exists(state)
@@ -450,11 +449,7 @@ def _run_client(args: argparse.Namespace, session: object, stop: threading.Event
         return 0
     finally:
         robot.close()
-        for pub in (tel, changed):
-            try:
-                pub.undeclare()
-            except Exception:  # the session may be closing
-                pass
+        pubs.undeclare()
         history.close()
 
 

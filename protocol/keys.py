@@ -142,3 +142,9 @@ def telemetry(name: str = "*") -> str:
     """Publication: Telemetry of the runs of one client (``*``: of every client)."""
     n = name if name == "*" else check_id(name, "client name")
     return f"{PREFIX}/client/{n}/telemetry"
+
+
+def plan(name: str = "*") -> str:
+    """Publication: the planning layer's map and path of one client's runs (protocol.plan)."""
+    n = name if name == "*" else check_id(name, "client name")
+    return f"{PREFIX}/client/{n}/plan"

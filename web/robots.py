@@ -15,8 +15,10 @@ A robot that floods its keys therefore costs one loop wake-up per flush, not one
 from __future__ import annotations
 
 import asyncio
+import base64
 import contextlib
 import dataclasses
+import json
 import logging
 import math
 import threading
@@ -40,6 +42,7 @@ from protocol import (
     decode,
     keys,
 )
+from protocol.plan import PlanMap, cells_array, decode_plan
 from protocol.runs import Telemetry, decode_run
 
 log = logging.getLogger(__name__)
@@ -54,6 +57,8 @@ EVENTS_KEPT = 500
 MARKERS_KEPT = 2000
 #: Raw samples queued between two flushes before the oldest are dropped (and counted).
 INBOX_MAX = 20_000
+#: Plan publishers (client keys) kept between two flushes; beyond, new ones are dropped.
+MAX_PLAN_SOURCES = 64
 #: Beams sent to a viewer per scan at most (a laser has 181; more is decimated).
 MAX_BEAMS_SENT = 360
 #: How often (s) a robot whose info could not be had is asked again.
@@ -184,6 +189,10 @@ class RobotState:
     epoch: int = 0  # bumped on RESET or a new world: viewers take a fresh snapshot
     telemetry: dict[str, Any] | None = None
     run_id: str | None = None
+    #: the planning layer's latest map and path as a viewer's JSON (None: no plan), and a
+    #: counter of its changes (the stream sends it to a viewer only when it changed)
+    plan_json: str | None = None
+    plan_version: int = 0
     events: Series[dict[str, Any]] = field(init=False)
     trail: Series[list[float]] = field(init=False)
     collisions_at: Series[list[float]] = field(init=False)
@@ -254,6 +263,9 @@ class RobotState:
         if t.run_id != self.run_id:
             self.run_id = t.run_id
             self.plot.clear()
+            if self.plan_json is not None:  # another run: its plan is not this one's
+                self.plan_json = None
+                self.plan_version += 1
         self.telemetry = {
             "run_id": t.run_id,
             "client": t.client,
@@ -281,6 +293,26 @@ class RobotState:
                 "n_td": t.neurons_td,
             }
         )
+
+    def on_plan(self, p: PlanMap) -> None:
+        """A plan snapshot, checked (:func:`protocol.plan.cells_array` inflated its cells
+        within bounds): kept as the JSON the viewers get (the cells stay zlib, base64: the
+        page inflates them)."""
+        self.plan_json = json.dumps(
+            {
+                "run_id": p.run_id,
+                "seq": p.seq,
+                "cell": p.cell,
+                "origin": [_r(p.origin[0]), _r(p.origin[1])],
+                "width": p.width,
+                "height": p.height,
+                "cells": base64.b64encode(p.cells).decode("ascii"),
+                "path": [[_r(x), _r(y)] for x, y in p.path],
+                "waypoint": None if p.waypoint is None else [_r(v) for v in p.waypoint],
+            },
+            separators=(",", ":"),
+        )
+        self.plan_version += 1
 
     # ------------------------------------------------------------ views (JSON-ready)
 
@@ -357,6 +389,7 @@ class RobotState:
             "plot": self.plot.all(),
             "events": self.events.all()[-50:],
             "live": self.live(),
+            "plan": None if self.plan_json is None else json.loads(self.plan_json),
         }
 
 
@@ -381,6 +414,7 @@ class Directory:
         self.unknown = 0  # samples of robots without a liveliness token
         self._loop: asyncio.AbstractEventLoop | None = None
         self._latest: dict[tuple[str, str], bytes] = {}  # (rid, "sip"|dev) -> newest payload
+        self._plans: dict[str, bytes] = {}  # plan key -> newest payload (MAX_PLAN_SOURCES)
         self._queue: deque[tuple[str, str, Any]] = deque()  # (kind, key, payload), in order
         self._scheduled = False
         self._lock = threading.Lock()  # the slots and the queue, shared with zenoh's threads
@@ -406,6 +440,15 @@ class Directory:
         data = sample.payload.to_bytes()
         with self._lock:
             self._latest[(rid, slot)] = data
+        self._wake()
+
+    def _put_plan(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        with self._lock:
+            if key not in self._plans and len(self._plans) >= MAX_PLAN_SOURCES:
+                self.dropped += 1
+                return
+            self._plans[key] = sample.payload.to_bytes()
         self._wake()
 
     def _put_queued(self, kind: str, key: str, payload: Any) -> None:
@@ -441,6 +484,7 @@ class Directory:
             s.declare_subscriber("hsoc/robot/*/ranges/*", on_ranges),
             s.declare_subscriber("hsoc/robot/*/event", on_event),
             s.declare_subscriber(keys.telemetry("*"), on_telemetry),
+            s.declare_subscriber(keys.plan("*"), self._put_plan),
             s.liveliness().declare_subscriber(keys.ALL_ROBOTS_ALIVE, on_alive, history=True),
         ]
         self._spawn(self._initial_get())
@@ -482,6 +526,7 @@ class Directory:
         with self._lock:
             latest, self._latest = self._latest, {}
             queued, self._queue = self._queue, deque()
+            plans, self._plans = self._plans, {}
         touched: set[str] = set()
         for kind, key, payload in queued:
             try:
@@ -497,6 +542,10 @@ class Directory:
                         touched.add(rid)
             except Exception:  # a bug here must not stop the dashboard
                 log.exception("error handling %s on %s", kind, key)
+        for data in plans.values():
+            rid = self._on_plan(data)
+            if rid:
+                touched.add(rid)
         for (rid, slot), data in latest.items():
             st = self.robots.get(rid)
             if st is None:
@@ -581,6 +630,20 @@ class Directory:
         if st is None:
             return None
         st.on_telemetry(t)
+        return st.rid
+
+    def _on_plan(self, data: bytes) -> str | None:
+        try:
+            p = decode_plan(data)
+            cells_array(p)  # the cells are what they say, within bounds
+        except ProtocolError as e:
+            self._bad(None, "plan", e)
+            return None
+        st = self.robots.get(p.robot)
+        if st is None:
+            self.unknown += 1
+            return None
+        st.on_plan(p)
         return st.rid
 
     def _maybe_fetch(self, st: RobotState, force: bool = False) -> None:

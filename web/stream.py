@@ -12,7 +12,9 @@ per robot change and shared; what a viewer has not yet seen of the growing serie
 markers, curve, plot samples) is added per viewer from its own cursors. Messages (JSON text):
 
 - ``{"type": "snapshot", ...}``: everything (on connect, after a RESET or a new world);
-- ``{"type": "frame", "live": {...}, "trail": [...], "events": [...], ...}``: what changed;
+- ``{"type": "frame", "live": {...}, "trail": [...], "events": [...], ...}``: what changed
+  (``plan``, the planning layer's map and path, only when there is a new one: null when the
+  run that had one is over);
 - ``{"type": "gone"}``: the robot's server went away (the socket stays; a snapshot follows
   when it is back).
 
@@ -85,6 +87,7 @@ class _Cursors:
     captures: int = 0
     curve: int = 0
     plot: int = 0
+    plan: int = 0
 
     def take(self, st: RobotState) -> None:
         self.epoch = st.epoch
@@ -94,6 +97,7 @@ class _Cursors:
         self.captures = st.captures_at.count
         self.curve = st.curve.count
         self.plot = st.plot.count
+        self.plan = st.plan_version
 
 
 class Streamer:
@@ -126,6 +130,8 @@ class Streamer:
             new = series.since(getattr(cur, attr))
             if new:
                 parts.append(f',"{name}":{json.dumps(new, separators=(",", ":"))}')
+        if st.plan_version != cur.plan:  # the plan's map only when it changed (~1 Hz)
+            parts.append(f',"plan":{st.plan_json or "null"}')
         parts.append("}")
         cur.take(st)
         return "".join(parts)

@@ -3,6 +3,7 @@ record and its MCAP fetched over the daemon's queryables, read back with mcap's 
 
 from __future__ import annotations
 
+import base64
 import io
 import json
 import math
@@ -108,7 +109,7 @@ def test_the_summary_lists_foxglove_schemas_and_counts_every_message(exported: E
     summary = make_reader(io.BytesIO(exported.data)).get_summary()
     assert summary is not None and summary.statistics is not None
     topics = {c.topic: c for c in summary.channels.values()}
-    assert set(topics) == set(CHANNELS)
+    assert set(topics) == set(CHANNELS) - {"/plan/map", "/plan/path"}  # ts plans nothing
     for topic, ch in topics.items():
         schema = summary.schemas[ch.schema_id]
         assert ch.message_encoding == "json" and schema.encoding == "jsonschema"
@@ -315,3 +316,56 @@ def test_the_cli_exports_a_run_from_the_history(exported: Exported, tmp_path: Pa
     assert sorted(q.name for q in tmp_path.iterdir()) == ["run.mcap"]  # no temporary left
     p = _cli("--data-dir", str(exported.data_dir), "--export-mcap", "a/b", str(out))
     assert p.returncode == 1 and "run id" in p.stderr
+
+
+@pytest.fixture(scope="module")
+def planned(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Exported]:
+    """A cm run with the gradient planner in ``trap``, its record and MCAP (as above)."""
+    s = open_session(ZenohOptions(listen=[], connect=[]))
+    stop = threading.Event()
+    server = RobotServer(s, "r1", SimBackend(Simulator(load_world("trap"))), clock="lockstep")
+    t = threading.Thread(target=server.run, args=(stop,), daemon=True)
+    t.start()
+    data_dir = tmp_path_factory.mktemp("mcap-plan")
+    svc = RunService(s, NAME + "p", data_dir, robots=["r1"]).start()
+    try:
+        req = RunRequest(robot="r1", controller="cm", planner="gradient", seed=0, steps=300)
+        run_id = svc.start_run(req).run_id
+        assert wait_until(lambda: not svc.status().running, 120), "the run did not end"
+        raw, err = _get(s, keys.run_record(NAME + "p", run_id))
+        assert err is None, err
+        record = decode_run(raw, RunRecord)
+        data, err = _get(s, keys.run_mcap(NAME + "p", run_id))
+        assert err is None and data is not None, err
+        yield Exported(record, data, s, data_dir)
+    finally:
+        svc.close()
+        stop.set()
+        t.join(5)
+        s.close()
+
+
+def test_a_planned_run_carries_its_map_as_a_foxglove_grid_and_its_path(planned: Exported) -> None:
+    from protocol.plan import map_from_dict
+
+    rec = planned.record
+    assert rec.summary.controller == "cm+gradient"
+    plans = [e for e in rec.events if e.kind == "plan"]
+    assert len(plans) >= 2 and "map" in plans[0].data and "map" in plans[-1].data
+    msgs = _messages(planned.data)
+    grids = [(sc, json.loads(m.data)) for sc, ch, m in msgs if ch.topic == "/plan/map"]
+    paths = [json.loads(m.data) for _, ch, m in msgs if ch.topic == "/plan/path"]
+    assert len(paths) == len(plans) and len(grids) == sum("map" in e.data for e in plans)
+    assert {sc.name for sc, _ in grids} == {"foxglove.Grid"}
+    last = grids[-1][1]
+    cell, (x0, y0), cells = map_from_dict(plans[-1].data["map"])
+    assert last["column_count"] == cells.shape[1] and last["cell_size"] == {"x": cell, "y": cell}
+    assert last["pose"]["position"]["x"] == x0 and last["pose"]["position"]["y"] == y0
+    raw = base64.b64decode(last["data"])
+    assert raw == cells.tobytes() and len(raw) == last["row_stride"] * cells.shape[0]
+    occupied = int(((cells > 50) & (cells != 255)).sum())
+    assert occupied > 50, "the trap's barrier and walls are on the map"
+    assert paths[-1]["poses"] and paths[-1]["frame_id"] == "world"
+    for sc, ch, m in msgs:
+        if ch.topic.startswith("/plan/"):
+            _conforms(json.loads(m.data), json.loads(sc.data), ch.topic)

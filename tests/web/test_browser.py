@@ -214,3 +214,47 @@ def test_one_time_login_link_and_teleop_in_the_browser(up: dict[str, Any], brows
         "document.querySelector('#counter-holder').textContent === 'free'", timeout=10_000
     )
     page.close()
+
+
+def test_a_planned_run_draws_its_map_and_path_and_records_them(
+    up: dict[str, Any], browser: Any
+) -> None:
+    """A run started with the gradient planner: the live view draws the map the client builds
+    (occupied cells) and the planned path; the run's record keeps plan events with the map."""
+    page = browser.new_page(viewport={"width": 1200, "height": 900})
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto(f"{up['url']}/?token={TOKEN}")
+    page.wait_for_function("document.querySelector('#whoami').textContent === 'operator alice'")
+    page.wait_for_selector("#daemons li[data-daemon]", timeout=20_000)
+    page.wait_for_function(
+        "document.querySelector('#counter-holder').textContent === 'free'", timeout=20_000
+    )
+    page.select_option("#run-controller", "cm")
+    page.select_option("#run-planner", "gradient")
+    page.fill("#run-steps", "3000")
+    page.click("#run-start")
+    page.wait_for_function(
+        "document.querySelector('#counter-run').textContent.startsWith('cm+gradient running')",
+        timeout=20_000,
+    )
+    run_id = re.search(r"\((\S+)\)", page.text_content("#counter-run") or "")
+    assert run_id
+    # the map layer: occupied cells from the scans, a path of several points, drawn
+    page.wait_for_function(
+        "Number(document.querySelector('#map').dataset.planCells) > 20"
+        " && Number(document.querySelector('#map').dataset.planPath) > 1",
+        timeout=30_000,
+    )
+    assert page.evaluate("plan.image !== null && plan.image.width === plan.data.width")
+    page.click("#run-stop")
+    page.wait_for_function(
+        "document.querySelector('#counter-holder').textContent === 'free'", timeout=20_000
+    )
+    record = page.evaluate(f"fetch('/api/runs/{run_id.group(1)}/record.json').then(r => r.json())")
+    plans = [e for e in record["events"] if e["kind"] == "plan"]
+    assert plans and all(len(e["data"]["path"]) >= 1 for e in plans[:-1]), plans[:2]
+    assert "map" in plans[0]["data"] and "map" in plans[-1]["data"]  # the first and the last
+    assert record["controller"] == "cm+gradient"
+    assert not errors, errors
+    page.close()

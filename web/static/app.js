@@ -160,6 +160,7 @@ function onMessage(msg) {
       info: msg.info, world: msg.world, trail: msg.trail, collisions: msg.collisions_at,
       captures: msg.captures_at, curve: msg.curve, plot: msg.plot, events: msg.events, live: msg.live,
     };
+    setPlan(msg.plan);
     if (!map.fitted || (msg.world && map.worldKey !== worldKey(msg.world))) map.fit();
     const i = msg.info;
     $("#robot-meta").textContent = i ? `${i.kind} · ${i.world || ""} · ${i.model} · ${(i.sensors[0] || {}).device || ""} · ${i.clock}` : (msg.info_error || "");
@@ -174,6 +175,7 @@ function onMessage(msg) {
     if (msg.plot) { v.plot.push(...msg.plot); if (v.plot.length > 2000) v.plot.splice(0, v.plot.length - 2000); }
     if (msg.events) { v.events.push(...msg.events); if (v.events.length > 200) v.events.splice(0, v.events.length - 200); renderEvents(false, msg.events); }
     if (v.world && msg.live.target_index !== undefined) v.world.target_index = msg.live.target_index;
+    if ("plan" in msg) setPlan(msg.plan);
   } else if (msg.type === "gone") {
     $("#robot-meta").textContent = "robot server gone — waiting for it to come back";
     if (app.view) app.view.gone = true;
@@ -213,6 +215,42 @@ function renderEvents(all, fresh) {
     ol.prepend(el("li", { class: e.kind, text: `#${e.seq} ${e.kind}${extra ? " — " + extra : ""}` }));
   }
   while (ol.children.length > 200) ol.lastChild.remove();
+}
+
+// ------------------------------------------------------------------ the planning layer's map
+
+// the plan of the run on the robot (its map, path and waypoint; null: none), and the map's
+// cells drawn once into an image of one pixel per cell (row 0 the lowest y: drawn flipped)
+const plan = { data: null, image: null, seq: -1 };
+
+async function setPlan(p) {
+  plan.data = p || null;
+  map.dirty = true;
+  const el = $("#map");
+  if (!p) { plan.image = null; el.dataset.planCells = "0"; el.dataset.planPath = "0"; return; }
+  el.dataset.planPath = String(p.path.length);
+  const seq = p.seq;
+  try {
+    const bytes = Uint8Array.from(atob(p.cells), (ch) => ch.charCodeAt(0));
+    const raw = new Uint8Array(await new Response(new Blob([bytes]).stream().pipeThrough(new DecompressionStream("deflate"))).arrayBuffer());
+    if (plan.data !== p || raw.length !== p.width * p.height) return;  // a newer one came, or a bad one
+    const img = new ImageData(p.width, p.height);
+    let occupied = 0;
+    for (let i = 0; i < p.height; i++) {
+      for (let j = 0; j < p.width; j++) {
+        const v = raw[i * p.width + j], o = ((p.height - 1 - i) * p.width + j) * 4;
+        if (v === 255) continue;  // never seen: transparent
+        if (v > 50) { img.data.set([31, 41, 55, 90 + v * 1.6], o); occupied++; }
+        else img.data.set([59, 130, 246, 28], o);
+      }
+    }
+    const c = plan.canvas || (plan.canvas = document.createElement("canvas"));
+    c.width = p.width; c.height = p.height;
+    c.getContext("2d").putImageData(img, 0, 0);
+    plan.image = c; plan.seq = seq;
+    el.dataset.planCells = String(occupied);
+    map.dirty = true;
+  } catch (e) { plan.image = null; }
 }
 
 // ------------------------------------------------------------------ the map (pan/zoom canvas)
@@ -293,6 +331,19 @@ const map = {
         c.fillStyle = done ? "#86efac" : "#6b7280"; c.font = "10px system-ui";
         c.fillText(String(i + 1), this.X(x) + 4, this.Y(y) - 4);
       });
+    }
+    const p = plan.data;
+    if (p && $("#show-plan").checked) {
+      if (plan.image) {
+        c.imageSmoothingEnabled = false;
+        c.drawImage(plan.image, this.X(p.origin[0]), this.Y(p.origin[1] + p.height * p.cell), p.width * p.cell * this.scale, p.height * p.cell * this.scale);
+      }
+      if (p.path.length > 1) {
+        c.strokeStyle = "rgba(234,88,12,.9)"; c.lineWidth = 2; c.beginPath();
+        p.path.forEach(([x, y], i) => (i ? c.lineTo(this.X(x), this.Y(y)) : c.moveTo(this.X(x), this.Y(y))));
+        c.stroke();
+      }
+      if (p.waypoint) { c.fillStyle = "#ea580c"; c.beginPath(); c.arc(this.X(p.waypoint[0]), this.Y(p.waypoint[1]), 4, 0, 7); c.fill(); }
     }
     if ($("#show-trail").checked && v.trail.length > 1) {
       c.strokeStyle = "rgba(37,99,235,.55)"; c.lineWidth = 1.5; c.beginPath();
