@@ -213,8 +213,11 @@ class Runner:
         publishers: RunPublishers | None = None,
         progress: Callable[[RunResult], None] | None = None,
         worlds: WorldsDir | None = None,
+        known_map: Any = None,
     ) -> None:
         self.session = session
+        #: a known map's segments (M, 4) the planner's grid starts from (``hsoc client --map``)
+        self.known_map = known_map
         self.progress = progress
         self.worlds = worlds
         #: What SIM_LOAD_WORLD is sent (a shipped name, or a file's path in ``worlds``) and the
@@ -289,6 +292,10 @@ class Runner:
             )
         except ValueError as e:
             raise RunFailed(str(e), field="initial_state") from None
+        if self.known_map is not None:
+            if not hasattr(self.controller, "seed_map"):
+                raise RunFailed("a known map is for a planner: add --planner gradient", field="map")
+            self.controller.seed_map(self.known_map)
         try:
             info = self.robot.wait_info(timeout=timeout)
         except NoServerError as e:
@@ -811,9 +818,12 @@ class RunService:
         start_timeout: float = START_TIMEOUT_S,
         wait_server: float = 30.0,
         worlds_dir: str | Path | None = None,
+        known_map: Any = None,
     ) -> None:
         self.session = session
         self.name = keys.check_id(name, "client name")
+        #: a known map's segments the planner's grid of every planned run starts from
+        self.known_map = known_map
         #: The world files a request may name besides the shipped worlds (ValueError: no folder).
         self.worlds: WorldsDir | None = None
         if worlds_dir is not None:
@@ -1017,6 +1027,7 @@ class RunService:
             wait_server=self.wait_server,
             publishers=self._pubs,
             worlds=self.worlds,
+            known_map=None if req.planner == "none" else self.known_map,
         )
         try:
             runner.prepare(self.start_timeout)

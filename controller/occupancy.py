@@ -164,6 +164,30 @@ class OccupancyGrid:
         """(H, W) float32: each cell's probability of an obstacle (0.5 unknown)."""
         return (1.0 / (1.0 + np.exp(-self.logodds))).astype(np.float32)
 
+    def seed(self, segments: np.ndarray, logodds: float | None = None) -> None:
+        """Draw a known map in: every cell the segments ``(M, 4)`` (x0, y0, x1, y1, frame m)
+        pass through gets at least ``logodds`` (default ``l_max``: as sure as the scans can
+        make it); the scans still update those cells as they see them."""
+        seg = np.asarray(segments, dtype=np.float64).reshape(-1, 4)
+        if seg.size == 0:
+            return
+        if not np.isfinite(seg).all():
+            raise ValueError("map segments must be finite")
+        self.cover(
+            float(seg[:, [0, 2]].min()),
+            float(seg[:, [1, 3]].min()),
+            float(seg[:, [0, 2]].max()),
+            float(seg[:, [1, 3]].max()),
+        )
+        level = np.float32(self.l_max if logodds is None else logodds)
+        c = self.cell
+        for x0, y0, x1, y1 in seg:
+            n = max(1, math.ceil(math.hypot(x1 - x0, y1 - y0) / (0.5 * c)))
+            t = np.linspace(0.0, 1.0, n + 1)
+            jj = np.floor((x0 + (x1 - x0) * t) / c).astype(np.int64) - self.origin[0]
+            ii = np.floor((y0 + (y1 - y0) * t) / c).astype(np.int64) - self.origin[1]
+            self.logodds[ii, jj] = np.maximum(self.logodds[ii, jj], level)
+
     def clear(self, x: float, y: float, radius: float) -> None:
         """Forget what the grid holds within ``radius`` of the frame point ``(x, y)`` (back to
         unknown): where the robot's body is, nothing else can be."""

@@ -76,6 +76,8 @@ class Planned:
         #: plans made, and plans that found no way, since construction (``reset`` keeps them)
         self.plans = 0
         self.unreachable = 0
+        #: a known map's segments (``seed_map``), drawn into the grid at every reset
+        self.prior: np.ndarray | None = None
         self.reset()
 
     @classmethod
@@ -117,9 +119,18 @@ class Planned:
         inner_save: Callable[[str | os.PathLike[str]], None] = self.inner.save  # type: ignore[attr-defined]
         return inner_save
 
+    def seed_map(self, segments: np.ndarray) -> None:
+        """Start every run's map from a known one: ``segments`` (M, 4) frame m (a loaded
+        world's ``segments``), in the frame of the poses the robot reports."""
+        self.prior = np.asarray(segments, dtype=np.float64).reshape(-1, 4)
+        self.grid.seed(self.prior)
+
     def reset(self) -> None:
         self.inner.reset()
         self.grid.reset()
+        prior = getattr(self, "prior", None)  # None in the constructor's first reset
+        if prior is not None:
+            self.grid.seed(prior)
         self.path: np.ndarray | None = None
         self._goal: tuple[float, float] | None = None
         self._age = 0

@@ -326,6 +326,13 @@ def _add_client_args(p: argparse.ArgumentParser, standalone: bool = True) -> Non
         help="gradient: steer the controller along a gradient plan over the map the client "
         "builds from the scans (docs/CONTROLLER.md, the planning layer); default none",
     )
+    p.add_argument(
+        "--map",
+        default=None,
+        metavar="FILE",
+        help="with --planner: start the planner's grid from this map (any world or map file "
+        "the simulator loads, or a shipped world's name), in the frame of the robot's poses",
+    )
     p.add_argument("--steps", type=int, default=5000, help="decision budget; 0 = until done")
     p.add_argument("--no-reset", action="store_true", help="do not reset a simulator first")
     p.add_argument(
@@ -371,6 +378,21 @@ def _controller_and_planner(args: argparse.Namespace) -> tuple[str, str]:
     return base, planner or suffix or "none"
 
 
+def _known_map(args: argparse.Namespace, planner: str) -> Any:
+    """``--map``'s segments (M, 4), or None; ValueError saying what is wrong."""
+    path = getattr(args, "map", None)
+    if path is None:
+        return None
+    if planner == "none":
+        raise ValueError("--map is the planner's: add --planner gradient")
+    from server.sim import WorldError, load_world
+
+    try:
+        return load_world(path).segments
+    except WorldError as e:
+        raise ValueError(f"--map: {e}") from None
+
+
 def _data_dir_arg(args: argparse.Namespace) -> str | None:
     return getattr(args, "data_dir", None)
 
@@ -387,6 +409,7 @@ def _run_client(args: argparse.Namespace, session: object, stop: threading.Event
 
     try:
         controller, planner = _controller_and_planner(args)
+        known_map = _known_map(args, planner)
     except ValueError as e:
         print(f"hsoc: {e}", file=sys.stderr)
         return 2
@@ -423,6 +446,7 @@ def _run_client(args: argparse.Namespace, session: object, stop: threading.Event
             state_file=None if state is None else Path(state),
             publishers=pubs,
             progress=progress,
+            known_map=known_map,
         )
         loading = state is not None and os.path.exists(state)
         try:
@@ -576,6 +600,7 @@ def cmd_up(args: argparse.Namespace) -> int:
 
     try:
         controller, planner = _controller_and_planner(args)
+        known_map = _known_map(args, planner)
     except ValueError as e:
         print(f"hsoc: {e}", file=sys.stderr)
         return 2
@@ -604,6 +629,7 @@ def cmd_up(args: argparse.Namespace) -> int:
                     _data_dir_arg(args),
                     robots=[args.robot],
                     worlds_dir=args.worlds_dir,
+                    known_map=known_map,
                 )
             except (HistoryError, ValueError) as e:
                 print(f"hsoc: {e}", file=sys.stderr)

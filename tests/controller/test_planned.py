@@ -158,3 +158,41 @@ def test_the_command_line_takes_the_planner_as_an_option_or_a_suffix() -> None:
     assert _controller_and_planner(up) == ("cm", "gradient")
     with pytest.raises(SystemExit):
         build_parser().parse_args(["client", "--planner", "astar"])
+
+
+def test_a_known_map_seeds_the_grid_so_the_first_plan_goes_around_what_it_has_not_seen() -> None:
+    """``trap``: a barrier between the start and the first target. With no scan yet (nothing
+    in range), the unseeded layer plans straight through the barrier; seeded with the world's
+    map it plans around it from the first cycle, and again after a reset (each run)."""
+    from server.sim import load_world
+
+    w = load_world("trap")
+    x, y, th = w.robot_start
+    tx, ty = w.targets[0]
+    blind = Observation(
+        ranges=np.full(181, np.inf, dtype=np.float32),
+        angles=np.radians(np.linspace(-90.0, 90.0, 181)).astype(np.float32),
+        max_range=8.0,
+        target_bearing=math.atan2(ty - y, tx - x) - th,
+        target_distance=math.dist((x, y), (tx, ty)),
+        pose=(x, y, th),
+    )
+    straight = math.dist((x, y), (tx, ty))
+    plain = Planned(Seeker())
+    assert plain.step(blind).info["plan_m"] == pytest.approx(straight, abs=0.05)
+    seeded = Planned(Seeker())
+    seeded.seed_map(w.segments)
+    for _ in range(2):
+        assert seeded.step(blind).info["plan_m"] > straight + 1.0
+        seeded.reset()
+
+
+def test_the_command_line_loads_a_map_only_for_a_planner() -> None:
+    from hsoc.cli import _known_map, build_parser
+
+    args = build_parser().parse_args(["client", "--planner", "gradient", "--map", "trap"])
+    assert _known_map(args, "gradient").shape[1] == 4
+    with pytest.raises(ValueError, match="add --planner gradient"):
+        _known_map(build_parser().parse_args(["client", "--map", "trap"]), "none")
+    with pytest.raises(ValueError, match="--map: "):
+        _known_map(build_parser().parse_args(["client", "--map", "/no/such.toml"]), "gradient")
