@@ -161,7 +161,7 @@ class Planned:
         act = None
         rec = self.recovery
         if rec is not None:
-            act = rec.step(obs.pose, target, self.grid, self.planner.radius)
+            act = rec.step(obs.pose, target, self.grid, self.planner.radius + self.planner.margin)
             if rec.replan_now:  # the cells under the robot cleared, and a plan from there
                 self.grid.clear(x, y, self.planner.radius + self.planner.margin)
                 self._plan((x, y), goal)
