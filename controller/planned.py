@@ -95,7 +95,10 @@ class Planned:
                 f"unknown planner setting(s) {', '.join(sorted(unknown))}; known: replan, "
                 f"near, recovery, {', '.join(planner_keys)}"
             )
-        recovery = Recovery() if settings.get("recovery", True) else None
+        on = settings.get("recovery", True)
+        if not isinstance(on, bool):
+            raise TypeError(f"planner setting recovery must be true or false, got {on!r}")
+        recovery = Recovery() if on else None
         return cls(inner, planner=planner, recovery=recovery, **own)
 
     # the inner controller's learning switch, for make_controller and the client

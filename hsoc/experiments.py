@@ -111,6 +111,12 @@ def make_controller(
         from controller.state import load_controller
 
         ctl: Controller = load_controller(state)
+        name, kw = (
+            (spec, {}) if isinstance(spec, str) else spec if isinstance(spec, tuple) else ("", {})
+        )
+        if name:  # the saved module, steered by the spec's planner if it names one
+            settings = {k[8:]: v for k, v in kw.items() if k.startswith("planner.")}
+            ctl = registry.with_planner(ctl, registry.split(name)[1], settings)
     elif isinstance(spec, str):
         ctl = registry.make(spec)
     elif isinstance(spec, tuple):

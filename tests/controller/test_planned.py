@@ -196,3 +196,17 @@ def test_the_command_line_loads_a_map_only_for_a_planner() -> None:
         _known_map(build_parser().parse_args(["client", "--map", "trap"]), "none")
     with pytest.raises(ValueError, match="--map: "):
         _known_map(build_parser().parse_args(["client", "--map", "/no/such.toml"]), "gradient")
+
+
+def test_a_saved_module_loads_under_a_planned_spec(tmp_path: object) -> None:
+    """A trained arm of ``cm+gradient`` (bench navigate --train) starts from a state file: the
+    saved module, steered by the spec's planner and its settings."""
+    path = f"{tmp_path}/cm.state"
+    registry.make("cm+gradient").save(path)  # type: ignore[attr-defined]
+    spec = ex.parse_spec('cm+gradient:{"planner.recovery": false}')
+    ctl = ex.make_controller(spec, state=path)
+    assert isinstance(ctl, Planned) and isinstance(ctl.inner, CoordinationModule)
+    assert ctl.recovery is None
+    assert isinstance(ex.make_controller("cm", state=path), CoordinationModule)
+    with pytest.raises(TypeError, match="true or false"):
+        registry.make("cm+gradient", **{"planner.recovery": "no"})
