@@ -47,6 +47,57 @@ def test_up_runs_simulator_and_client_and_reports_progress() -> None:
     assert last.startswith("step    150") and "captures" in last and "collisions" in last
 
 
+def test_up_with_the_planner_and_a_known_map_records_the_planned_controller(
+    tmp_path: object,
+) -> None:
+    """``hsoc up --planner gradient --map trap`` in ``trap``: the run acts as ``cm+gradient``,
+    its grid seeded with the world's map, and its record keeps the plan."""
+    from client.history import History
+
+    port = free_port()
+    proc = subprocess.run(
+        hsoc_cmd(
+            "up",
+            "--once",
+            "--no-web",
+            "--steps",
+            "150",
+            "--speedup",
+            "50",
+            "--world",
+            "trap",
+            "--planner",
+            "gradient",
+            "--map",
+            "trap",
+            "--json",
+            "--data-dir",
+            str(tmp_path),
+            "--listen",
+            endpoint(port),
+        ),
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=90,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "controller cm+gradient" in proc.stdout
+    summary = json.loads(proc.stdout.strip().splitlines()[-1])
+    record = History(str(tmp_path)).record(summary["run_id"])
+    assert record is not None and record.summary.controller == "cm+gradient"
+    plans = [e for e in record.events if e.kind == "plan"]
+    assert plans and "map" in plans[-1].data
+    bad = subprocess.run(
+        hsoc_cmd("up", "--once", "--map", "trap", "--listen", endpoint(free_port())),
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert bad.returncode == 2 and "add --planner gradient" in bad.stderr
+
+
 def test_up_by_default_runs_the_learning_controller_run_after_run(tmp_path: object) -> None:
     """The main job: CM in table3, each run going on from the state the last one learned (the
     next run starts the moment the last one ends, so the robot must be let go of in time)."""
