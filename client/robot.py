@@ -383,7 +383,10 @@ class RobotClient:
         sip = first
         complete_by = time.monotonic() + complete_wait
         while not self._complete(sip):
-            if time.monotonic() >= complete_by:
+            # a later SIP of a restarted count (a SIM_RESET) already here: its scan, of a lower
+            # seq, has replaced this cycle's, and waiting for a newer one would wait in vain
+            superseded = any(isinstance(x, Sip) and x.seq < sip.seq for x in self._stash)
+            if superseded or time.monotonic() >= complete_by:
                 self.incomplete += 1
                 log.debug("robot %s: SIP %d incomplete after wait", self.robot_id, sip.seq)
                 break

@@ -110,3 +110,36 @@ def test_a_run_starts_on_its_own_reset_not_on_a_reset_the_server_published_befor
         client.close()
         stop.set()
         loop.join(10)
+
+
+def test_a_sip_overtaken_by_a_reset_goes_on_without_waiting_for_a_scan_that_cannot_come(
+    session: zenoh.Session,
+) -> None:
+    """The grant's state (SIP 3) and a SIM_RESET's (SIP 0, its scan seq 0) both in before the
+    client looks: the client files the latest scan of each ranger, the reset's, and cycle 3's will never come. The
+    update for SIP 3 must go on at once (``incomplete``), not wait out the lockstep wait for it:
+    waiting made 1 of 10-30 quick runs fail with "no state after taking control" (2026-12-24)."""
+    sip_pub = session.declare_publisher(keys.sip(RID))
+    scan_pub = session.declare_publisher(keys.ranges(RID))
+    client = RobotClient(session, RID)
+    try:
+        scan_pub.put(encode(_scan(3)))
+        sip_pub.put(encode(_sip(3)))
+        scan_pub.put(encode(_scan(0)))
+        sip_pub.put(encode(_sip(0)))
+        deadline = time.monotonic() + 5.0
+        while client._q.qsize() < 2 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        client._drain_channels()
+        assert client._scans["sonar"].seq == 0  # the latest scan, the reset's
+        t0 = time.monotonic()
+        first = client.next_update(timeout=5.0, complete_wait=60.0)
+        assert time.monotonic() - t0 < 30.0, "it waited for cycle 3's scan"
+        assert isinstance(first, Update) and first.sip.seq == 3 and client.incomplete == 1
+        second = client.next_update(timeout=5.0, complete_wait=60.0)
+        assert isinstance(second, Update) and second.sip.seq == 0
+        assert second.scans["sonar"].seq == 0 and client.incomplete == 1
+    finally:
+        client.close()
+        sip_pub.undeclare()
+        scan_pub.undeclare()
