@@ -41,7 +41,7 @@ from .occupancy import OccupancyGrid
 MARGIN = 0.05
 #: The intrinsic cost falls to 0 this far (m) past the lethal distance, from this much extra
 #: cost per metre at the lethal edge (a metre along a wall costs two in the open).
-#: Chosen with the waypoint's distance on BARN's train worlds (docs/notes/controller-history.md §13).
+#: Chosen with the waypoint's distance on BARN's train worlds (notes/controller-history.md §13).
 SAFE = 0.3
 WEIGHT = 1.0
 #: The waypoint's distance along the path (m): OA's reach.

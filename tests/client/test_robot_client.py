@@ -116,9 +116,10 @@ def test_a_sip_overtaken_by_a_reset_goes_on_without_waiting_for_a_scan_that_cann
     session: zenoh.Session,
 ) -> None:
     """The grant's state (SIP 3) and a SIM_RESET's (SIP 0, its scan seq 0) both in before the
-    client looks: the client files the latest scan of each ranger, the reset's, and cycle 3's will never come. The
-    update for SIP 3 must go on at once (``incomplete``), not wait out the lockstep wait for it:
-    waiting made 1 of 10-30 quick runs fail with "no state after taking control" (2026-12-24)."""
+    client looks: the client files the latest scan of each ranger, the reset's, and cycle 3's
+    will never come. The update for SIP 3 must go on at once (``incomplete``), not wait out the
+    lockstep wait for it: waiting made 1 of 10-30 quick runs fail with "no state after taking
+    control" (2026-12-24)."""
     sip_pub = session.declare_publisher(keys.sip(RID))
     scan_pub = session.declare_publisher(keys.ranges(RID))
     client = RobotClient(session, RID)
