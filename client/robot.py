@@ -136,7 +136,9 @@ class RobotClient:
 
         rid = self.robot_id
         self._pub = session.declare_publisher(
-            keys.cmd(rid), congestion_control=zenoh.CongestionControl.BLOCK, express=keys.EXPRESS
+            keys.cmd(rid, self.name),
+            congestion_control=zenoh.CongestionControl.BLOCK,
+            express=keys.EXPRESS,
         )
         # Scans and events go into channels that zenoh's receive task fills in arrival order, so
         # by the time the SIP's callback has queued it, its cycle's scan and events are there:

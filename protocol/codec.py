@@ -13,6 +13,7 @@ Range arrays travel as little-endian float32 ``bin`` fields: compact and decoded
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable, Mapping
 from typing import Any, TypeVar, overload
 
@@ -39,6 +40,13 @@ P = TypeVar("P", bound=Packet)
 
 #: Upper bounds that keep a hostile payload from allocating much: no legitimate packet comes near.
 MAX_PAYLOAD = 4 * 1024 * 1024
+#: The longest string argument of a command (a world's name or path, a configuration).
+MAX_TEXT_ARG = 1024
+#: The most cycles one SIM_STEP may ask for (100 s of a 10 Hz robot); the server runs them one
+#: a loop turn, so an E-stop or a signal gets through between any two.
+MAX_SIM_STEP = 1000
+#: A command's sender: empty (the key says who) or one key chunk, as ``keys.check_id`` has it.
+_CLIENT = re.compile(r"^[A-Za-z0-9_.\-]{0,64}$")
 MAX_BEAMS = 100_000
 _F32 = np.dtype("<f4")
 
@@ -121,6 +129,12 @@ class _Reader:
         if not isinstance(v, list):
             raise self.fail(key, f"must be a list, got {_tname(v)}")
         return v
+
+
+def _short(v: object, n: int = 80) -> str:
+    """``repr(v)``, clipped: an error must not repeat a sender's payload."""
+    text = repr(v)
+    return text if len(text) <= n else f"{text[:n]}... ({len(text)} characters)"
 
 
 def _tname(v: object) -> str:
@@ -234,7 +248,7 @@ def _dec_event(r: _Reader) -> Event:
         k = EventKind(kind)
     except ValueError:
         known = ", ".join(e.value for e in EventKind)
-        raise r.fail("kind", f"is {kind!r}, not one of: {known}") from None
+        raise r.fail("kind", f"is {_short(kind)}, not one of: {known}") from None
     data = r.raw("data", {})
     if not isinstance(data, dict):
         raise r.fail("data", f"must be a map, got {_tname(data)}")
@@ -252,15 +266,22 @@ def _cmd_arg(r: _Reader, raw: object, arg: object, where: str = "") -> tuple[Cmd
     try:
         cmd = parse_cmd(raw)
     except (KeyError, ValueError):
-        raise r.fail(f"{where}cmd", f"is {raw!r}, not a known command name or number") from None
+        raise r.fail(
+            f"{where}cmd", f"is {_short(raw)}, not a known command name or number"
+        ) from None
     return cmd, _check_arg(cmd, arg, lambda why: r.fail(f"{where}arg", f"of {cmd.name} {why}"))
+
+
+def _client(r: _Reader) -> str:
+    name = r.text("client", "", nonempty=False)
+    if not _CLIENT.fullmatch(name):
+        raise r.fail("client", f"must be empty or 1-64 of A-Z a-z 0-9 _ . -, got {_short(name)}")
+    return name
 
 
 def _dec_cmd(r: _Reader) -> Command:
     cmd, arg = _cmd_arg(r, r.raw("cmd"), r.raw("arg", None))
-    return Command(
-        cmd=cmd, arg=arg, client=r.text("client", "", nonempty=False), n=r.integer("n", 0)
-    )
+    return Command(cmd=cmd, arg=arg, client=_client(r), n=r.integer("n", 0))
 
 
 #: The most commands one batch may carry; a cycle needs a handful.
@@ -281,9 +302,7 @@ def _dec_cmds(r: _Reader) -> CommandBatch:
         if not isinstance(item, list) or len(item) != 2:
             raise r.fail(f"cmds[{i}]", f"must be a [command, argument] pair, got {_tname(item)}")
         cmds.append(_cmd_arg(r, item[0], item[1], f"cmds[{i}]."))
-    return CommandBatch(
-        cmds=tuple(cmds), client=r.text("client", "", nonempty=False), n=r.integer("n", 0)
-    )
+    return CommandBatch(cmds=tuple(cmds), client=_client(r), n=r.integer("n", 0))
 
 
 def _check_arg(
@@ -308,14 +327,16 @@ def _check_arg(
             raise fail(f"must be 0 or 1, got {arg}")
         if kind == "opt_int" and arg < 0:
             raise fail(f"must be >= 0, got {arg}")
-        if kind == "pos_int_opt" and not 1 <= arg <= 1_000_000:
-            raise fail(f"must be between 1 and 1000000, got {arg}")
+        if kind == "pos_int_opt" and not 1 <= arg <= MAX_SIM_STEP:
+            raise fail(f"must be between 1 and {MAX_SIM_STEP}, got {_short(arg)}")
         return arg
     if kind in ("vec2", "vec3"):
         return _vec(arg, 2 if kind == "vec2" else 3, fail)
     if kind == "str":
         if not isinstance(arg, str) or not arg:
             raise fail(f"must be a non-empty string, got {_tname(arg)}")
+        if len(arg) > MAX_TEXT_ARG:
+            raise fail(f"must be at most {MAX_TEXT_ARG} characters, got {len(arg)}")
         return arg
     raise AssertionError(f"unknown argument kind {kind}")  # pragma: no cover
 
@@ -368,7 +389,7 @@ def _enc_info(p: RobotInfo) -> dict[str, Any]:
 def _one_of(r: _Reader, key: str, allowed: tuple[str, ...]) -> str:
     v = r.text(key)
     if v not in allowed:
-        raise r.fail(key, f"is {v!r}, not one of: {', '.join(allowed)}")
+        raise r.fail(key, f"is {_short(v)}, not one of: {', '.join(allowed)}")
     return v
 
 
@@ -493,7 +514,7 @@ def unpack_map(data: bytes | bytearray | memoryview) -> dict[Any, Any]:
     v = obj.get("v")
     if v != PROTOCOL_VERSION:
         raise ProtocolError(
-            f"protocol version {v!r} is not supported (this side speaks {PROTOCOL_VERSION})"
+            f"protocol version {_short(v)} is not supported (this side speaks {PROTOCOL_VERSION})"
         )
     return obj
 
@@ -512,7 +533,7 @@ def decode(data: bytes | bytearray | memoryview, expect: type[P] | None = None) 
     obj = unpack_map(data)
     tname = obj.get("type")
     if not isinstance(tname, str) or tname not in _DECODERS:
-        raise ProtocolError(f"unknown packet type {tname!r}; known: {', '.join(_DECODERS)}")
+        raise ProtocolError(f"unknown packet type {_short(tname)}; known: {', '.join(_DECODERS)}")
     cls, dec = _DECODERS[tname]
     if expect is not None and cls is not expect:
         raise ProtocolError(f"expected a {_ENCODERS[expect][0]} packet, got {tname}")

@@ -18,7 +18,7 @@ _ID = re.compile(r"^[A-Za-z0-9_.\-]{1,64}$")
 
 def check_id(name: str, what: str = "robot id") -> str:
     """Return ``name`` if it is usable as one key chunk, else raise ValueError saying why."""
-    if not _ID.match(name):
+    if not _ID.fullmatch(name):
         raise ValueError(
             f"{what} {name!r} must be 1-64 characters of letters, digits, '_', '-' or '.'"
         )
@@ -41,8 +41,11 @@ def event(rid: str) -> str:
     return f"{robot(rid)}/event"
 
 
-def cmd(rid: str) -> str:
-    return f"{robot(rid)}/cmd"
+def cmd(rid: str, client: str = "*") -> str:
+    """Where ``client`` sends its commands to a robot: one key per sender, so that the server
+    knows who sent a command from the key, and a router's ACL can let each user publish on its
+    own key only (docs/SECURITY.md). ``"*"``: every client's (the server subscribes there)."""
+    return f"{robot(rid)}/cmd/{client if client == '*' else check_id(client, 'client name')}"
 
 
 def info(rid: str) -> str:

@@ -6,18 +6,21 @@ from the one client holding control, answers the ``info`` and ``world`` queryabl
 robot's liveliness token, and runs the watchdog: with no valid command from the controlling client
 for ``watchdog`` seconds, the robot stops and a WATCHDOG event is published; the next command
 resumes. In lockstep there is no watchdog: the robot moves only when its holder steps it. Bad
-payloads are counted, logged and refused with an event; nothing a client sends can stop the loop. ::
+payloads are counted, logged (at a bounded rate) and refused with an event whose echoed text is
+clipped; nothing a client sends can stop the loop. A client's commands come on its own key
+(``keys.cmd(robot, client)``): the key, not the payload, says who sent them. The inbox is bounded
+per sender (server/inbox.py), and the steps a ``SIM_STEP`` asks for run one per loop turn, with
+other clients' commands (an E-stop), control changes and the stop flag handled between them. ::
 
     server = RobotServer(session, "r1", SimBackend(sim), clock="lockstep")
     server.run(stop_event)      # until stop_event is set; close the session afterwards
 
-Zenoh callbacks only copy bytes into a queue; all work happens on the loop thread.
+Zenoh callbacks only put the payload into the inbox; all work happens on the loop thread.
 """
 
 from __future__ import annotations
 
 import logging
-import queue
 import threading
 import time
 from collections import deque
@@ -46,6 +49,9 @@ from protocol import (
     keys,
 )
 
+from .inbox import MAX_COMMAND_BYTES, Inbox
+from .ratelog import RateLog
+
 log = logging.getLogger(__name__)
 
 #: Longest a lockstep loop waits on its queue before it re-checks the watchdog and stop flag.
@@ -54,6 +60,16 @@ IDLE_POLL_S = 0.05
 MAX_LAG_CYCLES = 5
 #: SIP->command latencies kept for the stats queryable's percentiles.
 LATENCY_SAMPLES = 10_000
+#: Messages handled per loop turn at most (every sender's turn comes within it; the rest wait).
+DRAIN_BUDGET = 256
+#: The longest text of a sender's an event repeats (a client name, a refusal's reason).
+ECHO_CHARS = 200
+
+
+def clip(text: object, n: int = ECHO_CHARS) -> str:
+    """``text`` as a string of at most ``n`` characters (an echo must not carry a payload)."""
+    t = text if isinstance(text, str) else repr(text)
+    return t if len(t) <= n else f"{t[: n - 25]}... ({len(t)} characters)"
 
 
 _WORLD_CHANGING = frozenset(
@@ -95,6 +111,7 @@ class ServerStats:
     faults: int = 0
     last_bad: str = ""
     by_cmd: dict[str, int] = field(default_factory=dict)
+    bad_senders: int = 0  # messages on a command key whose last chunk is not a client name
 
 
 class RobotServer:
@@ -130,10 +147,15 @@ class RobotServer:
         self._wake = wake
         self.stats = ServerStats()
         self.holder: str | None = None
-        # queue.Queue, not SimpleQueue: CPython's SimpleQueue.get(timeout=...) blocks until the
-        # next put when a signal's handling outlasts its deadline (a SIGTERM landing in the idle
-        # poll hung the lockstep loop for good: docs/DEPLOY.md, "Stopping")
-        self._inbox: queue.Queue[tuple[str, Any]] = queue.Queue()
+        self._holder_token: str | None = None  # the holder's control token key
+        # Waits on a threading.Event, not a SimpleQueue: CPython's SimpleQueue.get(timeout=...)
+        # blocks until the next put when a signal's handling outlasts its deadline (a SIGTERM
+        # landing in the idle poll hung the lockstep loop for good: docs/DEPLOY.md, "Stopping")
+        self._inbox = Inbox(wake)
+        #: Cycles the holder's SIM_STEPs asked for that have not run yet.
+        self._pending = 0
+        self._log_refused = RateLog(log, logging.INFO)
+        self._log_bad = RateLog(log, logging.WARNING)
         self._last_cmd = time.monotonic()
         self._tripped = False
         self._event_n = 0
@@ -169,22 +191,24 @@ class RobotServer:
             keys.event(rid), congestion_control=zenoh.CongestionControl.BLOCK, express=keys.EXPRESS
         )
         inbox = self._inbox
-        wake = self._wake
 
         def on_cmd(sample: zenoh.Sample) -> None:
-            inbox.put(("cmd", (sample.payload.to_bytes(), time.perf_counter())))
-            if wake is not None:
-                wake.set()
+            sender = str(sample.key_expr).rsplit("/", 1)[-1]
+            size = len(sample.payload)
+            if size > MAX_COMMAND_BYTES:
+                inbox.put(sender, "cmd", None, size)  # counted, never read
+            else:
+                inbox.put(sender, "cmd", (sample.payload.to_bytes(), time.perf_counter()))
 
         def on_control(sample: zenoh.Sample) -> None:
-            inbox.put(("control", (str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)))
-            if wake is not None:
-                wake.set()
+            inbox.put_control(
+                str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT, self._holder_token
+            )
 
         self._entities = [
             self._pub_sip,
             self._pub_event,
-            s.declare_subscriber(keys.cmd(rid), on_cmd),
+            s.declare_subscriber(keys.cmd(rid, "*"), on_cmd),
             s.liveliness().declare_subscriber(keys.control(rid), on_control, history=True),
             s.declare_queryable(keys.info(rid), self._on_info_query),
             s.declare_queryable(keys.world(rid), self._on_world_query),
@@ -253,6 +277,12 @@ class RobotServer:
             "faults": st.faults,
             "last_bad": st.last_bad,
             "by_cmd": dict(st.by_cmd),
+            "bad_senders": st.bad_senders,
+            "inbox_dropped": self._inbox.dropped,
+            "inbox_oversize": self._inbox.oversize,
+            "inbox_control_dropped": self._inbox.control_dropped,
+            "inbox_queued": self._inbox.queued(),
+            "steps_pending": self._pending,
             "holder": self.holder,
             "latency_samples": len(lat),
             **pct,
@@ -301,80 +331,98 @@ class RobotServer:
 
     def _refuse(self, client: str, reason: str, cmd: str | None = None) -> None:
         self.stats.refused += 1
-        log.info("refused %s from %r: %s", cmd or "payload", client, reason)
+        client, reason = clip(client, 64), clip(reason)
+        self._log_refused("refused %s from %r: %s", cmd or "payload", client, reason)
         self._event(EventKind.REFUSED, client=client, cmd=cmd, reason=reason)
 
-    def _handle_payload(self, data: bytes, arrived: float) -> int:
-        """Handle one command payload; return how many SIM_STEP cycles it asks for."""
+    def _bad(self, sender: str, why: str) -> None:
+        self.stats.bad_packets += 1
+        self.stats.last_bad = clip(why)
+        self._log_bad("bad command payload #%d: %s", self.stats.bad_packets, self.stats.last_bad)
+        self._refuse(sender, f"bad command payload: {why}")
+
+    def _handle_payload(self, sender: str, data: bytes, arrived: float) -> None:
+        """Handle one command payload from the client ``sender`` (its key's last chunk)."""
         if self._awaiting_reply:  # the first command after a SIP: the loop's latency
             self._awaiting_reply = False
             self._latency.append(arrived - self._sip_t)
         try:
+            keys.check_id(sender, "client name")
+        except ValueError:
+            self.stats.bad_senders += 1
+            self._bad("", f"the command key's last chunk {clip(sender, 64)!r} is not a client name")
+            return
+        try:
             c = decode(data)
             if not isinstance(c, Command | CommandBatch):
                 raise ProtocolError(f"expected a cmd or cmds packet, got {type(c).__name__}")
+            if c.client and c.client != sender:
+                raise ProtocolError(
+                    f"the payload names client {c.client!r} but came on {sender!r}'s key"
+                )
         except ProtocolError as e:
-            self.stats.bad_packets += 1
-            self.stats.last_bad = str(e)
-            if self.stats.bad_packets <= 10 or self.stats.bad_packets % 1000 == 0:
-                log.warning("bad command payload #%d: %s", self.stats.bad_packets, e)
-            self._refuse("", f"bad command payload: {e}")
-            return 0
+            self._bad(sender, str(e))
+            return
+        c.client = sender
         if isinstance(c, Command):
-            return self._handle_command(c)
-        return sum(self._handle_command(one) for one in c.commands())
+            self._handle_command(c)
+        else:
+            for one in c.commands():
+                self._handle_command(one)
 
-    def _handle_command(self, c: Command) -> int:
+    def _handle_command(self, c: Command) -> None:
         name = c.cmd.name
         if c.cmd == Cmd.OPEN:
             if self.holder in (None, c.client):
                 if not c.client:
                     self._refuse(c.client, "OPEN needs a client name", name)
-                    return 0
+                    return
                 self.holder = c.client
+                self._holder_token = keys.control(self.robot_id, c.client)
                 self._note_valid()
                 self._event(EventKind.CONTROL, client=c.client, granted=True)
                 self._publish(self.backend.observe())  # a fresh state for the new controller
             else:
                 self._refuse(c.client, f"robot is controlled by {self.holder!r}", name)
-            return 0
+            return
         if c.cmd == Cmd.E_STOP and c.client and c.client != self.holder:
-            return self._emergency_stop(c)
+            self._emergency_stop(c)
+            return
         if c.client != self.holder or self.holder is None:
             if c.cmd in SHARED_COMMANDS:
-                return 0
+                return
             why = (
                 "no client holds control: send OPEN first"
                 if self.holder is None
                 else f"robot is controlled by {self.holder!r}"
             )
             self._refuse(c.client, why, name)
-            return 0
+            return
         if c.cmd == Cmd.CLOSE:
             self._release("closed")
-            return 0
+            return
         if c.cmd in SIM_COMMANDS and self.backend.kind != "sim":
             self._refuse(c.client, f"{name} needs a simulator; this robot is a {self.backend.kind}")
-            return 0
+            return
         self.stats.commands += 1
         self.stats.by_cmd[name] = self.stats.by_cmd.get(name, 0) + 1
         self._note_valid()
         if c.cmd == Cmd.SIM_STEP:
             if self.clock != "lockstep":
                 self._refuse(c.client, "SIM_STEP needs --clock lockstep", name)
-                return 0
-            return int(c.arg) if isinstance(c.arg, int) else 1
+                return
+            self._pending += int(c.arg) if isinstance(c.arg, int) else 1
+            return
         try:
             self.backend.apply(c)
         except ValueError as e:
             self._refuse(c.client, str(e), name)
-            return 0
+            return
         if c.cmd in _WORLD_CHANGING:
             self._refresh_descriptions()
             self._publish(self.backend.observe())  # the new state and its RESET/TARGET events
-        return 0
 
-    def _emergency_stop(self, c: Command) -> int:
+    def _emergency_stop(self, c: Command) -> None:
         """E_STOP from a client that does not hold control: any client may stop the robot.
 
         An emergency stop that only the controlling client could send would not be one (the
@@ -392,7 +440,6 @@ class RobotServer:
         self.backend.stop()
         if self.holder is not None:
             self._release(f"emergency stop by {by!r}")
-        return 0
 
     def _note_valid(self) -> None:
         self._last_cmd = time.monotonic()
@@ -404,6 +451,8 @@ class RobotServer:
     def _release(self, reason: str) -> None:
         who = self.holder
         self.holder = None
+        self._holder_token = None
+        self._pending = 0  # the steps it asked for go with it
         self.backend.stop()
         log.info("control released by %r (%s)", who, reason)
         self._event(EventKind.CONTROL, client=who, granted=False, reason=reason)
@@ -413,38 +462,43 @@ class RobotServer:
         if not alive and client == self.holder:
             self._release("client vanished")
 
-    def submit(self, cmd: Command) -> None:
+    def submit(self, cmd: Command) -> bool:
         """Queue a decoded command from a client that is not on zenoh (the MobileSim TCP
-        endpoint). Thread-safe; the loop thread handles it exactly as a command from zenoh:
-        ``cmd.client`` takes control with OPEN, is refused while another client holds it, and
-        feeds the watchdog."""
-        self._inbox.put(("local", cmd))
+        endpoint); False if the inbox dropped it. Thread-safe; the loop thread handles it
+        exactly as a command from zenoh: ``cmd.client`` takes control with OPEN, is refused
+        while another client holds it, and feeds the watchdog."""
+        return self._inbox.put(cmd.client, "local", cmd)
 
     def _drain(self, block: float | None = None) -> int:
-        """Handle everything queued; wait up to ``block`` s for the first item. Returns steps."""
-        steps = 0
-        try:
-            item = self._inbox.get(timeout=block) if block else self._inbox.get_nowait()
-        except queue.Empty:
-            return 0
-        while True:
-            kind, payload = item
+        """Handle what is queued, at most :data:`DRAIN_BUDGET` messages, every sender in turn;
+        wait up to ``block`` s for something first. While the holder's steps are pending its
+        later commands stay queued. Returns the steps pending."""
+        if block and not self._inbox.wait(block):
+            return self._pending
+        for _ in range(DRAIN_BUDGET):
+            got = self._inbox.take(skip=self.holder if self._pending else None)
+            if got is None:
+                break
+            sender, kind, payload = got
             try:
                 if kind == "cmd":
-                    steps += self._handle_payload(*payload)
-                elif kind == "control":
-                    self._handle_control(*payload)
+                    if payload is not None:  # None: dropped for its size, counted by the inbox
+                        self._handle_payload(sender, *payload)
                 elif kind == "local":
-                    steps += self._handle_command(payload)
+                    self._handle_command(payload)
             except Exception:  # a bug in a backend must not kill the robot loop
                 log.exception("error handling %s", kind)
                 self.stats.refused += 1
-            if steps:
-                return steps  # step now; later commands belong to the next cycle
-            try:
-                item = self._inbox.get_nowait()
-            except queue.Empty:
-                return steps
+        for key, alive in self._inbox.take_control():
+            self._handle_control(key, alive)
+        return self._pending
+
+    def take_step(self) -> bool:
+        """Take one pending step (the caller steps the robot); False if none is pending."""
+        if self._pending <= 0:
+            return False
+        self._pending -= 1
+        return True
 
     def _check_watchdog(self) -> None:
         # in lockstep the robot moves only when its holder steps it: a silent client leaves it
@@ -509,7 +563,8 @@ class RobotServer:
         self._undeclare()
 
     def poll(self, block: float | None = None) -> int:
-        """Handle the queued commands; return how many SIM_STEP cycles they ask for."""
+        """Handle the queued commands; return how many SIM_STEP cycles are pending (run them
+        one a turn with :meth:`take_step`, polling between)."""
         return self._drain(block)
 
     def check_watchdog(self) -> None:
@@ -574,7 +629,8 @@ class RobotServer:
     def _run_lockstep(self, stop: threading.Event) -> None:
         self._publish(self.backend.observe())  # the initial state, for a client to decide on
         while not stop.is_set():
-            n = self._drain(block=IDLE_POLL_S)
-            for _ in range(n):
+            # one step a turn: an E-stop, a vanished holder or the stop flag between any two
+            self._drain(block=None if self._pending else IDLE_POLL_S)
+            if self.take_step():
                 self._step()
             self._check_watchdog()

@@ -15,8 +15,8 @@ range of its disc).
 
 Realtime: every cycle, each robot's queued commands are handled, then all robots step together.
 Lockstep: a robot steps when its client asks (SIM_STEP); the robots asking in the same round step
-together. ``cycle_stats()`` gives the realtime loop's work per cycle (p50/p99/max), what says how
-many robots one process steps in real time (``hsoc bench scale``).
+together, one cycle a round. ``cycle_stats()`` gives the realtime loop's work per cycle
+(p50/p99/max), what says how many robots one process steps in real time (``hsoc bench scale``).
 """
 
 from __future__ import annotations
@@ -294,11 +294,12 @@ class MultiSimServer:
             if not stepped:
                 self.wake.wait(IDLE_POLL_S)
             self.wake.clear()  # before polling: a command queued after this sets it again
-            pending = {i: n for i, rs in enumerate(self.servers) if (n := rs.poll())}
-            stepped = bool(pending)
-            while pending:
-                self.step_robots(list(pending))
-                pending = {i: n - 1 for i, n in pending.items() if n > 1}
+            # one step a turn for each robot with steps pending, every robot polled between:
+            # one robot's SIM_STEP 10000 neither deafens it nor holds up the others
+            due = [i for i, rs in enumerate(self.servers) if rs.poll() and rs.take_step()]
+            stepped = bool(due)
+            if due:
+                self.step_robots(due)
             for rs in self.servers:
                 rs.check_watchdog()
 

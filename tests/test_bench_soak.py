@@ -121,13 +121,14 @@ def test_the_listener_counts_commands_and_sees_a_missing_one() -> None:
     s = open_session(ZenohOptions(listen=[], connect=[]))
     try:
         lis = bench_soak._Listener(s, "rx", "soak.")
-        pub = s.declare_publisher(keys.cmd("rx"))
+        pub = s.declare_publisher(keys.cmd("rx", "soak.a1"))
+        web = s.declare_publisher(keys.cmd("rx", "web-alice"))
         pub.put(encode(Command(cmd=Cmd.OPEN, client="soak.a1", n=1)))
         pub.put(encode(Command(cmd=Cmd.VEL, arg=0.2, client="soak.a1", n=2)))
         # n=3 never sent: the listener must call it a gap
         batch = CommandBatch(cmds=((Cmd.VEL, 0.1), (Cmd.DHEAD, 5.0)), client="soak.a1", n=4)
         pub.put(encode(batch))
-        pub.put(encode(Command(cmd=Cmd.VEL, arg=0.0, client="web-alice", n=7)))
+        web.put(encode(Command(cmd=Cmd.VEL, arg=0.0, client="web-alice", n=7)))
 
         def seen() -> bool:
             lis.drain()
@@ -137,6 +138,7 @@ def test_the_listener_counts_commands_and_sees_a_missing_one() -> None:
         assert (lis.messages, lis.commands, lis.control_cmds) == (3, 3, 1)
         assert lis.gaps == 1 and lis.other_clients == 1
         pub.undeclare()
+        web.undeclare()
         lis.close()
     finally:
         s.close()

@@ -103,7 +103,7 @@ class Teleop:
         ctl = self._controls.get((rid, client))
         if ctl is None:
             pub = self.session.declare_publisher(
-                keys.cmd(rid), congestion_control=zenoh.CongestionControl.BLOCK
+                keys.cmd(rid, client), congestion_control=zenoh.CongestionControl.BLOCK
             )
             ctl = _Control(client=client, operator=operator, pub=pub)
             self._controls[(rid, client)] = ctl

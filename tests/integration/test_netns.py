@@ -252,7 +252,9 @@ def stats(s):
 s = open_session(ZenohOptions(config_file=sys.argv[1]))
 try:
     before = stats(s)
-    pub = s.declare_publisher(keys.cmd("r1"), congestion_control=zenoh.CongestionControl.BLOCK)
+    pub = s.declare_publisher(
+        keys.cmd("r1", "intruder"), congestion_control=zenoh.CongestionControl.BLOCK
+    )
     for n in range(10):
         pub.put(encode(Command(Cmd.OPEN, None, client="intruder", n=n)))
         pub.put(encode(Command(Cmd.VEL, 0.5, client="intruder", n=n)))

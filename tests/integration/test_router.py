@@ -271,7 +271,7 @@ def test_acl_viewer_can_watch_but_not_command(users: Path) -> None:
             sips = viewer.declare_subscriber(keys.sip("r1"), zenoh.handlers.RingChannel(4))
             assert wait_until(lambda: sips.try_recv() is not None, 15), "viewer sees no SIPs"
             pub = viewer.declare_publisher(
-                keys.cmd("r1"), congestion_control=zenoh.CongestionControl.BLOCK
+                keys.cmd("r1", "viewer"), congestion_control=zenoh.CongestionControl.BLOCK
             )
             for n, (c, arg) in enumerate([(Cmd.OPEN, None), (Cmd.VEL, 0.3)] * 20):
                 pub.put(encode(Command(c, arg, client="viewer", n=n)))
@@ -290,7 +290,7 @@ def test_acl_viewer_can_watch_but_not_command(users: Path) -> None:
             )
             try:
                 op_pub = op.declare_publisher(
-                    keys.cmd("r1"), congestion_control=zenoh.CongestionControl.BLOCK
+                    keys.cmd("r1", "operator"), congestion_control=zenoh.CongestionControl.BLOCK
                 )
                 op_pub.put(encode(Command(Cmd.OPEN, None, client="operator", n=1)))
                 op_pub.put(encode(Command(Cmd.VEL, 0.2, client="operator", n=2)))

@@ -188,7 +188,9 @@ def test_garbage_on_the_command_key_is_counted_refused_and_the_server_keeps_step
         w = Watcher(s)
         robot = RobotClient(s, "r1", name="fuzzer")
         robot.wait_info()
-        pub = s.declare_publisher(keys.cmd("r1"), congestion_control=zenoh.CongestionControl.BLOCK)
+        pub = s.declare_publisher(
+            keys.cmd("r1", "fuzzer"), congestion_control=zenoh.CongestionControl.BLOCK
+        )
         bad = [
             os.urandom(64),
             b"",
@@ -200,8 +202,10 @@ def test_garbage_on_the_command_key_is_counted_refused_and_the_server_keeps_step
             msgpack.packb({"v": 1, "type": "cmd", "cmd": "FLY"}),
         ] * 25
         seq0 = w.sips[-1].seq if w.sips else 0
-        for b in bad:
+        for i, b in enumerate(bad):
             pub.put(b)
+            if i % 25 == 24:
+                time.sleep(0.15)  # within the inbox's 64 a sender (test_inbox_bounds: past it)
         assert wait_until(lambda: robot.stats()["bad_packets"] == len(bad), 5)
         stats = robot.stats()
         assert stats["refused"] >= len(bad)

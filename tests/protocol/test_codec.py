@@ -32,6 +32,8 @@ finite = st.floats(allow_nan=False, allow_infinity=False, width=64, min_value=-1
 pos = st.floats(min_value=0.0, max_value=1e6, allow_nan=False)
 f32 = st.floats(min_value=0.0, max_value=1e4, allow_nan=False, width=32)
 small_int = st.integers(min_value=0, max_value=2**40)
+#: A command's sender: empty or one key chunk (protocol.keys.check_id).
+clients = st.from_regex(r"\A[A-Za-z0-9_.\-]{0,64}\Z")
 name = st.text(
     alphabet=st.characters(codec="utf-8", exclude_categories=("Cs",)), min_size=1, max_size=20
 )
@@ -102,14 +104,14 @@ def commands(draw: st.DrawFn) -> Command:
     elif kind == "opt_int":
         arg = draw(st.none() | st.integers(0, 2**31))
     elif kind == "pos_int_opt":
-        arg = draw(st.none() | st.integers(1, 1_000_000))
+        arg = draw(st.none() | st.integers(1, 1000))
     elif kind == "vec2":
         arg = draw(st.tuples(finite, finite))
     elif kind == "vec3":
         arg = draw(st.tuples(finite, finite, finite))
     else:
         arg = draw(name)
-    return Command(cmd, arg, client=draw(st.text(max_size=20)), n=draw(small_int))  # type: ignore[arg-type]
+    return Command(cmd, arg, client=draw(clients), n=draw(small_int))  # type: ignore[arg-type]
 
 
 geoms = st.builds(
@@ -151,7 +153,7 @@ worlds = st.builds(
 batches = st.builds(
     CommandBatch,
     cmds=st.lists(commands().map(lambda c: (c.cmd, c.arg)), min_size=1, max_size=8).map(tuple),
-    client=st.text(max_size=20),
+    client=clients,
     n=small_int,
 )
 packets = sips | scans() | events | commands() | batches | infos | worlds
@@ -253,7 +255,7 @@ def _cmd_map(**kw: object) -> bytes:
         (_cmd_map(cmd="ENABLE", arg=2), "must be 0 or 1"),
         (_cmd_map(cmd="STOP", arg=1), "must be absent"),
         (_cmd_map(cmd="SIM_SET_POSE", arg=[1, 2]), "must be a list of 3 numbers"),
-        (_cmd_map(cmd="SIM_STEP", arg=0), "between 1 and 1000000"),
+        (_cmd_map(cmd="SIM_STEP", arg=0), "between 1 and 1000"),
         (_cmd_map(cmd="SIM_LOAD_WORLD", arg=""), "non-empty string"),
         (msgpack.packb({"v": 1, "type": "cmds", "cmds": []}), "must hold 1 to 64 commands"),
         (msgpack.packb({"v": 1, "type": "cmds", "cmds": [["DHEAD"]]}), r"cmds\[0\]' must be a"),

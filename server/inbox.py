@@ -1,0 +1,126 @@
+"""The robot server's inbox: what zenoh's callbacks hand the robot loop, bounded per sender.
+
+A callback only appends to its sender's queue (the sender is the last chunk of the command key,
+``hsoc/robot/<id>/cmd/<client>``, or the name a local endpoint gives); the loop takes the
+messages out. Nothing a peer sends can make it grow without bound or starve another sender:
+
+- a command payload over :data:`MAX_COMMAND_BYTES` is dropped in the callback, unread;
+- each sender has at most :data:`PER_SENDER` queued messages and at most :data:`MAX_SENDERS`
+  senders have messages queued at once; past either bound a message is dropped;
+- the loop takes the senders in turn, one message each, so a flood from one sender delays
+  another's next command by one message per flooding sender, not by the flood;
+- control changes (a client's liveliness token coming and going) are kept as the last state of
+  each token, at most :data:`MAX_CONTROL_KEYS` tokens; the holder's is never dropped.
+
+Every drop is counted (:attr:`Inbox.dropped`, :attr:`Inbox.oversize`); nothing is logged here
+(the callbacks run on zenoh's threads). Thread-safe: callbacks put from zenoh's threads, the
+loop takes from its own.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import OrderedDict, deque
+from typing import Any
+
+#: The largest command message read (bytes). A cycle's batch of 64 commands takes a few kB.
+MAX_COMMAND_BYTES = 64 * 1024
+#: Messages queued per sender; a lockstep client has one in flight, a realtime one one a cycle.
+PER_SENDER = 64
+#: Senders with messages queued at once.
+MAX_SENDERS = 64
+#: Control tokens whose last change is kept until the loop reads it.
+MAX_CONTROL_KEYS = 1024
+
+
+class Inbox:
+    """Per-sender bounded queues of ``(kind, payload)`` plus coalesced control changes."""
+
+    def __init__(self, wake: threading.Event | None = None) -> None:
+        """``wake``: set on every put (a loop serving many robots waits on one for all)."""
+        self._lock = threading.Lock()
+        self._ready = threading.Event()
+        self._wake = wake
+        self._senders: OrderedDict[str, deque[tuple[str, Any]]] = OrderedDict()
+        self._control: OrderedDict[str, bool] = OrderedDict()
+        #: Messages dropped because their sender's queue or the sender table was full.
+        self.dropped = 0
+        #: Command payloads dropped unread for their size.
+        self.oversize = 0
+        #: Control changes dropped because the token table was full.
+        self.control_dropped = 0
+
+    def _signal(self) -> None:
+        self._ready.set()
+        if self._wake is not None:
+            self._wake.set()
+
+    def put(self, sender: str, kind: str, payload: Any, size: int = 0) -> bool:
+        """Queue ``payload`` from ``sender``; False (and counted) if it was dropped."""
+        if size > MAX_COMMAND_BYTES:
+            with self._lock:
+                self.oversize += 1
+            return False
+        with self._lock:
+            q = self._senders.get(sender)
+            if q is None:
+                if len(self._senders) >= MAX_SENDERS:
+                    self.dropped += 1
+                    return False
+                q = self._senders[sender] = deque()
+            if len(q) >= PER_SENDER:
+                self.dropped += 1
+                return False
+            q.append((kind, payload))
+        self._signal()
+        return True
+
+    def put_control(self, key: str, alive: bool, keep: str | None = None) -> None:
+        """Note that the control token ``key`` appeared or vanished (the last change counts).
+        ``keep``: the holder's token, kept even when the table is full."""
+        with self._lock:
+            if key in self._control:
+                self._control.move_to_end(key)
+            elif len(self._control) >= MAX_CONTROL_KEYS and key != keep:
+                self.control_dropped += 1
+                return
+            self._control[key] = alive
+        self._signal()
+
+    def wait(self, timeout: float) -> bool:
+        """Wait up to ``timeout`` s for something to take; True if something may be there."""
+        return self._ready.wait(timeout)
+
+    def take_control(self) -> list[tuple[str, bool]]:
+        """Every pending control change, oldest first."""
+        with self._lock:
+            out = list(self._control.items())
+            self._control.clear()
+            if not self._senders:
+                self._ready.clear()
+        return out
+
+    def take(self, skip: str | None = None) -> tuple[str, str, Any] | None:
+        """The next message ``(sender, kind, payload)``, the senders in turn; None when empty.
+
+        ``skip``: a sender whose messages stay queued (the holder's, while the steps it asked
+        for run: its next commands belong after them)."""
+        with self._lock:
+            for sender in list(self._senders):
+                if sender == skip:
+                    continue
+                q = self._senders[sender]
+                kind, payload = q.popleft()
+                if q:
+                    self._senders.move_to_end(sender)  # the others go first next time
+                else:
+                    del self._senders[sender]
+                return sender, kind, payload
+            if not self._senders and not self._control:
+                self._ready.clear()
+            return None
+
+    def queued(self) -> int:
+        """Messages waiting, every sender's."""
+        with self._lock:
+            return sum(len(q) for q in self._senders.values())
