@@ -34,6 +34,7 @@ import contextlib
 import hashlib
 import io
 import json
+import math
 import os
 import tempfile
 import zipfile
@@ -116,6 +117,12 @@ NEW_COUNTERS: dict[str, int] = {"near_misses": 3}
 HEADER = "__header__"
 #: What a header's params and counters may hold: JSON scalars only.
 _SCALARS = (bool, int, float, str)
+#: Bounds checked before anything is allocated: the file's size, its members' total unpacked
+#: size (a CM's state is a few hundred kB), the number of members and the header's size.
+MAX_FILE_BYTES = 64 * 1024 * 1024
+MAX_UNPACKED_BYTES = 256 * 1024 * 1024
+MAX_MEMBERS = 256
+MAX_HEADER_BYTES = 1024 * 1024
 
 
 class StateError(Exception):
@@ -234,9 +241,18 @@ def load_state(path: str | os.PathLike[str]) -> StateRecord:
     target = os.fspath(path)
     try:
         with open(target, "rb") as f:
-            data = f.read()
+            size = os.fstat(f.fileno()).st_size
+            if size > MAX_FILE_BYTES:
+                raise StateError(
+                    f"{target}: {size} bytes, more than a state file may hold "
+                    f"({MAX_FILE_BYTES}); not read"
+                )
+            data = f.read(MAX_FILE_BYTES + 1)
     except OSError as e:
         raise StateError(f"{target}: cannot read: {e.strerror or e}") from e
+    if len(data) > MAX_FILE_BYTES:  # it grew while we looked
+        raise StateError(f"{target}: more than {MAX_FILE_BYTES} bytes; not read")
+    _check_members(target, data)
     try:
         with np.load(io.BytesIO(data), allow_pickle=False) as npz:
             names = list(npz.files)
@@ -245,12 +261,14 @@ def load_state(path: str | os.PathLike[str]) -> StateRecord:
             raw = {n: np.array(npz[n]) for n in names}
     except StateError:
         raise
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as e:
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError, MemoryError) as e:
         raise StateError(f"{target}: not a readable state file (corrupt or truncated: {e})") from e
     try:
         header = json.loads(raw.pop(HEADER).tobytes().decode("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as e:
         raise StateError(f"{target}: the header is not valid JSON ({e})") from e
+    except RecursionError:
+        raise StateError(f"{target}: the header nests too deeply to be a state's") from None
     if not isinstance(header, dict) or header.get("format") != FORMAT:
         raise StateError(f"{target}: not an {FORMAT} file")
     version = header.get("version")
@@ -291,6 +309,45 @@ def load_state(path: str | os.PathLike[str]) -> StateRecord:
         arrays=raw,
         version=version,
     )
+
+
+def _check_members(target: str, data: bytes) -> None:
+    """Refuse an archive whose members would take more memory than a state can need, from
+    the zip directory and each ``.npy`` header alone (a shape declared at 800 GB, a zip bomb),
+    before numpy allocates anything."""
+    try:
+        with zipfile.ZipFile(io.BytesIO(data)) as z:
+            infos = z.infolist()
+            if len(infos) > MAX_MEMBERS:
+                raise StateError(f"{target}: {len(infos)} members, more than {MAX_MEMBERS}")
+            unpacked = sum(i.file_size for i in infos)
+            if unpacked > MAX_UNPACKED_BYTES:
+                raise StateError(
+                    f"{target}: its members unpack to {unpacked} bytes, more than a state may "
+                    f"hold ({MAX_UNPACKED_BYTES})"
+                )
+            for info in infos:
+                name = info.filename.removesuffix(".npy")
+                if name == HEADER and info.file_size > MAX_HEADER_BYTES:
+                    raise StateError(f"{target}: a header of {info.file_size} bytes")
+                with z.open(info) as f:
+                    version = np.lib.format.read_magic(f)
+                    if version == (1, 0):
+                        shape, _, dtype = np.lib.format.read_array_header_1_0(f)
+                    elif version == (2, 0):
+                        shape, _, dtype = np.lib.format.read_array_header_2_0(f)
+                    else:
+                        raise StateError(f"{target}: array {name!r}: .npy version {version}")
+                need = math.prod(int(n) for n in shape) * int(dtype.itemsize)
+                if dtype.hasobject or need > info.file_size:
+                    raise StateError(
+                        f"{target}: array {name!r} declares {need} bytes of {dtype} in a "
+                        f"member of {info.file_size}"
+                    )
+    except StateError:
+        raise
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as e:
+        raise StateError(f"{target}: not a readable state file (corrupt or truncated: {e})") from e
 
 
 # ---------------------------------------------------------------- controllers

@@ -470,3 +470,71 @@ def test_a_file_keeps_its_own_arc_test_whatever_the_default(tmp_path: Path, arc:
             target_distance=float(rng.uniform(0.2, 9.0)),
         )
         assert back.step(obs).dhead == cm.step(obs).dhead
+
+
+# ---------------------------------------------------------------- hostile files (issue 30, 9)
+
+
+def _npy_header(shape: tuple[int, ...], dtype: str = "<f8") -> bytes:
+    buf = io.BytesIO()
+    np.lib.format.write_array_header_1_0(
+        buf, {"descr": dtype, "fortran_order": False, "shape": shape}
+    )
+    return buf.getvalue()  # the magic string and the header
+
+
+def _zip(path: Path, members: dict[str, bytes], method: int = zipfile.ZIP_STORED) -> Path:
+    with zipfile.ZipFile(path, "w", method) as z:
+        for name, data in members.items():
+            z.writestr(name, data)
+    return path
+
+
+def _valid_header() -> bytes:
+    buf = io.BytesIO()
+    np.save(buf, np.frombuffer(json.dumps({"format": FORMAT}).encode(), np.uint8))
+    return buf.getvalue()
+
+
+def test_an_array_declared_far_larger_than_its_bytes_is_refused_before_allocating(
+    tmp_path: Path,
+) -> None:
+    """800 GB declared in a few bytes: an uncaught MemoryError before."""
+    bomb = _npy_header((100_000, 1_000_000)) + b"\0" * 64
+    f = _zip(tmp_path / "huge.state", {f"{HEADER}.npy": _valid_header(), "w.npy": bomb})
+    with pytest.raises(StateError, match=r"array 'w' declares 800000000000 bytes"):
+        load_state(f)
+
+
+def test_a_deeply_nested_header_is_refused(tmp_path: Path) -> None:
+    """A RecursionError before."""
+    deep = ("[" * 200_000 + "]" * 200_000).encode()
+    buf = io.BytesIO()
+    np.save(buf, np.frombuffer(deep, np.uint8))
+    f = _zip(tmp_path / "deep.state", {f"{HEADER}.npy": buf.getvalue()})
+    with pytest.raises(StateError, match="nests too deeply"):
+        load_state(f)
+
+
+def test_a_zip_bomb_is_refused_from_its_directory(tmp_path: Path) -> None:
+    """A file under 1 MB that unpacks to 300 MB: 2.07 GB of memory before it was refused."""
+    path = tmp_path / "bomb.state"
+    n = 300 * 1024 * 1024
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
+        with z.open("w.npy", "w", force_zip64=True) as m:
+            m.write(_npy_header((n // 8,)))
+            chunk = b"\0" * (1 << 20)
+            for _ in range(n // len(chunk)):
+                m.write(chunk)
+    assert path.stat().st_size < 1024 * 1024
+    with pytest.raises(StateError, match="unpack to"):
+        load_state(path)
+
+
+def test_a_huge_file_is_refused_unread(tmp_path: Path) -> None:
+    """A 1 GB file was read whole; a sparse one costs no disk here."""
+    path = tmp_path / "big.state"
+    with open(path, "wb") as f:
+        f.truncate(1 << 30)
+    with pytest.raises(StateError, match="more than a state file may hold"):
+        load_state(path)
