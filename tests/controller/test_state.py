@@ -520,12 +520,14 @@ def test_a_zip_bomb_is_refused_from_its_directory(tmp_path: Path) -> None:
     """A file under 1 MB that unpacks to 300 MB: 2.07 GB of memory before it was refused."""
     path = tmp_path / "bomb.state"
     n = 300 * 1024 * 1024
-    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
-        with z.open("w.npy", "w", force_zip64=True) as m:
-            m.write(_npy_header((n // 8,)))
-            chunk = b"\0" * (1 << 20)
-            for _ in range(n // len(chunk)):
-                m.write(chunk)
+    with (
+        zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z,
+        z.open("w.npy", "w", force_zip64=True) as m,
+    ):
+        m.write(_npy_header((n // 8,)))
+        chunk = b"\0" * (1 << 20)
+        for _ in range(n // len(chunk)):
+            m.write(chunk)
     assert path.stat().st_size < 1024 * 1024
     with pytest.raises(StateError, match="unpack to"):
         load_state(path)
