@@ -43,8 +43,12 @@ from web.runs import Runs, RunsError
 from web.settings import Settings
 from web.stream import Streamer
 from web.teleop import Teleop
+from web.values import json_safe
 
 log = logging.getLogger(__name__)
+
+#: The largest stats reply read from a robot (a real one sends about 1 kB).
+MAX_STATS_BYTES = 64 * 1024
 
 STATIC = Path(__file__).resolve().parent / "static"
 
@@ -264,12 +268,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         except (LookupError, ValueError):
             raise ApiError(404, f"robot {rid!r} is not answering") from None
         try:
-            obj = msgpack.unpackb(data)
+            obj = msgpack.unpackb(data) if len(data) <= MAX_STATS_BYTES else None
         except Exception:
             obj = None
         if not isinstance(obj, dict):
             raise ApiError(424, f"robot {rid!r} sent bad stats")
-        return {str(k): v for k, v in obj.items()}
+        safe: dict[str, Any] = json_safe(obj)
+        return safe
 
     # ------------------------------------------------------------ teleop (operators)
 

@@ -44,6 +44,7 @@ from protocol import (
 )
 from protocol.plan import PlanMap, cells_array, decode_plan
 from protocol.runs import Telemetry, decode_run
+from web.values import MAX_ITEMS, MAX_TEXT
 
 log = logging.getLogger(__name__)
 
@@ -162,8 +163,8 @@ def event_dict(ev: Event, sip: Sip | None) -> dict[str, Any]:
         "kind": str(ev.kind),
         "pose": _pose_of(ev, sip),
         "data": {
-            k: v
-            for k, v in ev.data.items()
+            str(k)[:MAX_TEXT]: v[:MAX_TEXT] if isinstance(v, str) else v
+            for k, v in list(ev.data.items())[:MAX_ITEMS]
             if isinstance(v, str | int | bool) or (isinstance(v, float) and math.isfinite(v))
         },
     }

@@ -103,6 +103,8 @@ class Runs:
         self.session = session
         self.timeout = timeout
         self.daemons: set[str] = set()
+        #: Daemon tokens whose name is not a key chunk (``@hsoc/client/x!y``): ignored.
+        self.bad_names = 0
         self.changes = 0  # run/changed samples seen: the page refreshes its lists on a change
         self.changed = asyncio.Event()
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -136,6 +138,13 @@ class Runs:
     def _on_alive(self, key: str, alive: bool) -> None:
         name = key.rsplit("/", 1)[-1]
         if key != f"@{keys.PREFIX}/client/{name}":
+            return
+        try:
+            keys.check_id(name, "runs daemon name")
+        except ValueError as e:
+            self.bad_names += 1
+            if self.bad_names <= 10:
+                log.warning("ignoring a runs daemon token: %s", str(e)[:200])
             return
         if alive:
             self.daemons.add(name)
