@@ -243,6 +243,9 @@ class Runner:
         self.info: RobotInfo | None = None
         self.controller: Any = None
         self.recorder: RunRecorder | None = None
+        #: Why the run's last write to the history failed (the record then says less than the
+        #: run did: "interrupted" if it never got its end); None when it went in.
+        self.record_error: str | None = None
         self.checkpoint: StateCheckpoint | None = None
         self.live = _Live()
         self.status = "running"
@@ -507,7 +510,12 @@ class Runner:
             self.recorder.progress(
                 self.live.steps, self.live.captures, self.live.collisions, self.live.server_losses
             )
-            self.recorder.finish(self.status, error, metrics, self._targets_total)
+            if not self.recorder.finish(self.status, error, metrics, self._targets_total):
+                self.record_error = (
+                    self.recorder.history.last_error or "the history refused the run's end"
+                )
+                log.error("run %s: its record could not be written: %s", self.run_id,
+                          self.record_error)  # fmt: skip
         s = self.summary
         assert s is not None
         s.status = self.status
@@ -520,6 +528,8 @@ class Runner:
         s.server_losses = self.live.server_losses
         s.targets_total = self._targets_total
         s.error = error
+        if self.record_error is not None and error is None:  # what the dashboard then shows
+            s.error = f"the run's record could not be written: {self.record_error}"
         s.has_state = bool(self.checkpoint and self.checkpoint.saves and self.checkpoint.paths)
         self._publish_telemetry()
         self._publish_changed()

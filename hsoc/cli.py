@@ -34,6 +34,9 @@ log = logging.getLogger("hsoc")
 
 DEFAULT_ROBOT = "r1"
 DEFAULT_WORLD = "table1"
+#: ``hsoc client``'s exit status when the run went as asked but its record could not be
+#: written to the history (a full or read-only disk): 2 = could not start, 3 = the run failed.
+EXIT_NOT_RECORDED = 4
 
 
 def _setup_logging(level: str) -> None:
@@ -460,6 +463,12 @@ def _run_client(args: argparse.Namespace, session: object, stop: threading.Event
         if not args.json and info is not None:
             print(f"hsoc: connected to {info.name} ({info.kind}, {info.clock}, world {info.world})")
         summary = runner.execute(stop.is_set)
+        if runner.record_error is not None:
+            print(
+                f"\nhsoc: run {summary.run_id}'s record could not be written to the history "
+                f"({runner.record_error})",
+                file=sys.stderr,
+            )
         if summary.status == "failed":
             print(f"\nhsoc: {summary.error}", file=sys.stderr)
             return 3
@@ -468,9 +477,14 @@ def _run_client(args: argparse.Namespace, session: object, stop: threading.Event
         progress.finish(result)
         if args.json:
             out = result.summary()
-            out.update(run_id=summary.run_id, status=summary.status)
+            out.update(
+                run_id=summary.run_id,
+                status=summary.status,
+                recorded=runner.record_error is None,
+                record_error=runner.record_error,
+            )
             print(json.dumps(out), flush=True)
-        return 0
+        return EXIT_NOT_RECORDED if runner.record_error is not None else 0
     finally:
         robot.close()
         pubs.undeclare()

@@ -2,14 +2,28 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import subprocess
 import threading
 import time
+from collections.abc import Callable
+from pathlib import Path
 
 import pytest
-from zenoh_helpers import ROOT, endpoint, free_port, hsoc_cmd, run_client, start_server, stop
+from zenoh_helpers import (
+    ROOT,
+    endpoint,
+    finish,
+    free_port,
+    hsoc_cmd,
+    run_client,
+    start,
+    start_server,
+    stop,
+    wait_until,
+)
 
 from client.daemon import RunConfig, run_controller
 from client.robot import RobotClient
@@ -18,6 +32,9 @@ from hsoc.zconf import ZenohOptions, open_session
 from server.core import RobotServer
 from server.sim import Simulator, load_world
 from server.simbackend import SimBackend
+
+#: the ``tmpfs`` fixture of tests/conftest.py
+Tmpfs = Callable[[Path, str], contextlib.AbstractContextManager[Path]]
 
 
 def test_up_runs_simulator_and_client_and_reports_progress() -> None:
@@ -275,3 +292,37 @@ def test_rust_log_leaves_a_json_result_alone() -> None:
     assert "RUST_LOG ignored with --json" in proc.stderr
     assert "zenoh::" not in proc.stdout
     assert json.loads(proc.stdout.strip().splitlines()[-1])["steps"] == 20
+
+
+def test_a_run_whose_record_cannot_be_written_exits_4_and_says_so(
+    tmp_path: Path, tmpfs: Tmpfs
+) -> None:
+    """Issue 30, finding 10: a run finished with exit 0 while its history said "interrupted"
+    (the last write failed on a full disk), and neither the exit status nor the JSON told."""
+    if os.geteuid() != 0:
+        pytest.skip("needs root to mount a small tmpfs")
+    port = free_port()
+    server = start_server(port, "--clock", "lockstep")
+    client = None
+    try:
+        with tmpfs(tmp_path / "small", "size=2m") as d:
+            client = start(
+                "client", "--connect", endpoint(port), "--controller", "oa", "--steps", "20000",
+                "--keep-going", "--data-dir", str(d), "--json",
+            )  # fmt: skip
+            assert wait_until(lambda: (d / "history.sqlite-wal").exists(), 30), "no history"
+            with open(d / "filler", "wb") as f, contextlib.suppress(OSError):
+                while True:
+                    f.write(b"\0" * 65536)
+                    f.flush()
+            out, err = finish(client, 120)
+            rc, client = client.returncode, None
+        assert rc == 4, (rc, err[-2000:])
+        result = json.loads(out.strip().splitlines()[-1])
+        assert result["status"] == "finished" and result["steps"] == 20000, result
+        assert result["recorded"] is False and result["record_error"], result
+        assert "record could not be written" in err, err[-2000:]
+    finally:
+        if client is not None:
+            stop(client)
+        stop(server)
