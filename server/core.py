@@ -64,6 +64,11 @@ LATENCY_SAMPLES = 10_000
 DRAIN_BUDGET = 256
 #: The longest text of a sender's an event repeats (a client name, a refusal's reason).
 ECHO_CHARS = 200
+#: The least deceleration a holder may set (SETA/SETRA with a negative argument): STOP, E-stop
+#: and the watchdog slow the robot at the deceleration set, and one set near 0 would let it
+#: coast on (0.5 m/s stops within 1.25 m at 0.1 m/s^2; 1.7 rad/s within 5 s at 0.35 rad/s^2).
+MIN_DECEL = 0.1
+MIN_ROT_DECEL = 0.35
 
 
 def clip(text: object, n: int = ECHO_CHARS) -> str:
@@ -412,6 +417,15 @@ class RobotServer:
                 self._refuse(c.client, "SIM_STEP needs --clock lockstep", name)
                 return
             self._pending += int(c.arg) if isinstance(c.arg, int) else 1
+            return
+        floor = MIN_DECEL if c.cmd == Cmd.SETA else MIN_ROT_DECEL if c.cmd == Cmd.SETRA else None
+        if floor is not None and isinstance(c.arg, float | int) and -floor < c.arg < 0:
+            self._refuse(
+                c.client,
+                f"a deceleration of {-c.arg:g} is under the floor of {floor:g} (STOP and the "
+                "watchdog would let the robot coast)",
+                name,
+            )
             return
         try:
             self.backend.apply(c)

@@ -146,6 +146,26 @@ def test_any_client_may_emergency_stop_and_the_holder_loses_control(
         stop.set()
 
 
+def test_a_deceleration_under_the_floor_is_refused_so_stop_still_stops(
+    session: zenoh.Session,
+) -> None:
+    """Issue 30, finding 11: SETA -0.0001 made STOP and the watchdog let the robot coast."""
+    backend = BrokenSim()
+    server, stop = _serve(session, backend)
+    try:
+        driver = RobotClient(session, "r1", name="driver")
+        driver.wait_info()
+        driver.take_control()
+        for cmd, arg in [(Cmd.SETA, -0.0001), (Cmd.SETRA, -0.01), (Cmd.SETA, -0.2)]:
+            driver.send(cmd, arg)
+        assert wait_until(lambda: server.stats.by_cmd.get("SETA", 0) + server.stats.refused >= 3, 3)
+        assert server.stats.refused == 2 and server.stats.by_cmd.get("SETA") == 2
+        assert backend.sim._drive.decel == pytest.approx(0.2)  # the one above the floor applied
+        driver.close()
+    finally:
+        stop.set()
+
+
 def test_an_unanswered_open_is_sent_again_until_the_server_answers(
     session: zenoh.Session,
 ) -> None:
