@@ -766,7 +766,29 @@ def _add_web_args(p: argparse.ArgumentParser, prefix: str = "") -> None:
         action="append",
         default=[],
         metavar="[NAME:]TOKEN",
-        help="an operator token (repeatable; also $HSOC_WEB_TOKENS, comma-separated)",
+        help="an operator token (repeatable; also $HSOC_WEB_TOKENS, comma-separated); it shows "
+        "in `ps`: prefer --token-file",
+    )
+    g.add_argument(
+        "--token-file",
+        action="append",
+        default=[],
+        metavar="FILE",
+        help="operator tokens, one [NAME:]TOKEN a line ('#' comments), kept out of `ps`",
+    )
+    g.add_argument(
+        "--allowed-host",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="a host name the dashboard answers to besides IP addresses and localhost "
+        "(repeatable; others get 421: DNS rebinding)",
+    )
+    g.add_argument(
+        "--max-viewers",
+        type=int,
+        default=256,
+        help="live WebSocket viewers at once (default 256; more are told 'too many viewers')",
     )
     g.add_argument(
         "--stream-hz", type=float, default=10.0, help="highest frame rate per viewer (default 10)"
@@ -816,15 +838,20 @@ def _bind(host: str, port: int, tries: int = 10) -> Any:
 
 
 def _web_settings(args: argparse.Namespace, session: Any, login_token: str | None) -> Any:
-    from web.settings import Settings, SettingsError
+    from web.settings import Settings, SettingsError, read_token_file
 
     try:
+        tokens = [*args.token]
+        for f in args.token_file:
+            tokens += read_token_file(f)
         return Settings.from_env(
             zenoh=ZenohOptions.from_args(args, "client"),
-            tokens=args.token,
+            tokens=tokens,
             login_token=login_token,
             stream_hz=args.stream_hz,
             allowed_origins=tuple(args.allow_origin),
+            allowed_hosts=tuple(args.allowed_host),
+            max_viewers=args.max_viewers,
             session=session,
         )
     except SettingsError as e:

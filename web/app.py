@@ -37,6 +37,7 @@ from server.sim.world import world_names
 from web import auth as auth_mod
 from web.auth import COOKIE, Auth, Operator, operator, viewer
 from web.errors import ApiError
+from web.guard import Guard
 from web.models import ID_PATTERN, DriveBody, LoginBody, RunBody, RunFilters, StopBody
 from web.robots import Directory, world_dict
 from web.runs import Runs, RunsError
@@ -135,6 +136,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         allowed_origins=settings.allowed_origins,
     )
     app.state.settings = settings
+    app.add_middleware(Guard, allowed_hosts=settings.allowed_hosts)
 
     @app.exception_handler(RequestValidationError)
     async def _invalid(request: Request, exc: RequestValidationError) -> JSONResponse:
@@ -449,8 +451,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         except ValueError:
             await ws.close(code=1008)
             return
-        await ws.accept()
         streamer: Streamer = ws.app.state.streamer
+        await ws.accept()
+        if len(streamer.viewers) >= settings.max_viewers:
+            streamer.refused_viewers += 1
+            await ws.close(code=1013, reason=f"too many viewers ({settings.max_viewers})")
+            return
         await streamer.serve(ws, rid, hz, ack=ack)
 
     return app

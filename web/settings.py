@@ -51,6 +51,23 @@ def parse_tokens(entries: Iterable[str]) -> dict[str, str]:
     return out
 
 
+def read_token_file(path: str) -> list[str]:
+    """The ``[NAME:]TOKEN`` lines of ``path`` (blank lines and ``#`` comments skipped), so that
+    a token need not be on the command line, where ``ps`` shows it."""
+    try:
+        with open(path, encoding="utf-8") as f:
+            text = f.read(1024 * 1024)
+    except OSError as e:
+        raise SettingsError(f"token file {path}: {e.strerror or e}") from None
+    except UnicodeDecodeError:
+        raise SettingsError(f"token file {path}: not UTF-8 text") from None
+    lines = [ln.strip() for ln in text.splitlines()]
+    out = [ln for ln in lines if ln and not ln.startswith("#")]
+    if not out:
+        raise SettingsError(f"token file {path}: no token in it")
+    return out
+
+
 @dataclass(slots=True)
 class Settings:
     """Everything :func:`web.app.create_app` needs; plain values, no I/O."""
@@ -66,6 +83,8 @@ class Settings:
     session: object | None = None  # an open zenoh session to use instead of opening one
     trail_len: int = 3000  # trail points kept per robot
     plot_len: int = 600  # telemetry samples kept per robot for the plots
+    allowed_hosts: tuple[str, ...] = ()  # Host names answered besides IP literals, localhost
+    max_viewers: int = 256  # live WebSocket viewers at once
 
     @classmethod
     def from_env(

@@ -107,6 +107,7 @@ class Streamer:
         self.directory = directory
         self.max_hz = max_hz
         self.viewers: set[ViewerStats] = set()
+        self.refused_viewers = 0  # turned away: the dashboard had its most viewers
 
     @staticmethod
     def _live_json(st: RobotState) -> str:

@@ -38,7 +38,7 @@ def stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Stack]:
 def client(stack: Stack) -> Iterator[TestClient]:
     """The app connected to the stack, with r1 listed and the daemon seen."""
     app = create_app(stack.settings())
-    with TestClient(app) as c:
+    with TestClient(app, base_url="http://127.0.0.1") as c:
         wait_for(lambda: robot_ready(c), 60, "robot r1 in /api/robots")
         wait_for(lambda: c.get("/api/health").json()["daemons"], 60, "the runs daemon")
         yield c

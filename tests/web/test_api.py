@@ -25,7 +25,7 @@ def _robot(c: TestClient) -> dict[str, Any]:
 
 
 def _sip_v(c: TestClient) -> float:
-    with c.websocket_connect("/ws/robots/r1") as ws:
+    with c.websocket_connect("ws://127.0.0.1/ws/robots/r1") as ws:
         snap = ws.receive_json()
         return float(snap["live"]["sip"]["v"])
 
@@ -169,9 +169,7 @@ def test_cookie_from_a_foreign_origin_is_refused(client: TestClient) -> None:
     try:
         r = client.post("/api/robots/r1/stop", headers={"Origin": "http://evil.example"})
         assert r.status_code == 403 and "origin" in r.json()["detail"]
-        same = client.post(
-            "/api/robots/r1/control/release", headers={"Origin": "http://testserver"}
-        )
+        same = client.post("/api/robots/r1/control/release", headers={"Origin": "http://127.0.0.1"})
         assert same.status_code == 200
     finally:
         client.post("/api/logout")
@@ -214,7 +212,7 @@ def test_a_dashboard_shutting_down_releases_teleop_by_close_not_by_vanishing(
     closed = "control released by 'web-bob' (closed)"
     for i in range(8):
         before = stderr_of(log).count(closed)
-        with TestClient(create_app(stack.settings())) as c:
+        with TestClient(create_app(stack.settings()), base_url="http://127.0.0.1") as c:
             wait_for(lambda: robot_ready(c), 60, "robot r1 in /api/robots")
             r = c.post("/api/robots/r1/control/take", headers=AUTH_BOB)
             assert r.status_code == 200, r.text
@@ -411,7 +409,7 @@ def test_daemons_status(client: TestClient) -> None:
 
 
 def test_ws_snapshot_then_throttled_frames(client: TestClient) -> None:
-    with client.websocket_connect("/ws/robots/r1?hz=4") as ws:
+    with client.websocket_connect("ws://127.0.0.1/ws/robots/r1?hz=4") as ws:
         snap = ws.receive_json()
         assert snap["type"] == "snapshot"
         assert snap["world"]["name"] == "table1" and snap["info"]["kind"] == "sim"
@@ -431,17 +429,24 @@ def test_ws_snapshot_then_throttled_frames(client: TestClient) -> None:
 def test_ws_foreign_origin_is_refused(client: TestClient) -> None:
     with (
         pytest.raises(WebSocketDisconnect),
-        client.websocket_connect("/ws/robots/r1", headers={"Origin": "http://evil.example"}) as ws,
+        client.websocket_connect(
+            "ws://127.0.0.1/ws/robots/r1", headers={"Origin": "http://evil.example"}
+        ) as ws,
     ):
         ws.receive_json()
-    with client.websocket_connect("/ws/robots/r1", headers={"Origin": "http://testserver"}) as ok:
+    with client.websocket_connect(
+        "ws://127.0.0.1/ws/robots/r1", headers={"Origin": "http://127.0.0.1"}
+    ) as ok:
         assert ok.receive_json()["type"] == "snapshot"
 
 
 def test_ws_unknown_robot_says_gone_and_bad_id_is_refused(client: TestClient) -> None:
-    with client.websocket_connect("/ws/robots/r9") as ws:
+    with client.websocket_connect("ws://127.0.0.1/ws/robots/r9") as ws:
         assert ws.receive_json() == {"type": "gone", "robot": "r9"}
-    with pytest.raises(WebSocketDisconnect), client.websocket_connect("/ws/robots/@x") as ws:
+    with (
+        pytest.raises(WebSocketDisconnect),
+        client.websocket_connect("ws://127.0.0.1/ws/robots/@x") as ws,
+    ):
         ws.receive_json()
 
 

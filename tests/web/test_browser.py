@@ -90,8 +90,32 @@ def _num(page: Any, sel: str) -> int:
     return int(text) if text.strip().isdigit() else -1
 
 
+def test_the_page_runs_under_its_content_security_policy(up: dict[str, Any], browser: Any) -> None:
+    """The other tests let Playwright evaluate strings in the page (``bypass_csp``); this one
+    keeps the dashboard's policy: its own scripts, styles and WebSocket only, no eval, no
+    framing. The page must list the robot and stream its steps without one violation."""
+    page = browser.new_page(viewport={"width": 1200, "height": 900})
+    console: list[str] = []
+    page.on("console", lambda m: console.append(m.text))
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    resp = page.goto(up["url"] + "/")
+    assert resp is not None
+    headers = resp.headers
+    assert "frame-ancestors 'none'" in headers.get("content-security-policy", "")
+    assert headers.get("x-frame-options") == "DENY"
+    page.wait_for_selector("#robots li[data-robot=r1]", timeout=20_000)
+    first = wait_for(lambda: _num(page, "#counter-step") >= 0 or None, 20, "a step")
+    assert first
+    step0 = _num(page, "#counter-step")
+    wait_for(lambda: _num(page, "#counter-step") > step0 + 5, 20, "the steps to stream")
+    violations = [c for c in console if "Content Security Policy" in c]
+    assert not violations and not errors, (violations, errors)
+    page.close()
+
+
 def test_dashboard_end_to_end(up: dict[str, Any], browser: Any) -> None:
-    page = browser.new_page(viewport={"width": 1400, "height": 1000})
+    page = browser.new_page(viewport={"width": 1400, "height": 1000}, bypass_csp=True)
     errors: list[str] = []
     page.on("pageerror", lambda e: errors.append(str(e)))
     page.goto(up["url"] + "/")
@@ -184,7 +208,7 @@ def test_dashboard_end_to_end(up: dict[str, Any], browser: Any) -> None:
 def test_one_time_login_link_and_teleop_in_the_browser(up: dict[str, Any], browser: Any) -> None:
     """A fresh page logs in through the token in the URL, takes control, drives with the keyboard
     and releases; releasing the key stops the robot."""
-    page = browser.new_page(viewport={"width": 1200, "height": 900})
+    page = browser.new_page(viewport={"width": 1200, "height": 900}, bypass_csp=True)
     page.goto(f"{up['url']}/?token={TOKEN}")
     page.wait_for_function("document.querySelector('#whoami').textContent === 'operator alice'")
     assert "token" not in page.url, "the token is removed from the address bar"
@@ -221,7 +245,7 @@ def test_a_planned_run_draws_its_map_and_path_and_records_them(
 ) -> None:
     """A run started with the gradient planner: the live view draws the map the client builds
     (occupied cells) and the planned path; the run's record keeps plan events with the map."""
-    page = browser.new_page(viewport={"width": 1200, "height": 900})
+    page = browser.new_page(viewport={"width": 1200, "height": 900}, bypass_csp=True)
     errors: list[str] = []
     page.on("pageerror", lambda e: errors.append(str(e)))
     page.goto(f"{up['url']}/?token={TOKEN}")

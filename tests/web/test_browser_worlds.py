@@ -350,7 +350,7 @@ def stop_run(page: Any, run_id: str, world: World) -> None:
 
 
 def test_a_loaded_world_shows_and_drives_in_the_dashboard(up: Up, browser: Any) -> None:
-    page = browser.new_page(viewport={"width": 1400, "height": 1000})
+    page = browser.new_page(viewport={"width": 1400, "height": 1000}, bypass_csp=True)
     errors: list[str] = []
     page.on("pageerror", lambda e: errors.append(str(e)))
     page.goto(f"{up.url}/?token={TOKEN}")

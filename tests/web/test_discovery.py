@@ -26,7 +26,7 @@ def _ids(c: TestClient) -> list[str]:
 def test_robots_appear_with_info_and_vanish_when_their_server_dies() -> None:
     port = free_port()
     settings = Settings(zenoh=ZenohOptions(listen=["tcp/127.0.0.1:0"], connect=[endpoint(port)]))
-    with TestClient(create_app(settings)) as c:
+    with TestClient(create_app(settings), base_url="http://127.0.0.1") as c:
         assert _ids(c) == []
         a = start_server(port, "--world", "table2", "--ranger", "sonar", robot="alpha")
         b = None
@@ -46,7 +46,7 @@ def test_robots_appear_with_info_and_vanish_when_their_server_dies() -> None:
             t0 = time.monotonic()
             wait_for(lambda: _ids(c) == ["alpha"], 15, "beta to vanish after SIGKILL")
             assert time.monotonic() - t0 < 10
-            with c.websocket_connect("/ws/robots/alpha") as ws:
+            with c.websocket_connect("ws://127.0.0.1/ws/robots/alpha") as ws:
                 assert ws.receive_json()["type"] == "snapshot"
                 stop(a)
                 # the viewer is told, and the socket stays open for when it comes back

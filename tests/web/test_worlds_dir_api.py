@@ -43,7 +43,7 @@ def client(worlds: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator[T
     st.procs.append(start_server(port, "--speedup", "4", "--world", "table1"))
     try:
         st.start_daemon("d1", "r1", "--worlds-dir", str(worlds))
-        with TestClient(create_app(st.settings())) as c:
+        with TestClient(create_app(st.settings()), base_url="http://127.0.0.1") as c:
             wait_for(lambda: robot_ready(c), 60, "robot r1 in /api/robots")
             wait_for(lambda: c.get("/api/health").json()["daemons"], 60, "the runs daemon")
             yield c
@@ -91,7 +91,7 @@ def test_a_run_names_a_world_file_and_drives_in_it(
         run = client.get("/api/robots/r1").json()["run"]
         if run is None or run["run_id"] != run_id or run["step"] < 20:
             return False  # the run's own steps, after its reset in the new world
-        with client.websocket_connect("/ws/robots/r1") as ws:
+        with client.websocket_connect("ws://127.0.0.1/ws/robots/r1") as ws:
             s = ws.receive_json()["live"]["sip"]
         return math.hypot(s["x"] - start[0], s["y"] - start[1]) > 0.3
 
