@@ -64,7 +64,7 @@ from protocol.runs import (
 )
 
 if TYPE_CHECKING:
-    from client.worlds_dir import WorldsDir
+    from server.sim.worlds_dir import WorldsDir
 
 log = logging.getLogger(__name__)
 
@@ -837,7 +837,7 @@ class RunService:
         #: The world files a request may name besides the shipped worlds (ValueError: no folder).
         self.worlds: WorldsDir | None = None
         if worlds_dir is not None:
-            from client.worlds_dir import WorldsDir
+            from server.sim.worlds_dir import WorldsDir
 
             self.worlds = WorldsDir(worlds_dir)
         self.robots = [keys.check_id(r) for r in robots]

@@ -181,7 +181,22 @@ def _add_multi_args(p: argparse.ArgumentParser) -> None:
     )
 
 
-def _make_multi_server(args: argparse.Namespace, session: object, world: object) -> object:
+def _server_worlds_dir(args: argparse.Namespace) -> Any:
+    """The ``--worlds-dir`` a simulator server may load world files from, or None."""
+    from server.sim.worlds_dir import WorldsDir
+
+    path = getattr(args, "worlds_dir", None)
+    if path is None:
+        return None
+    try:
+        return WorldsDir(path)
+    except ValueError as e:
+        raise SystemExit(f"hsoc: {e}") from None
+
+
+def _make_multi_server(
+    args: argparse.Namespace, session: object, world: object, worlds_dir: Any = None
+) -> object:
     from server.multi import MultiSimServer, make_sims
     from server.sim import WorldError
 
@@ -208,6 +223,7 @@ def _make_multi_server(args: argparse.Namespace, session: object, world: object)
         speedup=args.speedup,
         watchdog=args.watchdog,
         shared=args.shared_world,
+        worlds_dir=worlds_dir,
     )
 
 
@@ -225,8 +241,9 @@ def _make_sim_server(args: argparse.Namespace, session: object) -> object:
         )
     except WorldError as e:
         raise SystemExit(f"hsoc: {e}") from None
+    worlds_dir = _server_worlds_dir(args)
     if getattr(args, "robots", 1) != 1 or getattr(args, "shared_world", False):
-        return _make_multi_server(args, session, world)
+        return _make_multi_server(args, session, world, worlds_dir)
     sim = Simulator(
         world,
         ranger=args.ranger,
@@ -238,7 +255,7 @@ def _make_sim_server(args: argparse.Namespace, session: object) -> object:
     server = RobotServer(
         session,  # type: ignore[arg-type]
         args.robot,
-        SimBackend(sim),
+        SimBackend(sim, worlds_dir),
         clock=args.clock,
         speedup=args.speedup,
         watchdog=args.watchdog,
@@ -1075,6 +1092,13 @@ def build_parser() -> argparse.ArgumentParser:
     srv_sub = srv.add_subparsers(dest="backend", required=True)
     sim = srv_sub.add_parser("sim", help="a simulated robot")
     _add_sim_args(sim)
+    sim.add_argument(
+        "--worlds-dir",
+        default=None,
+        metavar="DIR",
+        help="SIM_LOAD_WORLD may load a world file of DIR besides the shipped worlds, and no "
+        "other path (default: the shipped worlds only)",
+    )
     _add_multi_args(sim)
     add_zenoh_args(sim)
     add_cpus_arg(sim)

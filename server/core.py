@@ -63,7 +63,7 @@ LATENCY_SAMPLES = 10_000
 #: Messages handled per loop turn at most (every sender's turn comes within it; the rest wait).
 DRAIN_BUDGET = 256
 #: The longest text of a sender's an event repeats (a client name, a refusal's reason).
-ECHO_CHARS = 200
+ECHO_CHARS = 400
 #: The least deceleration a holder may set (SETA/SETRA with a negative argument): STOP, E-stop
 #: and the watchdog slow the robot at the deceleration set, and one set near 0 would let it
 #: coast on (0.5 m/s stops within 1.25 m at 0.1 m/s^2; 1.7 rad/s within 5 s at 0.35 rad/s^2).
@@ -159,6 +159,9 @@ class RobotServer:
         self._inbox = Inbox(wake)
         #: Cycles the holder's SIM_STEPs asked for that have not run yet.
         self._pending = 0
+        #: A command being prepared off the loop (a world file loading): the command, the
+        #: worker's result box and its done flag. The holder's next commands wait for it.
+        self._loading: tuple[Command, dict[str, Any], threading.Event] | None = None
         self._log_refused = RateLog(log, logging.INFO)
         self._log_bad = RateLog(log, logging.WARNING)
         self._last_cmd = time.monotonic()
@@ -427,6 +430,16 @@ class RobotServer:
                 name,
             )
             return
+        prepare = getattr(self.backend, "prepare", None)
+        if prepare is not None:
+            try:
+                work = prepare(c)
+            except ValueError as e:
+                self._refuse(c.client, str(e), name)
+                return
+            if work is not None:
+                self._prepare_off_loop(c, work)
+                return
         try:
             self.backend.apply(c)
         except ValueError as e:
@@ -435,6 +448,52 @@ class RobotServer:
         if c.cmd in _WORLD_CHANGING:
             self._refresh_descriptions()
             self._publish(self.backend.observe())  # the new state and its RESET/TARGET events
+
+    def _prepare_off_loop(self, c: Command, work: Callable[[], Callable[[], None]]) -> None:
+        """Run ``work`` (reading a world file) on a thread; :meth:`_finish_prepared` applies
+        what it returns on the loop. An answer always comes: the new state or a refusal."""
+        box: dict[str, Any] = {}
+        done = threading.Event()
+        name = c.cmd.name
+
+        def run() -> None:
+            try:
+                box["commit"] = work()
+            except ValueError as e:
+                box["error"] = str(e)
+            except RecursionError:
+                box["error"] = f"{name}: the file nests too deeply to be a world"
+            except MemoryError:
+                box["error"] = f"{name}: the file is too large to be a world"
+            except Exception as e:  # a loader's bug must not leave the client unanswered
+                log.exception("robot %s: %s failed", self.robot_id, name)
+                box["error"] = f"{name}: the file could not be loaded ({type(e).__name__})"
+            finally:
+                done.set()
+                self._inbox.poke()
+
+        self._loading = (c, box, done)
+        threading.Thread(target=run, name=f"{self.robot_id}-{name.lower()}", daemon=True).start()
+
+    def _finish_prepared(self) -> None:
+        if self._loading is None or not self._loading[2].is_set():
+            return
+        c, box, _ = self._loading
+        self._loading = None
+        name = c.cmd.name
+        if c.client != self.holder:
+            self._refuse(c.client, f"{name}: control changed while it was prepared", name)
+            return
+        if "error" in box:
+            self._refuse(c.client, box["error"], name)
+            return
+        try:
+            box["commit"]()
+        except ValueError as e:
+            self._refuse(c.client, str(e), name)
+            return
+        self._refresh_descriptions()
+        self._publish(self.backend.observe())  # the new state and its RESET/TARGET events
 
     def _emergency_stop(self, c: Command) -> None:
         """E_STOP from a client that does not hold control: any client may stop the robot.
@@ -487,10 +546,13 @@ class RobotServer:
         """Handle what is queued, at most :data:`DRAIN_BUDGET` messages, every sender in turn;
         wait up to ``block`` s for something first. While the holder's steps are pending its
         later commands stay queued. Returns the steps pending."""
+        self._finish_prepared()
         if block and not self._inbox.wait(block):
             return self._pending
+        self._finish_prepared()
         for _ in range(DRAIN_BUDGET):
-            got = self._inbox.take(skip=self.holder if self._pending else None)
+            busy = self._pending or self._loading is not None
+            got = self._inbox.take(skip=self.holder if busy else None)
             if got is None:
                 break
             sender, kind, payload = got

@@ -87,6 +87,10 @@ class Inbox:
             self._control[key] = alive
         self._signal()
 
+    def poke(self) -> None:
+        """Wake the loop without a message (work it waits for is done)."""
+        self._signal()
+
     def wait(self, timeout: float) -> bool:
         """Wait up to ``timeout`` s for something to take; True if something may be there."""
         return self._ready.wait(timeout)

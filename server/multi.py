@@ -37,6 +37,7 @@ from server.core import IDLE_POLL_S, MAX_LAG_CYCLES, RobotServer
 from server.sim import Simulator, World, WorldError
 from server.sim.batch import cast_discs_many, cast_many
 from server.sim.geometry import Pose
+from server.sim.worlds_dir import WorldsDir
 from server.simbackend import SimBackend
 
 log = logging.getLogger(__name__)
@@ -58,6 +59,11 @@ class SharedWorldBackend(SimBackend):
                 "--shared-world to give each robot its own)"
             )
         super().apply(cmd)
+
+    def prepare(self, cmd: Command) -> Callable[[], Callable[[], None]] | None:
+        if cmd.cmd == Cmd.SIM_LOAD_WORLD:
+            self.apply(cmd)  # refused, as above
+        return super().prepare(cmd)
 
 
 def robot_ids(n: int, prefix: str = "r") -> list[str]:
@@ -128,6 +134,7 @@ class MultiSimServer:
         watchdog: float = 2.0,
         shared: bool = False,
         batch: bool = True,
+        worlds_dir: WorldsDir | None = None,
     ) -> None:
         if not sims:
             raise ValueError("a multi-robot server needs at least one robot")
@@ -138,12 +145,14 @@ class MultiSimServer:
         self.shared = shared
         self.batch = batch
         self.wake = threading.Event()
-        backend: Callable[[Simulator], SimBackend] = SharedWorldBackend if shared else SimBackend
+        backend: Callable[[Simulator, WorldsDir | None], SimBackend] = (
+            SharedWorldBackend if shared else SimBackend
+        )
         self.servers = [
             RobotServer(
                 session,
                 rid,
-                backend(sim),
+                backend(sim, worlds_dir),
                 clock=clock,
                 speedup=speedup,
                 watchdog=watchdog,

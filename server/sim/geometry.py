@@ -93,21 +93,79 @@ def _segments_cross(p: np.ndarray, q: np.ndarray) -> bool:
     )
 
 
+#: Candidate edge pairs tested per numpy batch in :func:`is_simple` (bounds its memory).
+_PAIR_BATCH = 1 << 20
+
+
+def _cross_many(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """:func:`_segments_cross` for the rows of ``p`` and ``q`` (each ``(K, 4)``) at once."""
+
+    def orient(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+        return (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+
+    def on_seg(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+        return (
+            (np.minimum(a[:, 0], b[:, 0]) <= c[:, 0])
+            & (c[:, 0] <= np.maximum(a[:, 0], b[:, 0]))
+            & (np.minimum(a[:, 1], b[:, 1]) <= c[:, 1])
+            & (c[:, 1] <= np.maximum(a[:, 1], b[:, 1]))
+        )
+
+    a, b, c, d = p[:, 0:2], p[:, 2:4], q[:, 0:2], q[:, 2:4]
+    o1, o2, o3, o4 = orient(a, b, c), orient(a, b, d), orient(c, d, a), orient(c, d, b)
+    proper = (((o1 > 0) & (o2 < 0)) | ((o1 < 0) & (o2 > 0))) & (
+        ((o3 > 0) & (o4 < 0)) | ((o3 < 0) & (o4 > 0))
+    )
+    touch = (
+        ((o1 == 0) & on_seg(a, b, c))
+        | ((o2 == 0) & on_seg(a, b, d))
+        | ((o3 == 0) & on_seg(c, d, a))
+        | ((o4 == 0) & on_seg(c, d, b))
+    )
+    out: np.ndarray = proper | touch
+    return out
+
+
 def is_simple(poly: np.ndarray) -> bool:
     """Whether a polygon ``(N, 2)`` is simple: no two non-adjacent edges touch, no repeated vertex.
 
-    O(N^2) pairs, run once per obstacle at load time.
+    Sweep and prune: the edges sorted by their lowest x, each is tested only against the edges
+    whose x span overlaps its own (and then whose y span does), in numpy batches. A polygon
+    whose edges do not all span one x range costs about N log N; the worst case (every edge
+    across the whole width) is N^2 / 2 pair tests, which a world's vertex limit bounds.
     """
     n = len(poly)
     if len({(float(x), float(y)) for x, y in poly}) != n:
         return False
-    edges = segments_of(poly)
-    for i in range(n):
-        for j in range(i + 1, n):
-            if j == i + 1 or (i == 0 and j == n - 1):
-                continue  # adjacent edges share a vertex by construction
-            if _segments_cross(edges[i], edges[j]):
+    edges = segments_of(np.asarray(poly, dtype=np.float64))
+    xlo = np.minimum(edges[:, 0], edges[:, 2])
+    xhi = np.maximum(edges[:, 0], edges[:, 2])
+    ylo = np.minimum(edges[:, 1], edges[:, 3])
+    yhi = np.maximum(edges[:, 1], edges[:, 3])
+    order = np.argsort(xlo, kind="stable")
+    xs = xlo[order]
+    # edge order[k] meets, in x, the edges order[k+1 .. stop[k]-1]
+    stop = np.searchsorted(xs, xhi[order], side="right")
+    counts = np.maximum(stop - np.arange(n) - 1, 0)
+    k0 = 0
+    while k0 < n:
+        # a batch of sweep positions whose candidate pairs fit the batch size
+        csum = np.cumsum(counts[k0:])
+        k1 = k0 + max(1, int(np.searchsorted(csum, _PAIR_BATCH, side="right")))
+        k1 = min(k1, n)
+        ks = np.arange(k0, k1)
+        reps = counts[k0:k1]
+        if reps.sum():
+            first = np.repeat(ks, reps)
+            offs = np.arange(int(reps.sum())) - np.repeat(np.cumsum(reps) - reps, reps)
+            i, j = order[first], order[first + 1 + offs]
+            keep = (ylo[i] <= yhi[j]) & (ylo[j] <= yhi[i])
+            gap = np.abs(i - j)
+            keep &= (gap != 1) & (gap != n - 1)  # adjacent edges share a vertex
+            i, j = i[keep], j[keep]
+            if len(i) and _cross_many(edges[i], edges[j]).any():
                 return False
+        k0 = k1
     return True
 
 

@@ -649,7 +649,15 @@ class Simulator:
             world = load_world(str(arg))
         except WorldError as e:
             raise SimCommandError(f"SIM_LOAD_WORLD: {e}") from None
-        self._set_world(world)
+        self.use_world(world)
+
+    def use_world(self, world: World) -> None:
+        """Simulate ``world`` from now on, from its start (SIM_LOAD_WORLD with the world loaded
+        already: a server loads the file off its loop and hands the result here)."""
+        try:
+            self._set_world(world)
+        except WorldError as e:
+            raise SimCommandError(f"SIM_LOAD_WORLD: {e}") from None
         self._cmd_reset(None)
 
     def _cmd_configure(self, arg: object) -> None:

@@ -187,6 +187,11 @@ class World:
 # ---------------------------------------------------------------- loading
 
 
+#: The most vertices one obstacle polygon of a TOML world may have (its simplicity check and
+#: the ray caster's cost grow with them; a shipped world's have at most a dozen).
+MAX_POLYGON_VERTICES = 10_000
+
+
 def _worlds_dir() -> Any:
     return resources.files(__package__).joinpath("worlds")
 
@@ -253,9 +258,11 @@ def _load_toml(arg: str) -> World:
     if not path.is_file():
         known = ", ".join(world_names())
         raise WorldError(f"{arg}: no such world file or shipped world (shipped: {known})")
+    from .mapworld import read_capped  # MAX_FILE_BYTES at most
+
     try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as e:
+        text = read_capped(path, path.name, gz=False).decode("utf-8")
+    except UnicodeDecodeError as e:
         raise WorldError(f"{path.name}: cannot read: {e}") from None
     world = parse_world(text, label=path.name, stem=path.stem)
     object.__setattr__(world, "source", str(path))
@@ -266,9 +273,11 @@ def parse_world(text: str, label: str = "<string>", stem: str = "world") -> Worl
     """Parse and validate the TOML text of a world; ``label`` names it in error messages."""
     try:
         data = tomllib.loads(text)
+        world = world_from_dict(data, label=label, stem=stem)
     except tomllib.TOMLDecodeError as e:
         raise WorldError(f"{label}: TOML syntax error: {e}") from None
-    world = world_from_dict(data, label=label, stem=stem)
+    except RecursionError:
+        raise WorldError(f"{label}: nests too deeply to be a world") from None
     object.__setattr__(world, "source", label)
     return world
 
@@ -383,8 +392,15 @@ class _Parser:
                 )
             pts = o["polygon"]
             if not isinstance(pts, list) or len(pts) < 3:
+                shown = repr(pts)[:80]
                 raise self.fail(
-                    f"{key}.polygon", f"must be a list of at least 3 [x, y] points, got {pts!r}"
+                    f"{key}.polygon", f"must be a list of at least 3 [x, y] points, got {shown}"
+                )
+            if len(pts) > MAX_POLYGON_VERTICES:
+                raise self.fail(
+                    f"{key}.polygon",
+                    f"has {len(pts)} vertices, more than a world's polygon may "
+                    f"({MAX_POLYGON_VERTICES})",
                 )
             arr = np.array([self.nums(p, f"{key}.polygon[{j}]", 2) for j, p in enumerate(pts)])
             if not is_simple(arr):

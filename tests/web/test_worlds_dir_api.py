@@ -37,10 +37,13 @@ def worlds(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="module")
 def client(worlds: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator[TestClient]:
-    """A simulator in a shipped world (x4 speed-up), a daemon d1 with the worlds folder, the app."""
+    """A simulator in a shipped world (x4 speed-up) and a daemon d1, both with the worlds folder,
+    and the app."""
     port = free_port()
     st = Stack(port, tmp_path_factory.mktemp("worlds-history"))
-    st.procs.append(start_server(port, "--speedup", "4", "--world", "table1"))
+    st.procs.append(  # the server loads only what its own --worlds-dir holds
+        start_server(port, "--speedup", "4", "--world", "table1", "--worlds-dir", str(worlds))
+    )
     try:
         st.start_daemon("d1", "r1", "--worlds-dir", str(worlds))
         with TestClient(create_app(st.settings()), base_url="http://127.0.0.1") as c:

@@ -1,4 +1,5 @@
-"""A folder of world files that a run may name by file name (``hsoc client --serve --worlds-dir``).
+"""A folder of world files that a run may name by file name (``--worlds-dir`` of ``hsoc client
+--serve``, ``hsoc server sim`` and ``hsoc up``).
 
 A run request names a world; without a worlds folder only the shipped worlds (``table1``, ...)
 may be named, because a request comes from the network (the dashboard, any zenoh client) and must
@@ -15,7 +16,9 @@ A world file is one the simulator loads by its ending (a TOML world, Gazebo ``.w
 plain or ``.gz``, map_server ``.yaml``/``.yml``, ARIA ``.map``); a task sidecar
 (``<stem>.task.toml``) is not listed, it is read with its map. The simulator loads the file from
 this path itself (``SIM_LOAD_WORLD``), so the folder must be readable on the simulator's machine
-at the same path: the same machine (``hsoc up``) or a shared file system.
+at the same path: the same machine (``hsoc up``) or a shared file system. The simulator server
+holds to the same rule with its own ``--worlds-dir`` (``server/simbackend.py``): a
+``SIM_LOAD_WORLD`` may name a shipped world or a file of that folder, nothing else.
 """
 
 from __future__ import annotations
@@ -24,8 +27,9 @@ import os
 from pathlib import Path
 
 from protocol import keys
-from server.sim.mapworld import MAP_FORMATS
-from server.sim.task import SIDECAR_SUFFIX
+
+from .mapworld import MAP_FORMATS
+from .task import SIDECAR_SUFFIX
 
 #: Endings (lower case) of the files the simulator loads as worlds.
 WORLD_SUFFIXES = (".toml", *(suffix for suffix, _ in MAP_FORMATS))

@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from client.worlds_dir import WorldsDir, is_world_file_name
 from protocol import ProtocolError
 from protocol.runs import ClientStatus, decode_run, encode_run
+from server.sim.worlds_dir import WorldsDir, is_world_file_name
 
 WORLD_FILES = ("a.world.gz", "b.sdf", "c.yaml", "d.yml", "e.map", "f.toml", "G.WORLD")
 NOT_LISTED = ("c.task.toml", "c.pgm", ".hidden.toml", "notes.txt", "x" * 70 + ".toml")
