@@ -87,6 +87,13 @@ def _add_sim_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--watchdog", type=float, default=2.0, help="seconds; 0 disables (lockstep has none)"
     )
+    p.add_argument(
+        "--control-lease",
+        type=float,
+        default=120.0,
+        metavar="S",
+        help="a realtime holder silent this long loses control (default 120; 0: never)",
+    )
     p.add_argument("--step-budget", type=int, default=None, help="steps before DONE")
     tcp = p.add_argument_group("MobileSim-compatible TCP endpoint (docs/MOBILESIM.md)")
     tcp.add_argument(
@@ -224,6 +231,7 @@ def _make_multi_server(
         watchdog=args.watchdog,
         shared=args.shared_world,
         worlds_dir=worlds_dir,
+        lease=getattr(args, "control_lease", 120.0),
     )
 
 
@@ -259,6 +267,7 @@ def _make_sim_server(args: argparse.Namespace, session: object) -> object:
         clock=args.clock,
         speedup=args.speedup,
         watchdog=args.watchdog,
+        lease=getattr(args, "control_lease", 120.0),
     )
     if getattr(args, "pioneer_tcp", None) is None and getattr(args, "laser_tcp", None) is None:
         return server
@@ -302,7 +311,9 @@ def cmd_server_pioneer(args: argparse.Namespace) -> int:
             laser_type=args.laser_type,
             laser_baud=args.laser_baud,
         )
-        server = RobotServer(session, args.robot, backend, watchdog=args.watchdog)
+        server = RobotServer(
+            session, args.robot, backend, watchdog=args.watchdog, lease=args.control_lease
+        )
         laser = f", laser {args.laser_type} on {args.laser}" if args.laser else ""
         print(f"hsoc: robot {args.robot}: Pioneer on {args.port}{laser}; serving", flush=True)
         server.run(stop)
@@ -1114,6 +1125,13 @@ def build_parser() -> argparse.ArgumentParser:
     pio.add_argument("--laser-type", choices=["pls", "lms200"], default="pls")
     pio.add_argument("--laser-baud", type=int, default=9600)
     pio.add_argument("--watchdog", type=float, default=2.0, help="seconds; 0 disables")
+    pio.add_argument(
+        "--control-lease",
+        type=float,
+        default=120.0,
+        metavar="S",
+        help="a realtime holder silent this long loses control (default 120; 0: never)",
+    )
     add_zenoh_args(pio)
     add_cpus_arg(pio)
     pio.set_defaults(func=cmd_server_pioneer)

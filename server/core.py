@@ -133,9 +133,12 @@ class RobotServer:
         cycle: float | None = None,
         on_step: Callable[[StepResult], None] | None = None,
         wake: threading.Event | None = None,
+        lease: float = 120.0,
     ) -> None:
         """``wake``: set whenever a command or control change is queued (a loop serving many
-        robots waits on one event for all of them, server/multi.py)."""
+        robots waits on one event for all of them, server/multi.py). ``lease``: a realtime
+        holder silent this long (s) loses control, as if it had closed (0: never); the
+        watchdog has stopped the robot long before. In lockstep a holder may be silent."""
         if clock not in ("realtime", "lockstep"):
             raise ValueError(f"clock must be realtime or lockstep, got {clock!r}")
         if clock == "lockstep" and backend.kind != "sim":
@@ -148,6 +151,7 @@ class RobotServer:
         self.clock = clock
         self.speedup = speedup
         self.watchdog = watchdog
+        self.lease = lease
         self.on_step = on_step
         self._wake = wake
         self.stats = ServerStats()
@@ -580,9 +584,17 @@ class RobotServer:
         # in lockstep the robot moves only when its holder steps it: a silent client leaves it
         # standing, and a stop timed by the wall clock (a slow decision, a slow fsync) would
         # turn the run into another run (tests/integration/test_server_faults.py)
-        if self._tripped or self.watchdog <= 0 or self.clock == "lockstep":
+        if self.clock == "lockstep":
             return
-        if time.monotonic() - self._last_cmd > self.watchdog:
+        silent = time.monotonic() - self._last_cmd
+        if self.holder is not None and 0 < self.lease < silent:
+            log.warning("robot %s: %r silent for %.0f s, control released", self.robot_id,
+                        self.holder, silent)  # fmt: skip
+            self._release(f"silent for {self.lease:g} s")
+            return
+        if self._tripped or self.watchdog <= 0:
+            return
+        if silent > self.watchdog:
             sip = self._last_sip
             moving = self.holder is not None or (
                 sip is not None and (abs(sip.v) > 1e-6 or abs(sip.w) > 1e-6)

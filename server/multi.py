@@ -135,6 +135,7 @@ class MultiSimServer:
         shared: bool = False,
         batch: bool = True,
         worlds_dir: WorldsDir | None = None,
+        lease: float = 120.0,
     ) -> None:
         if not sims:
             raise ValueError("a multi-robot server needs at least one robot")
@@ -157,6 +158,7 @@ class MultiSimServer:
                 speedup=speedup,
                 watchdog=watchdog,
                 wake=self.wake,
+                lease=lease,
             )
             for rid, sim in zip(self.ids, self.sims, strict=True)
         ]

@@ -146,6 +146,31 @@ def test_any_client_may_emergency_stop_and_the_holder_loses_control(
         stop.set()
 
 
+def test_a_silent_holder_loses_control_after_its_lease(session: zenoh.Session) -> None:
+    """Issue 30, finding 7 (part): a holder that went silent kept the robot until someone
+    E-stopped it. Past the lease (realtime) the server releases it, and another may OPEN."""
+    backend = BrokenSim()
+    server = RobotServer(session, "r1", backend, clock="realtime", speedup=10, lease=1.0)
+    stop = _Stop()
+    stop.thread = threading.Thread(target=server.run, args=(stop,), daemon=True)
+    stop.thread.start()
+    try:
+        silent = RobotClient(session, "r1", name="silent")
+        silent.wait_info()
+        silent.take_control()
+        silent.send(Cmd.VEL, 0.2)
+        assert server.holder == "silent" or wait_until(lambda: server.holder == "silent", 3)
+        assert wait_until(lambda: server.holder is None, 5), "the silent holder kept control"
+        other = RobotClient(session, "r1", name="other")
+        other.wait_info()
+        other.take_control()
+        assert server.holder == "other"
+        other.close()
+        silent.close()
+    finally:
+        stop.set()
+
+
 def test_a_deceleration_under_the_floor_is_refused_so_stop_still_stops(
     session: zenoh.Session,
 ) -> None:
