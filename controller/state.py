@@ -38,6 +38,7 @@ import math
 import os
 import tempfile
 import zipfile
+import zlib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -117,6 +118,18 @@ NEW_COUNTERS: dict[str, int] = {"near_misses": 3}
 HEADER = "__header__"
 #: What a header's params and counters may hold: JSON scalars only.
 _SCALARS = (bool, int, float, str)
+#: What a damaged or foreign archive raises while it is read (a bad deflate stream is a
+#: zlib.error, an unknown compression NotImplementedError, an encrypted member RuntimeError).
+_UNREADABLE = (
+    zipfile.BadZipFile,
+    zlib.error,
+    NotImplementedError,
+    RuntimeError,
+    ValueError,
+    OSError,
+    EOFError,
+    KeyError,
+)
 #: Bounds checked before anything is allocated: the file's size, its members' total unpacked
 #: size (a CM's state is a few hundred kB), the number of members and the header's size.
 MAX_FILE_BYTES = 64 * 1024 * 1024
@@ -261,7 +274,7 @@ def load_state(path: str | os.PathLike[str]) -> StateRecord:
             raw = {n: np.array(npz[n]) for n in names}
     except StateError:
         raise
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError, MemoryError) as e:
+    except (*_UNREADABLE, MemoryError) as e:
         raise StateError(f"{target}: not a readable state file (corrupt or truncated: {e})") from e
     try:
         header = json.loads(raw.pop(HEADER).tobytes().decode("utf-8"))
@@ -346,7 +359,7 @@ def _check_members(target: str, data: bytes) -> None:
                     )
     except StateError:
         raise
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as e:
+    except _UNREADABLE as e:
         raise StateError(f"{target}: not a readable state file (corrupt or truncated: {e})") from e
 
 

@@ -62,6 +62,8 @@ MAX_LAG_CYCLES = 5
 LATENCY_SAMPLES = 10_000
 #: Messages handled per loop turn at most (every sender's turn comes within it; the rest wait).
 DRAIN_BUDGET = 256
+#: Refusal events for undecodable payloads a second at most (the rest are only counted).
+BAD_EVENTS_PER_S = 50
 #: The longest text of a sender's an event repeats (a client name, a refusal's reason).
 ECHO_CHARS = 400
 #: The least deceleration a holder may set (SETA/SETRA with a negative argument): STOP, E-stop
@@ -166,6 +168,9 @@ class RobotServer:
         #: A command being prepared off the loop (a world file loading): the command, the
         #: worker's result box and its done flag. The holder's next commands wait for it.
         self._loading: tuple[Command, dict[str, Any], threading.Event] | None = None
+        #: The rest of the batch whose command started the load, run after it.
+        self._after_load: list[Command] = []
+        self._bad_events = (0.0, 0)  # (second, refusal events of bad payloads in it)
         self._log_refused = RateLog(log, logging.INFO)
         self._log_bad = RateLog(log, logging.WARNING)
         self._last_cmd = time.monotonic()
@@ -210,7 +215,8 @@ class RobotServer:
             if size > MAX_COMMAND_BYTES:
                 inbox.put(sender, "cmd", None, size)  # counted, never read
             else:
-                inbox.put(sender, "cmd", (sample.payload.to_bytes(), time.perf_counter()))
+                data = (sample.payload.to_bytes(), time.perf_counter())
+                inbox.put(sender, "cmd", data, size, keep=self.holder)
 
         def on_control(sample: zenoh.Sample) -> None:
             inbox.put_control(
@@ -348,10 +354,20 @@ class RobotServer:
         self._event(EventKind.REFUSED, client=client, cmd=cmd, reason=reason)
 
     def _bad(self, sender: str, why: str) -> None:
+        """A payload that does not decode: counted, logged at a bounded rate, and answered with
+        a refusal event, at most :data:`BAD_EVENTS_PER_S` a second (a flood of garbage must
+        not become a flood of events)."""
         self.stats.bad_packets += 1
         self.stats.last_bad = clip(why)
         self._log_bad("bad command payload #%d: %s", self.stats.bad_packets, self.stats.last_bad)
-        self._refuse(sender, f"bad command payload: {why}")
+        second = float(int(time.monotonic()))
+        at, n = self._bad_events
+        n = n + 1 if at == second else 1
+        self._bad_events = (second, n)
+        if n <= BAD_EVENTS_PER_S:
+            self._refuse(sender, f"bad command payload: {why}")
+        else:
+            self.stats.refused += 1
 
     def _handle_payload(self, sender: str, data: bytes, arrived: float) -> None:
         """Handle one command payload from the client ``sender`` (its key's last chunk)."""
@@ -376,11 +392,17 @@ class RobotServer:
             self._bad(sender, str(e))
             return
         c.client = sender
-        if isinstance(c, Command):
-            self._handle_command(c)
-        else:
-            for one in c.commands():
-                self._handle_command(one)
+        self._run_commands([c] if isinstance(c, Command) else c.commands())
+
+    def _run_commands(self, cmds: list[Command]) -> None:
+        """Handle ``cmds`` in order; those after one that starts a load off the loop wait for
+        the load (:meth:`_finish_prepared` runs them), as the holder's later messages do."""
+        for i, one in enumerate(cmds):
+            before = self._loading
+            self._handle_command(one)
+            if self._loading is not None and self._loading is not before:
+                self._after_load = cmds[i + 1 :]
+                return
 
     def _handle_command(self, c: Command) -> None:
         name = c.cmd.name
@@ -477,6 +499,7 @@ class RobotServer:
                 self._inbox.poke()
 
         self._loading = (c, box, done)
+        self.backend.stop()  # the world is about to change: stand still until it has
         threading.Thread(target=run, name=f"{self.robot_id}-{name.lower()}", daemon=True).start()
 
     def _finish_prepared(self) -> None:
@@ -484,6 +507,13 @@ class RobotServer:
             return
         c, box, _ = self._loading
         self._loading = None
+        rest, self._after_load = self._after_load, []
+        self._commit_prepared(c, box)
+        if c.client == self.holder:
+            self._note_valid()  # the wait was ours, not the client's silence
+            self._run_commands(rest)
+
+    def _commit_prepared(self, c: Command, box: dict[str, Any]) -> None:
         name = c.cmd.name
         if c.client != self.holder:
             self._refuse(c.client, f"{name}: control changed while it was prepared", name)
@@ -544,7 +574,7 @@ class RobotServer:
         endpoint); False if the inbox dropped it. Thread-safe; the loop thread handles it
         exactly as a command from zenoh: ``cmd.client`` takes control with OPEN, is refused
         while another client holds it, and feeds the watchdog."""
-        return self._inbox.put(cmd.client, "local", cmd)
+        return self._inbox.put(cmd.client, "local", cmd, keep=self.holder)
 
     def _drain(self, block: float | None = None) -> int:
         """Handle what is queued, at most :data:`DRAIN_BUDGET` messages, every sender in turn;
@@ -559,7 +589,9 @@ class RobotServer:
             got = self._inbox.take(skip=self.holder if busy else None)
             if got is None:
                 break
-            sender, kind, payload = got
+            sender, kind, payload, seq = got
+            for key, alive in self._inbox.take_control(before=seq):  # in arrival order
+                self._handle_control(key, alive)
             try:
                 if kind == "cmd":
                     if payload is not None:  # None: dropped for its size, counted by the inbox
@@ -578,6 +610,8 @@ class RobotServer:
         if self._pending <= 0:
             return False
         self._pending -= 1
+        if not self._pending:
+            self._inbox.poke()  # the holder's next commands, held while the steps ran
         return True
 
     def _check_watchdog(self) -> None:

@@ -5,8 +5,9 @@ A callback only appends to its sender's queue (the sender is the last chunk of t
 messages out. Nothing a peer sends can make it grow without bound or starve another sender:
 
 - a command payload over :data:`MAX_COMMAND_BYTES` is dropped in the callback, unread;
-- each sender has at most :data:`PER_SENDER` queued messages and at most :data:`MAX_SENDERS`
-  senders have messages queued at once; past either bound a message is dropped;
+- each sender has at most :data:`PER_SENDER` queued messages, at most :data:`MAX_SENDERS`
+  senders have messages queued at once and at most :data:`MAX_QUEUED_BYTES` are queued in all;
+  past any bound a message is dropped, except that the holder always finds a place;
 - the loop takes the senders in turn, one message each, so a flood from one sender delays
   another's next command by one message per flooding sender, not by the flood;
 - control changes (a client's liveliness token coming and going) are kept as the last state of
@@ -23,27 +24,33 @@ import threading
 from collections import OrderedDict, deque
 from typing import Any
 
-#: The largest command message read (bytes). A cycle's batch of 64 commands takes a few kB.
-MAX_COMMAND_BYTES = 64 * 1024
+#: The largest command message read (bytes). A cycle's batch of commands takes well under 1 kB.
+MAX_COMMAND_BYTES = 16 * 1024
 #: Messages queued per sender; a lockstep client has one in flight, a realtime one one a cycle.
 PER_SENDER = 64
-#: Senders with messages queued at once.
+#: Senders with messages queued at once (the holder always finds a place).
 MAX_SENDERS = 64
+#: Bytes queued at once, every sender's (the holder's are always taken, within PER_SENDER).
+MAX_QUEUED_BYTES = 4 * 1024 * 1024
 #: Control tokens whose last change is kept until the loop reads it.
 MAX_CONTROL_KEYS = 1024
 
 
 class Inbox:
-    """Per-sender bounded queues of ``(kind, payload)`` plus coalesced control changes."""
+    """Per-sender bounded queues of ``(kind, payload)`` plus coalesced control changes, each
+    numbered in arrival order so that the loop can apply them in that order."""
 
     def __init__(self, wake: threading.Event | None = None) -> None:
         """``wake``: set on every put (a loop serving many robots waits on one for all)."""
         self._lock = threading.Lock()
         self._ready = threading.Event()
         self._wake = wake
-        self._senders: OrderedDict[str, deque[tuple[str, Any]]] = OrderedDict()
-        self._control: OrderedDict[str, bool] = OrderedDict()
-        #: Messages dropped because their sender's queue or the sender table was full.
+        self._seq = 0
+        self._bytes = 0
+        self._senders: OrderedDict[str, deque[tuple[int, str, Any, int]]] = OrderedDict()
+        self._control: OrderedDict[str, tuple[bool, int]] = OrderedDict()
+        #: Messages dropped because their sender's queue, the sender table or the byte budget
+        #: was full.
         self.dropped = 0
         #: Command payloads dropped unread for their size.
         self.oversize = 0
@@ -55,23 +62,31 @@ class Inbox:
         if self._wake is not None:
             self._wake.set()
 
-    def put(self, sender: str, kind: str, payload: Any, size: int = 0) -> bool:
-        """Queue ``payload`` from ``sender``; False (and counted) if it was dropped."""
+    def put(
+        self, sender: str, kind: str, payload: Any, size: int = 0, keep: str | None = None
+    ) -> bool:
+        """Queue ``payload`` (``size`` bytes) from ``sender``; False (and counted) if it was
+        dropped. ``keep``: the holder, who finds a place whatever the others have queued."""
         if size > MAX_COMMAND_BYTES:
             with self._lock:
                 self.oversize += 1
             return False
         with self._lock:
             q = self._senders.get(sender)
-            if q is None:
-                if len(self._senders) >= MAX_SENDERS:
-                    self.dropped += 1
-                    return False
-                q = self._senders[sender] = deque()
-            if len(q) >= PER_SENDER:
+            mine = sender == keep and keep is not None
+            if q is None and len(self._senders) >= MAX_SENDERS and not mine:
                 self.dropped += 1
                 return False
-            q.append((kind, payload))
+            if (q is not None and len(q) >= PER_SENDER) or (
+                self._bytes + size > MAX_QUEUED_BYTES and not mine
+            ):
+                self.dropped += 1
+                return False
+            if q is None:
+                q = self._senders[sender] = deque()
+            self._seq += 1
+            q.append((self._seq, kind, payload, size))
+            self._bytes += size
         self._signal()
         return True
 
@@ -84,7 +99,8 @@ class Inbox:
             elif len(self._control) >= MAX_CONTROL_KEYS and key != keep:
                 self.control_dropped += 1
                 return
-            self._control[key] = alive
+            self._seq += 1
+            self._control[key] = (alive, self._seq)
         self._signal()
 
     def poke(self) -> None:
@@ -95,32 +111,40 @@ class Inbox:
         """Wait up to ``timeout`` s for something to take; True if something may be there."""
         return self._ready.wait(timeout)
 
-    def take_control(self) -> list[tuple[str, bool]]:
-        """Every pending control change, oldest first."""
+    def take_control(self, before: int | None = None) -> list[tuple[str, bool]]:
+        """The pending control changes that came before message number ``before`` (every one
+        if None), oldest first."""
         with self._lock:
-            out = list(self._control.items())
-            self._control.clear()
-            if not self._senders:
+            out = []
+            for key, (alive, seq) in list(self._control.items()):
+                if before is not None and seq > before:
+                    break  # ordered by arrival: the rest came later
+                out.append((key, alive))
+                del self._control[key]
+            if not self._senders and not self._control:
                 self._ready.clear()
         return out
 
-    def take(self, skip: str | None = None) -> tuple[str, str, Any] | None:
-        """The next message ``(sender, kind, payload)``, the senders in turn; None when empty.
+    def take(self, skip: str | None = None) -> tuple[str, str, Any, int] | None:
+        """The next message ``(sender, kind, payload, number)``, the senders in turn; None when
+        there is none to take.
 
         ``skip``: a sender whose messages stay queued (the holder's, while the steps it asked
-        for run: its next commands belong after them)."""
+        for run or its world loads: its next commands belong after them). Until the next put
+        or :meth:`poke`, :meth:`wait` then waits rather than report them again."""
         with self._lock:
             for sender in list(self._senders):
                 if sender == skip:
                     continue
                 q = self._senders[sender]
-                kind, payload = q.popleft()
+                seq, kind, payload, size = q.popleft()
+                self._bytes -= size
                 if q:
                     self._senders.move_to_end(sender)  # the others go first next time
                 else:
                     del self._senders[sender]
-                return sender, kind, payload
-            if not self._senders and not self._control:
+                return sender, kind, payload, seq
+            if not self._control:  # nothing, or only the skipped sender's: nothing to do now
                 self._ready.clear()
             return None
 

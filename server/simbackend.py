@@ -43,7 +43,10 @@ class SimBackend:
         wd = self.worlds_dir
         if wd is not None:
             name = os.path.basename(arg)
-            inside = arg == name or Path(arg).expanduser().parent.resolve() == wd.path
+            try:
+                inside = arg == name or Path(arg).expanduser().parent.resolve() == wd.path
+            except (OSError, RuntimeError):  # a link loop: outside, said as for any other path
+                inside = False
             if inside:
                 try:
                     return os.fspath(wd.resolve(name))

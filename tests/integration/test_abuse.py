@@ -20,6 +20,7 @@ from zenoh_helpers import free_port, session_to, start_server, stderr_of, stop, 
 from client.robot import RobotClient
 from hsoc.bench_soak import rss_kib
 from protocol import Cmd, Command, Event, EventKind, Sip, decode, encode, keys
+from server.core import BAD_EVENTS_PER_S
 
 
 class Tap:
@@ -119,7 +120,7 @@ def test_refusals_echo_and_log_only_a_bounded_part_of_what_a_peer_sent() -> None
             robot = RobotClient(s, "r1", name="watcher")
             robot.wait_info(10.0)
             big_name = msgpack.packb(
-                {"v": 1, "type": "cmd", "cmd": "VEL", "arg": 0.1, "client": "x" * 50_000}
+                {"v": 1, "type": "cmd", "cmd": "VEL", "arg": 0.1, "client": "x" * 10_000}
             )
             big_world = encode(Command(Cmd.SIM_LOAD_WORLD, "w" * 5000, client="evil"))
             not_held = encode(Command(Cmd.VEL, 0.3, client="evil"))
@@ -137,7 +138,10 @@ def test_refusals_echo_and_log_only_a_bounded_part_of_what_a_peer_sent() -> None
             refusals = [(e, size) for _, e, size in tap.events if e.kind == EventKind.REFUSED]
             tap.close()
             robot.close()
-        assert len(refusals) >= n
+        # the commands refused for not holding control are all answered; the undecodable
+        # ones at most BAD_EVENTS_PER_S a second
+        held = [e for e, _ in refusals if e.data.get("cmd") == "VEL"]
+        assert len(held) == n // 3 and len(refusals) - len(held) >= BAD_EVENTS_PER_S
         assert max(size for _, size in refusals) < 1024, max(size for _, size in refusals)
         assert {e.data["client"] for e, _ in refusals} == {"evil"}
         log = stderr_of(server)

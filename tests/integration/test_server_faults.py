@@ -27,6 +27,7 @@ from zenoh_helpers import (
 
 from client.robot import ControlRefused, RobotClient, Update
 from protocol import Cmd, Command, Event, EventKind, Sip, decode, encode, keys
+from server.core import BAD_EVENTS_PER_S
 
 
 def oa_client(port: int, steps: int, *args: str) -> subprocess.Popen[str]:
@@ -209,7 +210,9 @@ def test_garbage_on_the_command_key_is_counted_refused_and_the_server_keeps_step
         assert wait_until(lambda: robot.stats()["bad_packets"] == len(bad), 5)
         stats = robot.stats()
         assert stats["refused"] >= len(bad)
-        assert wait_until(lambda: w.kinds().count("refused") >= len(bad), 3)
+        # each is answered with a refusal event, up to BAD_EVENTS_PER_S a second (the rest are
+        # counted only: a flood of garbage must not become a flood of events)
+        assert wait_until(lambda: w.kinds().count("refused") >= BAD_EVENTS_PER_S, 3)
         assert wait_until(lambda: w.sips[-1].seq > seq0 + 10, 3), "the server stopped stepping"
         # and it still obeys a valid client
         robot.take_control()

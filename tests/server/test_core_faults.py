@@ -183,7 +183,7 @@ def test_a_deceleration_under_the_floor_is_refused_so_stop_still_stops(
         driver.take_control()
         for cmd, arg in [(Cmd.SETA, -0.0001), (Cmd.SETRA, -0.01), (Cmd.SETA, -0.2)]:
             driver.send(cmd, arg)
-        assert wait_until(lambda: server.stats.by_cmd.get("SETA", 0) + server.stats.refused >= 3, 3)
+        assert wait_until(lambda: backend.sim._drive.decel == pytest.approx(0.2), 3)  # the last
         assert server.stats.refused == 2 and server.stats.by_cmd.get("SETA") == 2
         assert backend.sim._drive.decel == pytest.approx(0.2)  # the one above the floor applied
         driver.close()

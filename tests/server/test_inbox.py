@@ -4,7 +4,14 @@ from __future__ import annotations
 
 import threading
 
-from server.inbox import MAX_COMMAND_BYTES, MAX_CONTROL_KEYS, MAX_SENDERS, PER_SENDER, Inbox
+from server.inbox import (
+    MAX_COMMAND_BYTES,
+    MAX_CONTROL_KEYS,
+    MAX_QUEUED_BYTES,
+    MAX_SENDERS,
+    PER_SENDER,
+    Inbox,
+)
 
 
 def _drain(box: Inbox, skip: str | None = None) -> list[tuple[str, object]]:
@@ -12,6 +19,32 @@ def _drain(box: Inbox, skip: str | None = None) -> list[tuple[str, object]]:
     while (got := box.take(skip)) is not None:
         out.append((got[0], got[2]))
     return out
+
+
+def test_the_holder_finds_a_place_when_others_fill_the_tables() -> None:
+    box = Inbox()
+    for i in range(MAX_SENDERS):
+        box.put(f"s{i}", "cmd", i, MAX_COMMAND_BYTES)
+    assert not box.put("stranger", "cmd", 0)
+    assert box.put("holder", "cmd", "VEL", 100, keep="holder")
+
+
+def test_the_bytes_queued_are_bounded() -> None:
+    box = Inbox()
+    kept = sum(box.put(f"s{i % MAX_SENDERS}", "cmd", i, MAX_COMMAND_BYTES) for i in range(2000))
+    assert kept * MAX_COMMAND_BYTES <= MAX_QUEUED_BYTES < (kept + 1) * MAX_COMMAND_BYTES
+    assert box.dropped == 2000 - kept
+
+
+def test_control_changes_and_messages_come_out_in_arrival_order() -> None:
+    box = Inbox()
+    box.put_control("k/a", False)  # a holder vanishes ...
+    box.put("b", "cmd", "OPEN")  # ... then another asks for control
+    box.put_control("k/c", True)
+    got = box.take()
+    assert got is not None and got[2] == "OPEN"
+    assert box.take_control(before=got[3]) == [("k/a", False)]  # the vanish first
+    assert box.take_control() == [("k/c", True)]
 
 
 def test_a_flooding_sender_is_cut_at_its_bound_and_the_others_still_get_in() -> None:
@@ -58,7 +91,9 @@ def test_a_skipped_sender_keeps_its_messages_queued_in_order() -> None:
     box.put("other", "cmd", "E_STOP")
     assert _drain(box, skip="holder") == [("other", "E_STOP")]
     assert box.queued() == 2
-    assert box.wait(0)  # still something to take
+    assert not box.wait(0)  # nothing to take now: a loop waits instead of spinning
+    box.poke()  # the holder's steps are done
+    assert box.wait(0)
     assert _drain(box) == [("holder", 1), ("holder", 2)]
     assert not box.wait(0)
 
