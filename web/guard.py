@@ -17,6 +17,7 @@ Everything it refuses is counted (:attr:`Guard.refused`, by reason).
 
 from __future__ import annotations
 
+import contextlib
 import ipaddress
 import json
 import time
@@ -109,7 +110,8 @@ class Guard:
             await self.app(scope, receive, send)
             return
         login = scope.get("path") in LOGIN_PATHS
-        if login and not self._login_allowed(scope):
+        attempt = self._login_attempt(scope) if login else None
+        if login and attempt is None:
             self._count("login_rate")
             await _reply(
                 send,
@@ -153,8 +155,8 @@ class Guard:
                 return
             if msg["type"] == "http.response.start":
                 started = True
-                if login and msg.get("status") in (401, 403):
-                    self._login_failed(scope)
+                if attempt is not None and msg.get("status") not in (401, 403):
+                    self._login_succeeded(scope, attempt)
                 msg = dict(msg)
                 msg["headers"] = [*msg.get("headers", ()), *HEADERS]
             await send(msg)
@@ -179,11 +181,20 @@ class Guard:
             times.popleft()
         return times
 
-    def _login_allowed(self, scope: Scope) -> bool:
-        return len(self._failures(scope)) < self.login_attempts
+    def _login_attempt(self, scope: Scope) -> float | None:
+        """Count a login attempt as failed until its answer says otherwise (so concurrent
+        guesses cannot all pass the check first); None when the address has no tries left."""
+        times = self._failures(scope)
+        if len(times) >= self.login_attempts:
+            return None
+        now = time.monotonic()
+        times.append(now)
+        return now
 
-    def _login_failed(self, scope: Scope) -> None:
-        self._failures(scope).append(time.monotonic())
+    def _login_succeeded(self, scope: Scope, attempt: float) -> None:
+        times = self._failures(scope)
+        with contextlib.suppress(ValueError):
+            times.remove(attempt)
 
 
 async def _reply(

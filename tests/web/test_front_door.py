@@ -7,6 +7,7 @@ from __future__ import annotations
 import asyncio
 import re
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -86,12 +87,26 @@ def test_a_foreign_host_is_refused_and_every_answer_carries_the_security_headers
 def test_login_guessing_is_slowed_to_ten_tries_a_minute(web: tuple[Any, str]) -> None:
     _, base = web
     with httpx2.Client(base_url=base, timeout=10) as h:
+        for _ in range(5):  # logging in does not count
+            assert h.post("/api/login", json={"token": TOKEN}).status_code == 200
         codes = [
             h.post("/api/login", json={"token": f"guess-{i:04d}"}).status_code for i in range(12)
         ]
         assert codes[:10] == [401] * 10 and codes[10:] == [429, 429], codes
         r = h.post("/api/login", json={"token": TOKEN})  # even the right one, for a while
         assert r.status_code == 429 and "retry-after" in r.headers
+
+
+def test_concurrent_guesses_get_no_more_than_ten_tries(web: tuple[Any, str]) -> None:
+    _, base = web
+
+    def guess(i: int) -> int:
+        with httpx2.Client(base_url=base, timeout=10) as h:
+            return h.post("/api/login", json={"token": f"guess-{i:04d}"}).status_code
+
+    with ThreadPoolExecutor(max_workers=20) as pool:
+        codes = list(pool.map(guess, range(40)))
+    assert codes.count(401) <= 10 and codes.count(401) + codes.count(429) == 40, codes
 
 
 def test_the_token_file_logs_in_and_keeps_the_token_out_of_ps(web: tuple[Any, str]) -> None:
