@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import sqlite3
 import subprocess
 import threading
 import time
@@ -294,6 +295,18 @@ def test_rust_log_leaves_a_json_result_alone() -> None:
     assert json.loads(proc.stdout.strip().splitlines()[-1])["steps"] == 20
 
 
+def _recorded_steps(db: Path) -> int:
+    """The steps the history at ``db`` has recorded for its run so far (0: none yet)."""
+    if not db.exists():
+        return 0
+    try:
+        with contextlib.closing(sqlite3.connect(f"file:{db}?mode=ro", uri=True)) as c:
+            row = c.execute("SELECT MAX(steps) FROM runs").fetchone()
+    except sqlite3.Error:
+        return 0
+    return int(row[0] or 0) if row else 0
+
+
 def test_a_run_whose_record_cannot_be_written_exits_4_and_says_so(
     tmp_path: Path, tmpfs: Tmpfs
 ) -> None:
@@ -310,7 +323,8 @@ def test_a_run_whose_record_cannot_be_written_exits_4_and_says_so(
                 "client", "--connect", endpoint(port), "--controller", "oa", "--steps", "20000",
                 "--keep-going", "--data-dir", str(d), "--json",
             )  # fmt: skip
-            assert wait_until(lambda: (d / "history.sqlite-wal").exists(), 30), "no history"
+            # the run is recorded and under way (its first rows written) before the disk fills
+            assert wait_until(lambda: _recorded_steps(d / "history.sqlite") > 20, 60), "no run"
             with open(d / "filler", "wb") as f, contextlib.suppress(OSError):
                 while True:
                     f.write(b"\0" * 65536)
