@@ -10,7 +10,6 @@ from __future__ import annotations
 import os
 import threading
 import time
-from typing import Any
 
 import msgpack
 import pytest
@@ -150,8 +149,10 @@ def test_refusals_echo_and_log_only_a_bounded_part_of_what_a_peer_sent() -> None
         stop(server)
 
 
-def _steps(tap: Tap, after: float) -> int:
-    return sum(1 for at, _ in tap.sips if at > after)
+def _steps(tap: Tap, after_seq: int) -> int:
+    """SIPs of cycles after ``after_seq`` (by the SIP's own count: SIPs and events travel on
+    different keys, so their arrival order here is not the server's)."""
+    return sum(1 for _, sip in tap.sips if sip.seq > after_seq)
 
 
 @pytest.mark.parametrize("robots", [1, 2])
@@ -175,21 +176,21 @@ def test_a_long_sim_step_leaves_an_e_stop_other_robots_and_sigterm_their_turn(
             assert wait_until(
                 lambda: any("1000" in str(e.data.get("reason")) for _, e, _ in tap.events), 5
             )
-            holder.send(Cmd.SIM_STEP, 1000)
-            assert wait_until(lambda: len(tap.sips) > 20, 10), "the steps do not run"
-            if robots == 2:  # r2's client steps while r1's thousand run
+            r2 = None
+            if robots == 2:  # ready before r1's thousand start: r2's step goes between them
                 r2 = RobotClient(other, "r2", name="second")
                 r2.wait_info(10.0)
                 r2.take_control()
-                got: list[Any] = []
-                for _ in range(10):
-                    r2.send(Cmd.SIM_STEP)
-                    u = r2.next_update(timeout=5.0)
-                    assert u is not None, "robot r2 got no SIP while r1 stepped"
-                    got.append(u)
-                assert holder.stats()["steps_pending"] > 0, "r2 waited for r1's steps"
-                r2.close()
+                r2.next_update(timeout=5.0)  # its state after the grant
             e_stop = RobotClient(other, "r1", name="e-stopper")
+            holder.send(Cmd.SIM_STEP, 1000)
+            assert wait_until(lambda: len(tap.sips) > 20, 10), "the steps do not run"
+            if r2 is not None:
+                r2.send(Cmd.SIM_STEP)
+                u = r2.next_update(timeout=5.0)
+                assert u is not None, "robot r2 got no SIP while r1 stepped"
+                r1_then = max(sip.seq for _, sip in tap.sips)
+                assert r1_then < 1000, "r2 waited for r1's steps"
             e_stop.send(Cmd.E_STOP)
             assert wait_until(
                 lambda: any(
@@ -198,9 +199,9 @@ def test_a_long_sim_step_leaves_an_e_stop_other_robots_and_sigterm_their_turn(
                 ),
                 5,
             ), "the E-stop was not obeyed"
-            released = next(
-                at
-                for at, e, _ in tap.events
+            released = next(  # the cycle the release happened in
+                e.seq
+                for _, e, _ in tap.events
                 if e.kind == EventKind.CONTROL and e.data.get("granted") is False
             )
             time.sleep(0.5)
@@ -209,7 +210,9 @@ def test_a_long_sim_step_leaves_an_e_stop_other_robots_and_sigterm_their_turn(
             tap.close()
             e_stop.close()
             holder.close()
-        assert late <= 2, f"{late} steps after the E-stop"
+            if r2 is not None:
+                r2.close()
+        assert late <= 1, f"{late} steps after the E-stop"
         assert st["steps_pending"] == 0 and st["steps"] < 1000, st
     finally:
         _, err = stop(server)
