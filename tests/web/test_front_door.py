@@ -5,7 +5,6 @@
 from __future__ import annotations
 
 import asyncio
-import re
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -14,7 +13,8 @@ from typing import Any
 import httpx2
 import pytest
 import websockets
-from zenoh_helpers import endpoint, free_port, start, stop
+from web_helpers import start_web
+from zenoh_helpers import free_port, stop
 
 from hsoc.bench_soak import rss_kib
 
@@ -23,22 +23,11 @@ pytestmark = pytest.mark.timeout(120)
 TOKEN = "front-door-token-0123456789"
 
 
-def _web(*args: str) -> tuple[Any, str]:
-    web = start(
-        "web", "--port", str(free_port()), "--connect", endpoint(free_port()), *args,
-        log_level="warning",
-    )  # fmt: skip
-    line = web.stdout.readline() if web.stdout else ""
-    m = re.search(r"(http://127\.0\.0\.1:\d+)/", line)
-    assert m, f"no dashboard URL in {line!r}"
-    return web, m.group(1)
-
-
 @pytest.fixture
 def web(tmp_path: Path) -> Iterator[tuple[Any, str]]:
     tokens = tmp_path / "tokens"
     tokens.write_text(f"# the operators\nalice:{TOKEN}\n")
-    proc, base = _web("--token-file", str(tokens), "--max-viewers", "2")
+    proc, base = start_web(free_port(), "--token-file", str(tokens), "--max-viewers", "2")
     try:
         yield proc, base
     finally:

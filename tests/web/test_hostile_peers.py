@@ -4,7 +4,6 @@ daemon token whose name is not a key chunk, and a fake robot whose stats hold Na
 
 from __future__ import annotations
 
-import re
 import time
 from collections.abc import Iterator
 from typing import Any
@@ -13,8 +12,8 @@ import httpx2
 import msgpack
 import pytest
 import zenoh
-from web_helpers import wait_for
-from zenoh_helpers import endpoint, free_port, start, stop
+from web_helpers import start_web, wait_for
+from zenoh_helpers import endpoint, free_port, stop
 
 from hsoc.zconf import ZenohOptions, open_session
 from protocol import RobotInfo, encode, keys
@@ -29,15 +28,13 @@ AUTH = {"Authorization": f"Bearer {TOKEN}"}
 def peer_and_web() -> Iterator[tuple[zenoh.Session, str]]:
     zport = free_port()
     peer = open_session(ZenohOptions(listen=[endpoint(zport)], connect=[]))
-    web = start(
-        "web", "--port", str(free_port()), "--token", TOKEN, "--connect", endpoint(zport),
-        log_level="warning",
-    )  # fmt: skip
     try:
-        line = web.stdout.readline() if web.stdout else ""
-        m = re.search(r"(http://127\.0\.0\.1:\d+)/", line)
-        assert m, f"no dashboard URL in {line!r}"
-        yield peer, m.group(1)
+        web, base = start_web(zport, "--token", TOKEN)
+    except BaseException:
+        peer.close()
+        raise
+    try:
+        yield peer, base
     finally:
         _, err = stop(web)
         peer.close()

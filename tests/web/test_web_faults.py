@@ -3,14 +3,13 @@ the truth. Every part is its own process: simulator, runs daemon, two dashboards
 
 from __future__ import annotations
 
-import re
 import time
 from pathlib import Path
 from typing import Any
 
 import httpx2
 import pytest
-from web_helpers import wait_for
+from web_helpers import start_web, wait_for
 from zenoh_helpers import endpoint, free_port, kill9, start, stop
 
 pytestmark = pytest.mark.timeout(150)
@@ -20,14 +19,7 @@ AUTH = {"Authorization": f"Bearer {TOKEN}"}
 
 
 def _web(zport: int) -> tuple[Any, str]:
-    web = start(
-        "web", "--port", str(free_port()), "--token", TOKEN, "--connect", endpoint(zport),
-        log_level="warning",
-    )  # fmt: skip
-    line = web.stdout.readline() if web.stdout else ""
-    m = re.search(r"(http://127\.0\.0\.1:\d+)/", line)
-    assert m, f"no dashboard URL in {line!r}"
-    return web, m.group(1)
+    return start_web(zport, "--token", TOKEN)
 
 
 def _run_step(h: httpx2.Client, run_id: str) -> int:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import re
 import socket
 import threading
 import time
@@ -11,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from fastapi.testclient import TestClient
-from zenoh_helpers import endpoint, start
+from zenoh_helpers import endpoint, free_port, start, stop
 
 from hsoc.zconf import ZenohOptions
 from web.settings import Settings
@@ -21,6 +22,21 @@ BOB = "bob-token-0123456789"
 ONE_TIME = "one-time-login-token-xyz"
 AUTH = {"Authorization": f"Bearer {ALICE}"}
 AUTH_BOB = {"Authorization": f"Bearer {BOB}"}
+
+
+def start_web(zport: int, *args: str) -> tuple[Any, str]:
+    """``hsoc web ARGS`` in its own process, connected to zenoh on ``zport``; the process and
+    the dashboard URL it prints."""
+    web = start(
+        "web", "--port", str(free_port()), "--connect", endpoint(zport), *args,
+        log_level="warning",
+    )  # fmt: skip
+    line = web.stdout.readline() if web.stdout else ""
+    m = re.search(r"(http://127\.0\.0\.1:\d+)/", line)
+    if not m:
+        _, err = stop(web)
+        raise AssertionError(f"no dashboard URL in {line!r}: {err[-2000:]}")
+    return web, m.group(1)
 
 
 def wait_for(pred: Callable[[], Any], timeout: float, what: str) -> Any:
