@@ -8,7 +8,6 @@ import math
 import time
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
 
 import pytest
 import zenoh
@@ -37,7 +36,8 @@ def _star(n: int) -> str:
 
 
 @pytest.fixture
-def served(tmp_path: Path) -> Iterator[tuple[Path, Any, zenoh.Session]]:
+def served(tmp_path: Path) -> Iterator[tuple[Path, _Tap, RobotClient]]:
+    """A realtime server with a worlds folder, a tap on its robot and a client in control."""
     worlds = tmp_path / "worlds"
     worlds.mkdir()
     (worlds / "room.toml").write_text(ROOM.format(name="room", extra=""))
@@ -49,7 +49,15 @@ def served(tmp_path: Path) -> Iterator[tuple[Path, Any, zenoh.Session]]:
     server = start_server(port, "--clock", "realtime", "--worlds-dir", str(worlds))
     try:
         with session_to(port) as s:
-            yield tmp_path, server, s
+            tap = _Tap(s)
+            robot = RobotClient(s, "r1", name="loader")
+            try:
+                robot.wait_info(10.0)
+                robot.take_control()
+                yield tmp_path, tap, robot
+            finally:
+                robot.close()
+                tap.close()
     finally:
         stop(server)
 
@@ -67,6 +75,12 @@ class _Tap:
                 keys.event("r1"), lambda m: self.events.append(decode(m.payload.to_bytes(), Event))
             ),
         ]
+
+    def load(self, robot: RobotClient, world: str) -> Event:
+        """Ask ``robot`` to load ``world``; its answer (RESET or refusal)."""
+        n = len(self.events)
+        robot.send(Cmd.SIM_LOAD_WORLD, world)
+        return self.answer(n)
 
     def answer(self, since: int) -> Event:
         """The first RESET or refused SIM_LOAD_WORLD after the first ``since`` events."""
@@ -89,57 +103,33 @@ class _Tap:
 
 
 def test_only_shipped_worlds_and_the_worlds_dir_load_and_refusals_tell_nothing(
-    served: tuple[Path, Any, zenoh.Session],
+    served: tuple[Path, _Tap, RobotClient],
 ) -> None:
-    root, _, s = served
-    tap = _Tap(s)
-    robot = RobotClient(s, "r1", name="loader")
-    robot.wait_info(10.0)
-    robot.take_control()
-    try:
-        reasons = []
-        for path in ["/etc/passwd", "/no/such/file.toml", str(root / "outside.toml")]:
-            n = len(tap.events)
-            robot.send(Cmd.SIM_LOAD_WORLD, path)
-            ans = tap.answer(n)
-            assert ans.kind == EventKind.REFUSED, ans
-            reasons.append(str(ans.data["reason"]).replace(path, "PATH"))
-        assert len(set(reasons)) == 1, reasons  # the same words, whatever is there
-        assert "no such" not in reasons[0] and "syntax" not in reasons[0]
-        for name in ["room.toml", str(root / "worlds" / "room.toml"), "table1"]:
-            n = len(tap.events)
-            robot.send(Cmd.SIM_LOAD_WORLD, name)
-            assert tap.answer(n).kind == EventKind.RESET, name
-    finally:
-        robot.close()
-        tap.close()
+    root, tap, robot = served
+    reasons = []
+    for path in ["/etc/passwd", "/no/such/file.toml", str(root / "outside.toml")]:
+        ans = tap.load(robot, path)
+        assert ans.kind == EventKind.REFUSED, ans
+        reasons.append(str(ans.data["reason"]).replace(path, "PATH"))
+    assert len(set(reasons)) == 1, reasons  # the same words, whatever is there
+    assert "no such" not in reasons[0] and "syntax" not in reasons[0]
+    for name in ["room.toml", str(root / "worlds" / "room.toml"), "table1"]:
+        assert tap.load(robot, name).kind == EventKind.RESET, name
 
 
 def test_a_big_world_loads_off_the_loop_and_every_load_gets_an_answer(
-    served: tuple[Path, Any, zenoh.Session],
+    served: tuple[Path, _Tap, RobotClient],
 ) -> None:
     """One 20,000-vertex polygon froze the loop for 11 minutes (a quadratic simplicity check
     on the loop's thread); a deeply nested file got no answer at all."""
-    _, _, s = served
-    tap = _Tap(s)
-    robot = RobotClient(s, "r1", name="loader")
-    robot.wait_info(10.0)
-    robot.take_control()
-    try:
-        n = len(tap.events)
-        t0 = time.monotonic()
-        robot.send(Cmd.SIM_LOAD_WORLD, "star.toml")
-        assert tap.answer(n).kind == EventKind.RESET
-        t1 = time.monotonic()
-        during = [t for t in tap.sips if t0 <= t <= t1]
-        gaps = [b - a for a, b in zip([t0, *during], [*during, t1], strict=True)]
-        assert max(gaps) < 0.5, f"the loop stalled {max(gaps):.2f} s while the world loaded"
-        for name, words in [("huge.toml", "more than"), ("deep.toml", "nests too deeply")]:
-            n = len(tap.events)
-            robot.send(Cmd.SIM_LOAD_WORLD, name)
-            ans = tap.answer(n)
-            assert ans.kind == EventKind.REFUSED and words in str(ans.data["reason"]), ans
-        assert robot.stats()["steps"] > 0
-    finally:
-        robot.close()
-        tap.close()
+    _, tap, robot = served
+    t0 = time.monotonic()
+    assert tap.load(robot, "star.toml").kind == EventKind.RESET
+    t1 = time.monotonic()
+    during = [t for t in tap.sips if t0 <= t <= t1]
+    gaps = [b - a for a, b in zip([t0, *during], [*during, t1], strict=True)]
+    assert max(gaps) < 0.5, f"the loop stalled {max(gaps):.2f} s while the world loaded"
+    for name, words in [("huge.toml", "more than"), ("deep.toml", "nests too deeply")]:
+        ans = tap.load(robot, name)
+        assert ans.kind == EventKind.REFUSED and words in str(ans.data["reason"]), ans
+    assert robot.stats()["steps"] > 0

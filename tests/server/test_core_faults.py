@@ -11,6 +11,7 @@ import signal
 import threading
 import time
 from collections.abc import Callable, Iterator
+from typing import Any
 
 import pytest
 import zenoh
@@ -59,8 +60,10 @@ class _Stop(threading.Event):
             self.thread.join(10)
 
 
-def _serve(session: zenoh.Session, backend: BrokenSim) -> tuple[RobotServer, threading.Event]:
-    server = RobotServer(session, "r1", backend, clock="realtime", speedup=10)
+def _serve(
+    session: zenoh.Session, backend: BrokenSim, **kw: Any
+) -> tuple[RobotServer, threading.Event]:
+    server = RobotServer(session, "r1", backend, clock="realtime", speedup=10, **kw)
     stop = _Stop()
     stop.thread = threading.Thread(target=server.run, args=(stop,), daemon=True)
     stop.thread.start()
@@ -149,11 +152,7 @@ def test_any_client_may_emergency_stop_and_the_holder_loses_control(
 def test_a_silent_holder_loses_control_after_its_lease(session: zenoh.Session) -> None:
     """Issue 30, finding 7 (part): a holder that went silent kept the robot until someone
     E-stopped it. Past the lease (realtime) the server releases it, and another may OPEN."""
-    backend = BrokenSim()
-    server = RobotServer(session, "r1", backend, clock="realtime", speedup=10, lease=1.0)
-    stop = _Stop()
-    stop.thread = threading.Thread(target=server.run, args=(stop,), daemon=True)
-    stop.thread.start()
+    server, stop = _serve(session, BrokenSim(), lease=1.0)
     try:
         silent = RobotClient(session, "r1", name="silent")
         silent.wait_info()
