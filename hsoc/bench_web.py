@@ -155,7 +155,7 @@ def _server_stats(session: Any, rid: str, reset: bool) -> dict[str, Any]:
 
     from protocol import keys
 
-    for reply in session.get(keys.stats(rid) + ("?reset" if reset else ""), timeout=5.0):
+    for reply in session.get(keys.stats_reset(rid) if reset else keys.stats(rid), timeout=5.0):
         if reply.ok is not None:
             data = msgpack.unpackb(reply.ok.payload.to_bytes())
             if isinstance(data, dict):

@@ -61,6 +61,12 @@ def stats(rid: str) -> str:
     return f"{robot(rid)}/stats"
 
 
+def stats_reset(rid: str) -> str:
+    """Queryable: answers as :func:`stats` does, then starts new latency and lateness windows.
+    A key of its own (not a parameter) so that a router's ACL can grant it apart from reading."""
+    return f"{robot(rid)}/stats/reset"
+
+
 def alive(rid: str) -> str:
     """Liveliness token of a robot server."""
     return f"@{PREFIX}/robot/{check_id(rid)}"

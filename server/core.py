@@ -231,6 +231,7 @@ class RobotServer:
             s.declare_queryable(keys.info(rid), self._on_info_query),
             s.declare_queryable(keys.world(rid), self._on_world_query),
             s.declare_queryable(keys.stats(rid), self._on_stats_query),
+            s.declare_queryable(keys.stats_reset(rid), self._on_stats_reset_query),
         ]
         self._token = s.liveliness().declare_token(keys.alive(rid))
 
@@ -257,9 +258,11 @@ class RobotServer:
 
     def _on_stats_query(self, query: zenoh.Query) -> None:
         query.reply(query.key_expr, msgpack.packb(self.stats_snapshot()))
-        if query.parameters.get("reset") is not None:  # stats?reset: start a new window
-            self._latency.clear()  # (deque.clear is atomic; the loop only appends)
-            self._late.clear()
+
+    def _on_stats_reset_query(self, query: zenoh.Query) -> None:
+        query.reply(query.key_expr, msgpack.packb(self.stats_snapshot()))
+        self._latency.clear()  # (deque.clear is atomic; the loop only appends)
+        self._late.clear()
 
     def stats_snapshot(self) -> dict[str, object]:
         """Counters, SIP->command latency percentiles (µs) and, in real time, how late cycles

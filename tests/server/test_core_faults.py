@@ -238,8 +238,8 @@ def test_stats_report_how_late_realtime_cycles_start(session: zenoh.Session) -> 
         try:
             assert wait_until(lambda s=server: s.stats.steps >= 40, 10)
             figures.append(server.stats_snapshot())
-            # stats?reset answers, then starts a new window
-            replies = list(session.get(keys.stats("r1") + "?reset", timeout=3))
+            # stats/reset answers, then starts a new window
+            replies = list(session.get(keys.stats_reset("r1"), timeout=3))
             assert replies and replies[0].ok is not None
             assert server.stats_snapshot().get("cycle_samples", 0) < figures[-1]["cycle_samples"]
         finally:
