@@ -21,6 +21,7 @@ import signal
 import sys
 import threading
 import time
+import uuid
 from collections.abc import Sequence
 from types import FrameType
 from typing import Any
@@ -371,7 +372,12 @@ def _add_client_args(p: argparse.ArgumentParser, standalone: bool = True) -> Non
         action="store_true",
         help="run the whole step budget even after the target sequence is exhausted",
     )
-    p.add_argument("--name", default=None, help="client name (default: random)")
+    p.add_argument(
+        "--name",
+        default=None,
+        help="client name (default: USER.<random> with a zenoh --user, else client-<random>; "
+        "with --serve, the daemon's name: default USER, else hsoc-client)",
+    )
     p.add_argument(
         "--state",
         default=None,
@@ -424,6 +430,12 @@ def _known_map(args: argparse.Namespace, planner: str) -> Any:
         raise ValueError(f"--map: {e}") from None
 
 
+def _zenoh_user(args: argparse.Namespace) -> str | None:
+    """The zenoh user this process authenticates as (a router ACL binds client names to it:
+    docs/SECURITY.md, *Roles*), or None."""
+    return ZenohOptions.from_args(args, "client").username()
+
+
 def _data_dir_arg(args: argparse.Namespace) -> str | None:
     return getattr(args, "data_dir", None)
 
@@ -453,7 +465,9 @@ def _run_client(args: argparse.Namespace, session: object, stop: threading.Event
     except HistoryError as e:
         print(f"hsoc: {e}", file=sys.stderr)
         return 2
-    robot = RobotClient(session, args.robot, name=args.name)  # type: ignore[arg-type]
+    user = _zenoh_user(args)
+    name = args.name or (f"{user}.{uuid.uuid4().hex[:8]}" if user else None)
+    robot = RobotClient(session, args.robot, name=name)  # type: ignore[arg-type]
     pubs = declare_run_publishers(session, robot.name)  # type: ignore[arg-type]
     try:
         req = RunRequest(
@@ -592,7 +606,7 @@ def _serve(args: argparse.Namespace, stop: threading.Event) -> int:
     from protocol import keys
 
     robots = [r.strip() for r in (args.robots or args.robot).split(",") if r.strip()]
-    name = args.name or "hsoc-client"
+    name = args.name or _zenoh_user(args) or "hsoc-client"
     try:
         keys.check_id(name, "client name")
         for r in robots:
@@ -1166,6 +1180,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_router_args(rt)
     add_cpus_arg(rt)
     rt.set_defaults(func=cmd_router)
+    from hsoc.acl import add_parser as add_acl_parser
+
+    add_acl_parser(sub)
 
     from hsoc.worlds import add_worlds_parser
 

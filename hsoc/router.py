@@ -6,11 +6,11 @@ routing, not a home-made relay::
 
     hsoc router --listen tcp/0.0.0.0:7447                                   # one router
     hsoc router --listen tcp/0.0.0.0:7448 --connect tcp/hostA:7447          # a second, chained
-    hsoc router --listen tcp/0.0.0.0:7447 --credentials users.txt --acl examples/acl-viewers.json5
+    hsoc router --listen tcp/0.0.0.0:7447 --credentials users.txt --acl examples/acl-roles.json5
 
 ``--credentials`` (a ``user:password`` per line) turns zenoh's usrpwd authentication on: a node
 without matching ``--user/--password`` cannot open a link to this router. ``--acl`` loads zenoh's
-``access_control`` object (examples/acl-viewers.json5). ``--tls-cert/--tls-key`` serve ``tls/``
+``access_control`` object (examples/acl-roles.json5). ``--tls-cert/--tls-key`` serve ``tls/``
 listeners. Deployment recipes: docs/DEPLOY.md.
 """
 
@@ -46,7 +46,7 @@ def add_router_args(p: argparse.ArgumentParser) -> None:
         dest="acl_file",
         metavar="FILE",
         default=None,
-        help="a JSON5 file with zenoh's access_control object (see examples/acl-viewers.json5)",
+        help="a JSON5 file with zenoh's access_control object (see examples/acl-roles.json5)",
     )
     sec.add_argument("--tls-cert", metavar="PEM", default=None, help="certificate for tls/ listen")
     sec.add_argument("--tls-key", metavar="PEM", default=None, help="private key for tls/ listen")

@@ -96,6 +96,19 @@ class ZenohOptions:
         opts.check()
         return opts
 
+    def username(self) -> str | None:
+        """The usrpwd user this process authenticates as (``user``, else the config file's
+        ``transport/auth/usrpwd/user``), or None. A router ACL binds client names to it."""
+        if self.user is not None or self.config_file is None:
+            return self.user
+        try:
+            got = json.loads(
+                zenoh.Config.from_file(self.config_file).get_json("transport/auth/usrpwd/user")
+            )
+        except (zenoh.ZError, ValueError):
+            return None
+        return got if isinstance(got, str) and got else None
+
     def check(self) -> None:
         """Refuse contradictory options with a message that says what to change."""
         if self.mode not in MODES:

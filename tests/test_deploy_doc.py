@@ -57,5 +57,5 @@ def test_every_json5_block_is_an_example_file_verbatim() -> None:
 def test_examples_load_as_zenoh_configs() -> None:
     for p in [*(ROOT / "examples" / "deploy").glob("*.json5")]:
         zenoh.Config.from_file(str(p))
-    acl = (ROOT / "examples" / "acl-viewers.json5").read_text()
+    acl = (ROOT / "examples" / "acl-roles.json5").read_text()
     zenoh.Config.from_json5("{}").insert_json5("access_control", acl)

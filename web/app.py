@@ -95,7 +95,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             directory.start()
             runs = Runs(session, timeout=settings.query_timeout_s)
             runs.start()
-            teleop = Teleop(session, directory, idle_s=settings.teleop_idle_s)
+            teleop = Teleop(
+                session,
+                directory,
+                idle_s=settings.teleop_idle_s,
+                prefix=settings.zenoh.username() or "web",
+            )
             teleop.start()
             app.state.directory = directory
             app.state.runs = runs
@@ -215,8 +220,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def me(
         request: Request, op: Annotated[Operator | None, Depends(viewer)]
     ) -> dict[str, Any]:
+        teleop: Teleop | None = getattr(request.app.state, "teleop", None)
         return {
             "operator": op.name if op else None,
+            "client": teleop.client_name(op.name) if op and teleop else None,
             "operators_configured": auth_mod.auth_of(request).has_operators,
         }
 

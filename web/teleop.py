@@ -1,14 +1,15 @@
 """Teleoperation: an operator drives a robot from the browser.
 
-Taking control is explicit (``take``): the dashboard sends OPEN as client ``web-<operator>`` and
-waits for the server's answer, a CONTROL grant or a refusal that names the holder -- so a run that
-holds the robot refuses teleop, and teleop that holds it refuses a run (the server keeps one
-holder). After the grant it declares the control liveliness token (if this process dies, the server
-stops the robot at once) and enables the motors. ``drive`` sends VEL and DHEAD in one batch;
-``stop`` sends STOP (the page sends it when the keys or buttons are released); ``release`` sends
-STOP and CLOSE. Control left idle for ``idle_s`` is released; the server's watchdog stops a robot
-whose teleop commands stop coming. The E-stop sends E_STOP at once (the server takes it from any
-client and releases control), then asks the runs daemons to stop whatever runs on the robot.
+Taking control is explicit (``take``): the dashboard sends OPEN as client ``<prefix>.<operator>``
+(the prefix is its zenoh user, else ``web``) and waits for the server's answer, a CONTROL grant
+or a refusal that names the holder -- so a run that holds the robot refuses teleop, and teleop
+that holds it refuses a run (the server keeps one holder). After the grant it declares the
+control liveliness token (if this process dies, the server stops the robot at once) and enables
+the motors. ``drive`` sends VEL and DHEAD in one batch; ``stop`` sends STOP (the page sends it
+when the keys or buttons are released); ``release`` sends STOP and CLOSE. Control left idle for
+``idle_s`` is released; the server's watchdog stops a robot whose teleop commands stop coming.
+The E-stop sends E_STOP at once (the server takes it from any client and releases control), then
+asks the runs daemons to stop whatever runs on the robot.
 
 Commands use CongestionControl.BLOCK and are put from a worker thread, never from the loop.
 """
@@ -53,21 +54,29 @@ class _Control:
     last_cmd: float = 0.0
 
 
-def client_name(operator: str) -> str:
-    return keys.check_id(f"web-{operator}", "client name")
-
-
 class Teleop:
     """Control of robots by the dashboard's operators. Use on the asyncio loop."""
 
-    def __init__(self, session: zenoh.Session, directory: Directory, idle_s: float = 60.0) -> None:
+    def __init__(
+        self,
+        session: zenoh.Session,
+        directory: Directory,
+        idle_s: float = 60.0,
+        prefix: str = "web",
+    ) -> None:
         self.session = session
+        #: teleop clients are ``<prefix>.<operator>``: the dashboard's zenoh user, whose router
+        #: ACL lets it command as those names only (docs/SECURITY.md, *Roles*)
+        self.prefix = keys.check_id(prefix, "client name prefix")
         self.directory = directory
         self.idle_s = idle_s
         self._controls: dict[tuple[str, str], _Control] = {}  # (rid, client) -> control
         self._waiters: list[tuple[str, str, asyncio.Future[Event]]] = []
         directory.listeners.append(self._on_directory)
         self._reaper: asyncio.Task[None] | None = None
+
+    def client_name(self, operator: str) -> str:
+        return keys.check_id(f"{self.prefix}.{operator}", "client name")
 
     def start(self) -> None:
         self._reaper = asyncio.get_running_loop().create_task(self._reap())
@@ -99,7 +108,7 @@ class Teleop:
     # ------------------------------------------------------------ sending
 
     def _control(self, rid: str, operator: str) -> _Control:
-        client = client_name(operator)
+        client = self.client_name(operator)
         ctl = self._controls.get((rid, client))
         if ctl is None:
             pub = self.session.declare_publisher(
@@ -126,7 +135,7 @@ class Teleop:
 
     def _held(self, rid: str, operator: str) -> _Control:
         st = self._robot(rid)
-        ctl = self._controls.get((rid, client_name(operator)))
+        ctl = self._controls.get((rid, self.client_name(operator)))
         if ctl is None or not ctl.held or st.holder not in (None, ctl.client):
             holder = st.holder
             why = f"it is controlled by {holder!r}" if holder else "take control first"
@@ -181,7 +190,7 @@ class Teleop:
 
     async def release(self, rid: str, operator: str) -> dict[str, Any]:
         self._robot(rid)
-        ctl = self._controls.get((rid, client_name(operator)))
+        ctl = self._controls.get((rid, self.client_name(operator)))
         if ctl is None or not ctl.held:
             return {"robot": rid, "held": False, "note": "you did not hold control"}
         await self._send(ctl, [(Cmd.STOP, None), (Cmd.CLOSE, None)])

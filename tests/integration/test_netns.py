@@ -288,7 +288,7 @@ def test_the_deploy_examples_on_four_hosts(tmp_path: Path) -> None:
         try:
             router = in_ns(
                 rt, "router", "--zenoh-config", str(deploy / "router.json5"), "--acl",
-                str(EXAMPLES / "acl-viewers.json5"), data=tmp_path,
+                str(EXAMPLES / "acl-roles.json5"), data=tmp_path,
             )  # fmt: skip
             procs.append(router)
             wait_line(router, "hsoc router:")

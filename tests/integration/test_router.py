@@ -13,6 +13,7 @@ import shutil
 import socket
 import subprocess
 import sys
+import threading
 import time
 import urllib.request
 from collections.abc import Iterator
@@ -37,7 +38,8 @@ from zenoh_helpers import (
 
 from client.robot import RobotClient
 from hsoc.zconf import ZenohOptions, open_session
-from protocol import Cmd, Command, encode, keys
+from protocol import Cmd, Command, Sip, decode, encode, keys
+from protocol.runs import RunRequest, encode_run
 
 EXAMPLES = ROOT / "examples"
 LOCKSTEP = ("--world", "table2", "--model", "realistic", "--clock", "lockstep")
@@ -254,53 +256,111 @@ def test_with_auth_only_nodes_with_credentials_join(users: Path) -> None:
             stop(server)
 
 
-def test_acl_viewer_can_watch_but_not_command(users: Path) -> None:
-    port = free_port()
-    acl = EXAMPLES / "acl-viewers.json5"
-    with router(port, "--credentials", str(users), "--acl", str(acl)):
-        server = start(
-            "server", "sim", "--world", "table1", "--clock", "realtime", "--speedup", "5",
-            *via(port, "--user", "robot", "--password", "robot-secret"),
-        )  # fmt: skip
-        viewer = open_session(
-            ZenohOptions(
-                mode="client", connect=[endpoint(port)], user="viewer", password="viewer-secret"
-            )
-        )
+def _as(port: int, user: str) -> zenoh.Session:
+    return open_session(
+        ZenohOptions(mode="client", connect=[endpoint(port)], user=user, password=f"{user}-secret")
+    )
+
+
+def _forge(port: int, users: list[str], stop_at: threading.Event) -> threading.Thread:
+    """Sessions of ``users`` that forge robot state and other clients' commands, announce a
+    daemon and a robot of their own, until ``stop_at``."""
+    sip = encode(Sip(seq=10**6, t=0.0, x=1.0, y=1.0, th=0.0))
+
+    def run() -> None:
+        sessions = [_as(port, u) for u in users]
         try:
-            sips = viewer.declare_subscriber(keys.sip("r1"), zenoh.handlers.RingChannel(4))
-            assert wait_until(lambda: sips.try_recv() is not None, 15), "viewer sees no SIPs"
-            pub = viewer.declare_publisher(
-                keys.cmd("r1", "viewer"), congestion_control=zenoh.CongestionControl.BLOCK
-            )
-            for n, (c, arg) in enumerate([(Cmd.OPEN, None), (Cmd.VEL, 0.3)] * 20):
-                pub.put(encode(Command(c, arg, client="viewer", n=n)))
-            time.sleep(1.0)
-            creds = ("--user", "operator", "--password", "operator-secret")
-            st = stats_via(port, "r1", *creds)
-            assert st["commands"] == 0 and st["refused"] == 0 and st["holder"] is None, st
-            # the same commands from the operator do arrive: the ACL singles out viewers
-            op = open_session(
-                ZenohOptions(
-                    mode="client",
-                    connect=[endpoint(port)],
-                    user="operator",
-                    password="operator-secret",
+            toks = [
+                t
+                for s in sessions
+                for t in (
+                    s.liveliness().declare_token(keys.client_alive("fake")),
+                    s.liveliness().declare_token(keys.alive("r9")),
                 )
+            ]
+            n = 0
+            while not stop_at.is_set():
+                for s in sessions:
+                    s.put(keys.sip("r1"), sip)
+                    s.put(keys.cmd("r1", "lab.x"), encode(Command(Cmd.E_STOP, None, n=n)))
+                n += 1
+                time.sleep(0.01)
+            del toks
+        finally:
+            for s in sessions:
+                s.close()
+
+    t = threading.Thread(target=run, daemon=True)
+    t.start()
+    return t
+
+
+def test_role_acl_lets_the_system_run_and_stops_every_forgery(tmp_path: Path) -> None:
+    """The shipped role ACL (examples/acl-roles.json5) on a router: a robot server, a runs
+    daemon and an operator's lockstep runs work through it, and while a viewer and another
+    operator forge SIPs, E-stop as someone else and announce a fake daemon and robot, the run
+    is step for step the quiet one and none of the forgeries is seen."""
+    users = tmp_path / "users.txt"
+    names = ("robot", "lab", "operator", "viewer", "web")
+    users.write_text("".join(f"{u}:{u}-secret\n" for u in names))
+    port = free_port()
+    with router(port, "--credentials", str(users), "--acl", str(EXAMPLES / "acl-roles.json5")):
+        server = start(
+            "server", "sim", *LOCKSTEP, *via(port, "--user", "robot", "--password", "robot-secret")
+        )
+        daemon = start(
+            "client", "--serve", "--data-dir", str(tmp_path / "data"),
+            *via(port, "--user", "lab", "--password", "lab-secret"),
+        )  # fmt: skip
+        op = ("--user", "operator", "--password", "operator-secret")
+        run = ("--controller", "ts", "--steps", "150", "--data-dir", str(tmp_path / "op"))
+        viewer = _as(port, "viewer")
+        try:
+            quiet = client_json(*via(port, *op), *run)
+            stop_at = threading.Event()
+            forger = _forge(port, ["viewer", "web"], stop_at)
+            seen_sips: list[int] = []
+            sub = viewer.declare_subscriber(
+                keys.sip("r1"), lambda s: seen_sips.append(decode(s.payload.to_bytes(), Sip).seq)
             )
             try:
-                op_pub = op.declare_publisher(
-                    keys.cmd("r1", "operator"), congestion_control=zenoh.CongestionControl.BLOCK
+                loud = client_json(*via(port, *op), *run)
+                # a viewer may read the daemon's status but not start a run
+                assert wait_until(
+                    lambda: any(r.ok for r in viewer.get(keys.client_status("lab"), timeout=1)), 20
                 )
-                op_pub.put(encode(Command(Cmd.OPEN, None, client="operator", n=1)))
-                op_pub.put(encode(Command(Cmd.VEL, 0.2, client="operator", n=2)))
-                assert wait_until(lambda: stats_via(port, "r1", *creds)["holder"] == "operator", 5)
-                assert stats_via(port, "r1", *creds)["commands"] == 1  # VEL (OPEN is not counted)
+                req = encode_run(RunRequest(robot="r1", controller="ts", steps=20))
+                assert not list(viewer.get(keys.run_start("lab"), payload=req, timeout=1.5))
+                alive = _tokens(viewer, keys.client_alive("*"))
+                robots = _tokens(viewer, keys.ALL_ROBOTS_ALIVE)
             finally:
-                op.close()
+                stop_at.set()
+                forger.join(10)
+                sub.undeclare()
+            assert compared(loud) == compared(quiet)
+            assert seen_sips and max(seen_sips) < 10**6, "a forged SIP reached a subscriber"
+            assert alive == ["@hsoc/client/lab"] and robots == ["@hsoc/robot/r1"]
+            st = stats_via(port, "r1", *op)
+            assert st["by_cmd"].get("E_STOP", 0) == 0 and st["bad_senders"] == 0, st  # type: ignore[union-attr]
+            # the operator starts a run through the daemon: it runs, as lab.<run>
+            started = [r for r in _as_get(port, "operator", keys.run_start("lab"), req) if r]
+            assert started, "the operator could not start a run"
         finally:
             viewer.close()
+            stop(daemon)
             stop(server)
+
+
+def _tokens(s: zenoh.Session, expr: str) -> list[str]:
+    return sorted(str(r.ok.key_expr) for r in s.liveliness().get(expr, timeout=1.5) if r.ok)
+
+
+def _as_get(port: int, user: str, key: str, payload: bytes) -> list[bytes]:
+    s = _as(port, user)
+    try:
+        return [r.ok.payload.to_bytes() for r in s.get(key, payload=payload, timeout=10) if r.ok]
+    finally:
+        s.close()
 
 
 @pytest.mark.skipif(shutil.which("openssl") is None, reason="needs the openssl CLI for test certs")

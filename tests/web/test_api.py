@@ -184,9 +184,9 @@ def test_teleop_take_drive_stop_release(client: TestClient) -> None:
     r = client.post("/api/robots/r1/control/take", headers=AUTH)
     assert r.status_code == 200, r.text
     try:
-        wait_for(lambda: _robot(client)["holder"] == "web-alice", 10, "alice holding r1")
+        wait_for(lambda: _robot(client)["holder"] == "web.alice", 10, "alice holding r1")
         refused = client.post("/api/robots/r1/control/take", headers=AUTH_BOB)
-        assert refused.status_code == 409 and "web-alice" in refused.json()["detail"]
+        assert refused.status_code == 409 and "web.alice" in refused.json()["detail"]
         d = client.post("/api/robots/r1/drive", json={"v": 0.3, "dhead": 0.2}, headers=AUTH)
         assert d.status_code == 200 and d.json()["sent"] == ["VEL", "DHEAD"]
         wait_for(lambda: _sip_v(client) > 0.1, 10, "r1 moving")
@@ -209,17 +209,17 @@ def test_a_dashboard_shutting_down_releases_teleop_by_close_not_by_vanishing(
     before it drops the control tokens and closes its session (Teleop.aclose). Without the wait
     one shutdown in three was released as "client vanished" (measured 2026-12-20), hence 8."""
     log = stack.procs[0]  # the simulator, started first
-    closed = "control released by 'web-bob' (closed)"
+    closed = "control released by 'web.bob' (closed)"
     for i in range(8):
         before = stderr_of(log).count(closed)
         with TestClient(create_app(stack.settings()), base_url="http://127.0.0.1") as c:
             wait_for(lambda: robot_ready(c), 60, "robot r1 in /api/robots")
             r = c.post("/api/robots/r1/control/take", headers=AUTH_BOB)
             assert r.status_code == 200, r.text
-            wait_for(lambda: _robot(c)["holder"] == "web-bob", 10, "bob holding r1")
+            wait_for(lambda: _robot(c)["holder"] == "web.bob", 10, "bob holding r1")
         n = before + 1
         wait_for(lambda n=n: stderr_of(log).count(closed) == n, 10, f"bob's CLOSE {i}")
-        assert "'web-bob' (client vanished)" not in stderr_of(log), stderr_of(log)
+        assert "'web.bob' (client vanished)" not in stderr_of(log), stderr_of(log)
 
 
 @pytest.mark.parametrize(

@@ -218,7 +218,7 @@ def test_one_time_login_link_and_teleop_in_the_browser(up: dict[str, Any], brows
     )
     page.click("#teleop-take")
     page.wait_for_function(
-        "document.querySelector('#counter-holder').textContent === 'web-alice'", timeout=10_000
+        "document.querySelector('#counter-holder').textContent === 'web.alice'", timeout=10_000
     )
     page.focus("#map")
     # forward; or backward if the last run left the robot against an obstacle in front

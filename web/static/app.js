@@ -54,12 +54,13 @@ function fmt(v, nd = 2) { return v === null || v === undefined ? "–" : Number(
 async function refreshMe() {
   try {
     const me = await api("GET", "/api/me");
-    setOperator(me.operator);
-  } catch (e) { setOperator(null); }
+    setOperator(me.operator, me.client);
+  } catch (e) { setOperator(null, null); }
 }
 
-function setOperator(name) {
+function setOperator(name, client) {
   app.operator = name;
+  app.client = client;  // the teleop client name the server reports as holder
   document.body.classList.toggle("operator", !!name);
   $("#whoami").textContent = name ? `operator ${name}` : "viewer";
   $("#login-form").hidden = !!name;
@@ -69,7 +70,7 @@ function setOperator(name) {
 async function login(token) {
   try {
     const r = await api("POST", "/api/login", { token });
-    setOperator(r.operator);
+    await refreshMe();
     toast(`logged in as ${r.operator}`);
   } catch (e) { toast(`login failed: ${e.message}`, true); }
 }
@@ -202,7 +203,7 @@ function updateCounters() {
   $("#counter-run").textContent = run ? `${run.controller} ${run.status} (${run.run_id})` : "none";
   const n = app.frames.length;
   $("#counter-fps").textContent = n > 1 ? fmt((n - 1) / ((app.frames[n - 1] - app.frames[0]) / 1000), 1) : "–";
-  if (s && app.held && s.controller !== `web-${app.operator}`) { app.held = false; updateTeleopButtons(); }
+  if (s && app.held && s.controller !== app.client) { app.held = false; updateTeleopButtons(); }
 }
 
 function renderEvents(all, fresh) {
