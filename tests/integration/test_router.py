@@ -280,9 +280,12 @@ def _forge(port: int, users: list[str], stop_at: threading.Event) -> threading.T
             ]
             n = 0
             while not stop_at.is_set():
-                for s in sessions:
+                for u, s in zip(users, sessions, strict=True):
                     s.put(keys.sip("r1"), sip)
                     s.put(keys.cmd("r1", "lab.x"), encode(Command(Cmd.E_STOP, None, n=n)))
+                    if u == "viewer":  # its own key: an E-stop, then take control
+                        s.put(keys.cmd("r1", u), encode(Command(Cmd.E_STOP, None, n=n)))
+                        s.put(keys.cmd("r1", u), encode(Command(Cmd.OPEN, None, n=n)))
                 n += 1
                 time.sleep(0.01)
             del toks
