@@ -99,7 +99,10 @@ class Guard:
             return
         headers = {k.lower(): v for k, v in scope.get("headers", ())}
         host = headers.get(b"host", b"").decode("latin-1")
-        if not host_ok(host, self.allowed_hosts):
+        # an HTTP/1.0 request may carry no Host (HTTP/1.1 must: h11 refuses one without);
+        # a browser always sends one, so a missing Host is no DNS-rebinding page
+        bare = not host and scope.get("http_version") == "1.0"
+        if not bare and not host_ok(host, self.allowed_hosts):
             self._count("host")
             if kind == "websocket":
                 await send({"type": "websocket.close", "code": 1008})

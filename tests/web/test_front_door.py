@@ -5,6 +5,7 @@
 from __future__ import annotations
 
 import asyncio
+import socket
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -71,6 +72,17 @@ def test_a_foreign_host_is_refused_and_every_answer_carries_the_security_headers
         assert ok.headers["x-frame-options"] == "DENY"
         assert ok.headers["x-content-type-options"] == "nosniff"
         assert h.get("/api/robots", headers={"Host": "localhost"}).status_code == 200
+
+
+def test_an_http_1_0_request_without_host_is_served(web: tuple[Any, str]) -> None:
+    """A Host is refused unless it names this dashboard, but HTTP/1.0 may send none (curl
+    -0, probes): that is answered, not 421."""
+    _, base = web
+    host, port = base.removeprefix("http://").rsplit(":", 1)
+    with socket.create_connection((host, int(port)), timeout=10) as s:
+        s.sendall(b"GET /api/robots HTTP/1.0\r\n\r\n")
+        head = s.recv(4096).split(b"\r\n", 1)[0]
+    assert head.endswith(b" 200 OK"), head
 
 
 def test_login_guessing_is_slowed_to_ten_tries_a_minute(web: tuple[Any, str]) -> None:
