@@ -16,8 +16,8 @@ Pioneer's firmware does; ``server/sim/simulator.py`` too).
 
 from __future__ import annotations
 
-from controller.base import Action
-from protocol import Cmd
+from hsoc.controller.base import Action
+from hsoc.protocol import Cmd
 
 
 def action_commands(act: Action, last_vel: float | None = None) -> list[tuple[Cmd, float]]:

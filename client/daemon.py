@@ -17,8 +17,8 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
-from client.actions import action_commands
-from client.robot import (
+from hsoc.client.actions import action_commands
+from hsoc.client.robot import (
     COMPLETE_WAIT_S,
     LOCKSTEP_COMPLETE_WAIT_S,
     Back,
@@ -28,8 +28,8 @@ from client.robot import (
     RobotClient,
     Update,
 )
-from controller.base import Controller, observation_from
-from protocol import Cmd, Event, EventKind, RangeScan, RobotInfo
+from hsoc.controller.base import Controller, observation_from
+from hsoc.protocol import Cmd, Event, EventKind, RangeScan, RobotInfo
 
 log = logging.getLogger(__name__)
 

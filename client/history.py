@@ -40,7 +40,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from protocol.runs import RunEvent, RunList, RunQuery, RunRecord, RunSummary
+from hsoc.protocol.runs import RunEvent, RunList, RunQuery, RunRecord, RunSummary
 
 log = logging.getLogger(__name__)
 

@@ -2,7 +2,7 @@
 
 ::
 
-    from client.mcap_export import record_to_mcap, shipped_world
+    from hsoc.client.mcap_export import record_to_mcap, shipped_world
 
     data = record_to_mcap(record, shipped_world(record.summary.world))  # RunRecord or its dict
     Path("run.mcap").write_bytes(data)
@@ -53,11 +53,11 @@ from typing import IO, Any
 import msgpack
 from mcap.writer import CompressionType, Writer
 
-from protocol import keys
-from protocol.errors import ProtocolError
-from protocol.packets import PROTOCOL_VERSION
-from protocol.plan import map_from_dict
-from protocol.runs import RunRecord, decode_run, record_dict
+from hsoc.protocol import keys
+from hsoc.protocol.errors import ProtocolError
+from hsoc.protocol.packets import PROTOCOL_VERSION
+from hsoc.protocol.plan import map_from_dict
+from hsoc.protocol.runs import RunRecord, decode_run, record_dict
 
 #: Seconds per decision: the SIP cycle of every hsoc robot (10 Hz).
 CYCLE_S = 0.1
@@ -566,7 +566,7 @@ def shipped_world(name: str | None) -> dict[str, Any] | None:
     name, not a shipped world)."""
     if not name:
         return None
-    from server.sim.world import load_world, world_names
+    from hsoc.server.sim.world import load_world, world_names
 
     if name not in world_names():
         return None
@@ -595,7 +595,7 @@ def export_run(
     ExportError if there is no such run or the file cannot be written; HistoryError if the
     history cannot be opened.
     """
-    from client.history import History
+    from hsoc.client.history import History
 
     keys.check_id(run_id, "run id")
     hist = History(data_dir)
@@ -626,7 +626,7 @@ def _bench(poses: int, events: int) -> str:
     import random
     import time
 
-    from protocol.runs import RunEvent, RunSummary
+    from hsoc.protocol.runs import RunEvent, RunSummary
 
     rnd = random.Random(1)
     s = RunSummary(

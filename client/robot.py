@@ -28,7 +28,7 @@ from typing import Any
 import msgpack
 import zenoh
 
-from protocol import (
+from hsoc.protocol import (
     Cmd,
     Command,
     CommandBatch,

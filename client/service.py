@@ -38,13 +38,13 @@ from typing import TYPE_CHECKING, Any
 
 import zenoh
 
-from client.daemon import RunConfig, RunResult, run_controller
-from client.history import History, HistoryError, RunRecorder
-from client.robot import Back, ClientError, ControlRefused, Lost, NoServerError, RobotClient
-from controller.state import StateError
-from protocol import Cmd, Event, EventKind, ProtocolError, RobotInfo, keys
-from protocol.plan import MAX_CELLS, MAX_PATH, PlanMap, encode_plan, pack_cells, plan_map_dict
-from protocol.runs import (
+from hsoc.client.daemon import RunConfig, RunResult, run_controller
+from hsoc.client.history import History, HistoryError, RunRecorder
+from hsoc.client.robot import Back, ClientError, ControlRefused, Lost, NoServerError, RobotClient
+from hsoc.controller.state import StateError
+from hsoc.protocol import Cmd, Event, EventKind, ProtocolError, RobotInfo, keys
+from hsoc.protocol.plan import MAX_CELLS, MAX_PATH, PlanMap, encode_plan, pack_cells, plan_map_dict
+from hsoc.protocol.runs import (
     LEARNING_CONTROLLERS,
     ActiveRun,
     ClientStatus,
@@ -64,7 +64,7 @@ from protocol.runs import (
 )
 
 if TYPE_CHECKING:
-    from server.sim.worlds_dir import WorldsDir
+    from hsoc.server.sim.worlds_dir import WorldsDir
 
 log = logging.getLogger(__name__)
 
@@ -143,7 +143,7 @@ def controller_with_state(
     """The controller called ``name``, restored from ``load_from`` if given (ValueError naming
     the file and the reason if it cannot be), frozen when ``learning`` is False, steered by
     ``planner`` ("none" or one of ``controller.registry.PLANNERS``)."""
-    from controller import registry
+    from hsoc.controller import registry
 
     controller: Any = registry.make(name)
     if load_from is not None:
@@ -335,7 +335,7 @@ class Runner:
         """Set :attr:`world_arg` and :attr:`world_name` for a shipped world's name or a world
         file's name in the worlds folder (loaded here, so a bad file is refused before the run
         takes the robot); RunFailed saying why otherwise. Never a path from the request."""
-        from server.sim import WorldError, load_world, world_names
+        from hsoc.server.sim import WorldError, load_world, world_names
 
         known = world_names()
         if world in known:
@@ -837,7 +837,7 @@ class RunService:
         #: The world files a request may name besides the shipped worlds (ValueError: no folder).
         self.worlds: WorldsDir | None = None
         if worlds_dir is not None:
-            from server.sim.worlds_dir import WorldsDir
+            from hsoc.server.sim.worlds_dir import WorldsDir
 
             self.worlds = WorldsDir(worlds_dir)
         self.robots = [keys.check_id(r) for r in robots]
@@ -1133,7 +1133,7 @@ class RunService:
         query.reply(query.key_expr, data)
 
     def _answer_mcap(self, query: zenoh.Query) -> None:
-        from client.mcap_export import record_to_mcap, shipped_world
+        from hsoc.client.mcap_export import record_to_mcap, shipped_world
 
         run_id = self._run_id_of(query, "/mcap")
         self.history.mark_interrupted()

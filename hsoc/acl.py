@@ -34,7 +34,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from protocol import keys
+from hsoc.protocol import keys
 
 #: Liveliness tokens of robot servers and runs daemons (what the directory and clients watch).
 ALIVE = [keys.ALL_ROBOTS_ALIVE, keys.client_alive("*")]

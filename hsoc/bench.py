@@ -30,7 +30,7 @@ from typing import IO, Any
 import numpy as np
 
 from hsoc import affinity
-from hsoc.zconf import ZenohOptions, open_session
+from hsoc.protocol.zconf import ZenohOptions, open_session
 
 #: Issue 29's limit: grid update plus replan on a 400 x 400 grid, p99 over a BARN run (ms).
 PLANNING_LIMIT_MS = 10.0
@@ -54,8 +54,8 @@ def _free_port() -> int:
 
 def bench_controllers(decisions: int) -> dict[str, float]:
     """Decisions per second of each innate controller on a 361-beam laser observation."""
-    from controller import registry
-    from controller.base import Observation
+    from hsoc.controller import registry
+    from hsoc.controller.base import Observation
 
     rng = np.random.default_rng(0)
     angles = np.radians(np.linspace(-90, 90, 361)).astype(np.float32)
@@ -85,9 +85,9 @@ def bench_controllers(decisions: int) -> dict[str, float]:
 
 def _loop(session: Any, robot: str, steps: int) -> tuple[float, dict[str, Any]]:
     """Run OA for ``steps`` lockstep cycles; return steps/s and the server's stats."""
-    from client.daemon import RunConfig, run_controller
-    from client.robot import RobotClient
-    from controller.innate import ObstacleAvoidance
+    from hsoc.client.daemon import RunConfig, run_controller
+    from hsoc.client.robot import RobotClient
+    from hsoc.controller.innate import ObstacleAvoidance
 
     rc = RobotClient(session, robot, name="bench")
     try:
@@ -102,9 +102,9 @@ def _loop(session: Any, robot: str, steps: int) -> tuple[float, dict[str, Any]]:
 
 
 def bench_loop_in_process(steps: int, world: str = "clutter30") -> dict[str, float]:
-    from server.core import RobotServer
-    from server.sim import Simulator, load_world
-    from server.simbackend import SimBackend
+    from hsoc.server.core import RobotServer
+    from hsoc.server.sim import Simulator, load_world
+    from hsoc.server.simbackend import SimBackend
 
     port = _free_port()
     session = open_session(ZenohOptions(listen=[f"tcp/127.0.0.1:{port}"], connect=[]))
@@ -226,7 +226,7 @@ def bench_zenoh_floor(rounds: int) -> dict[str, float]:
 
 
 def bench_simulator(steps: int) -> dict[str, float]:
-    from server.sim.bench import BARN, bench_sim
+    from hsoc.server.sim.bench import BARN, bench_sim
 
     def rate(world: str = "clutter30", **kw: object) -> int:
         r = bench_sim(world=world, **kw)  # type: ignore[arg-type]
@@ -280,11 +280,11 @@ class _Timed:
 
 def bench_planning(steps: int) -> dict[str, float]:
     """The planning layer's cost per cycle through BARN's world 250 (module docstring)."""
-    from controller import registry
-    from controller.occupancy import OccupancyGrid
-    from controller.planned import Planned
     from hsoc import experiments as ex
-    from server.sim.bench import barn_world
+    from hsoc.controller import registry
+    from hsoc.controller.occupancy import OccupancyGrid
+    from hsoc.controller.planned import Planned
+    from hsoc.server.sim.bench import barn_world
 
     planned = Planned(registry.make("cm"), grid=OccupancyGrid(size=PLANNING_GRID_M))
     ctl = _Timed(planned)

@@ -32,10 +32,10 @@ import time
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from controller.parts import CATALOGUE, DEFAULT_PARTS, droppable
 from hsoc import bench_navigate as nav
 from hsoc import experiments as ex
 from hsoc.bench_paper import Progress, _write_json, rewrite_block
+from hsoc.controller.parts import CATALOGUE, DEFAULT_PARTS, droppable
 from hsoc.corpus import CorpusError
 
 #: Each part that can be switched off, and what it is: today's ``cm``'s optional parts

@@ -11,7 +11,7 @@ import sys
 
 import zenoh
 
-from hsoc.zconf import ZenohOptions, open_session
+from hsoc.protocol.zconf import ZenohOptions, open_session
 
 SCAN_BYTES = 2980  # an encoded 361-beam scan
 SIP_BYTES = 190  # an encoded SIP

@@ -125,7 +125,7 @@ def make_plan(
     from a fresh module; its trained arm (``cm@TRAIN``) then runs every test cell from that
     state, still learning, beside the fresh one. The train worlds must not be test worlds.
     """
-    from controller import registry
+    from hsoc.controller import registry
 
     specs = resolve(corpus, barn_dir=barn_dir)
     known = set(registry.names())
@@ -187,8 +187,8 @@ def _world(spec: WorldSpec) -> Any:
 
 def analyse(spec: WorldSpec) -> dict[str, Any]:
     """Load ``spec`` and measure it: passable?, shortest and reference lengths, difficulty."""
-    from server.sim import WorldError
-    from server.sim.grid import difficulty, passable, shortest_path
+    from hsoc.server.sim import WorldError
+    from hsoc.server.sim.grid import difficulty, passable, shortest_path
 
     info: dict[str, Any] = spec.label()
     try:

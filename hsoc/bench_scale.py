@@ -30,7 +30,7 @@ from typing import IO, Any
 
 import zenoh
 
-from hsoc.zconf import ZenohOptions, open_session
+from hsoc.protocol.zconf import ZenohOptions, open_session
 
 #: The 10 Hz SIP cycle of a Pioneer: the real-time budget per cycle.
 PERIOD_S = 0.1
@@ -120,9 +120,9 @@ def trial(
     world: str = "clutter30",
 ) -> dict[str, Any]:
     """Serve ``n`` laser robots at 10 Hz for ``seconds``; the loop's work per cycle."""
-    from protocol import Cmd, Command
-    from server.multi import MultiSimServer, make_sims
-    from server.sim import load_world
+    from hsoc.protocol import Cmd, Command
+    from hsoc.server.multi import MultiSimServer, make_sims
+    from hsoc.server.sim import load_world
 
     sims = make_sims(load_world(world), n, shared=shared, ranger="laser", model="ideal")
     for k, sim in enumerate(sims.values()):  # every robot its own arc
@@ -213,10 +213,10 @@ def bench_cast(n: int = 100, rounds: int = 30, world: str = "clutter30") -> dict
 
     import numpy as np
 
-    from server.sim import load_world
-    from server.sim.batch import cast_many
-    from server.sim.rangers import LASER_ANGLES_DEG, LASER_MAX_RANGE
-    from server.sim.raycast import cast, prepare_beams, prepare_segments
+    from hsoc.server.sim import load_world
+    from hsoc.server.sim.batch import cast_many
+    from hsoc.server.sim.rangers import LASER_ANGLES_DEG, LASER_MAX_RANGE
+    from hsoc.server.sim.raycast import cast, prepare_beams, prepare_segments
 
     w = load_world(world)
     segs = prepare_segments(w.segments)

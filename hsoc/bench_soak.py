@@ -153,7 +153,7 @@ class _Listener:
     """The robot's command and event samples, queued by tiny callbacks, tallied by :meth:`drain`."""
 
     def __init__(self, session: Any, rid: str, client_prefix: str) -> None:
-        from protocol import keys
+        from hsoc.protocol import keys
 
         self.prefix = client_prefix
         self._q: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
@@ -172,7 +172,7 @@ class _Listener:
         ]
 
     def drain(self) -> None:
-        from protocol import Command, CommandBatch, Event, ProtocolError, decode
+        from hsoc.protocol import Command, CommandBatch, Event, ProtocolError, decode
 
         while True:
             try:
@@ -224,7 +224,7 @@ def _bytes(sample: Any) -> bytes:
 
 def _ask(session: Any, key: str, payload: bytes | None = None, timeout: float = 15.0) -> bytes:
     """The first ok reply's bytes; RuntimeError with the error reply or without any reply."""
-    from protocol.runs import RunError, decode_run
+    from hsoc.protocol.runs import RunError, decode_run
 
     for r in session.get(key, payload=payload, timeout=timeout):
         if r.ok is not None:
@@ -262,7 +262,7 @@ def web_available() -> str | None:
     for mod in ("fastapi", "uvicorn", "websockets"):  # the dashboard and the viewers
         if importlib.util.find_spec(mod) is None:
             return f"the Python package {mod!r} (an hsoc dependency) is not installed"
-    if importlib.util.find_spec("web.app") is None:
+    if importlib.util.find_spec("hsoc.web.app") is None:
         return "the dashboard (web/app.py) is not part of this build"
     return None
 
@@ -276,9 +276,8 @@ def run_soak(
     progress: TextIO | None = sys.stderr,
 ) -> dict[str, Any]:
     """Run the soak for ``seconds`` of real time; the result as a JSON-ready dict."""
-    from hsoc.zconf import ZenohOptions, open_session
-    from protocol import keys
-    from protocol.runs import (
+    from hsoc.protocol import keys
+    from hsoc.protocol.runs import (
         MAX_STEPS,
         ClientStatus,
         RunRecord,
@@ -289,6 +288,7 @@ def run_soak(
         decode_run,
         encode_run,
     )
+    from hsoc.protocol.zconf import ZenohOptions, open_session
 
     def say(msg: str) -> None:
         if progress is not None:

@@ -110,7 +110,7 @@ class _SipClock:
     """Arrival times of the robot's SIPs at a zenoh subscriber in this process."""
 
     def __init__(self, session: Any, rid: str) -> None:
-        from protocol import keys
+        from hsoc.protocol import keys
 
         self.times: list[float] = []
         self._on = False
@@ -153,7 +153,7 @@ def _server_stats(session: Any, rid: str, reset: bool) -> dict[str, Any]:
     """The robot server's stats; with ``reset``, its latency and lateness windows start anew."""
     import msgpack
 
-    from protocol import keys
+    from hsoc.protocol import keys
 
     for reply in session.get(keys.stats_reset(rid) if reset else keys.stats(rid), timeout=5.0):
         if reply.ok is not None:
@@ -215,7 +215,7 @@ def _phase(
 def run_web_bench(
     viewers: int = 20, seconds: float = 20.0, out: TextIO | None = sys.stdout
 ) -> dict[str, Any]:
-    from hsoc.zconf import ZenohOptions, open_session
+    from hsoc.protocol.zconf import ZenohOptions, open_session
 
     zport, hport = _free_port(), _free_port()
     ep = f"tcp/127.0.0.1:{zport}"

@@ -28,8 +28,8 @@ from typing import Any
 
 from hsoc import shutdown
 from hsoc.affinity import add_cpus_arg, pin
+from hsoc.protocol.zconf import DEFAULT_ENDPOINT, ZenohOptions, add_zenoh_args, open_session
 from hsoc.worlds import comma_numbers
-from hsoc.zconf import DEFAULT_ENDPOINT, ZenohOptions, add_zenoh_args, open_session
 
 log = logging.getLogger("hsoc")
 
@@ -143,7 +143,7 @@ class _ServerWithEndpoint:
 
 def _make_endpoint(args: argparse.Namespace, server: object, sim: object) -> object:
     """The MobileSim endpoint of ``--pioneer-tcp``/``--laser-tcp``, wired to ``server``."""
-    from server.emu import MobileSimEndpoint
+    from hsoc.server.emu import MobileSimEndpoint
 
     laser_port = getattr(args, "laser_tcp", None)
     if laser_port is not None and args.ranger != "laser":
@@ -191,7 +191,7 @@ def _add_multi_args(p: argparse.ArgumentParser) -> None:
 
 def _server_worlds_dir(args: argparse.Namespace) -> Any:
     """The ``--worlds-dir`` a simulator server may load world files from, or None."""
-    from server.sim.worlds_dir import WorldsDir
+    from hsoc.server.sim.worlds_dir import WorldsDir
 
     path = getattr(args, "worlds_dir", None)
     if path is None:
@@ -205,8 +205,8 @@ def _server_worlds_dir(args: argparse.Namespace) -> Any:
 def _make_multi_server(
     args: argparse.Namespace, session: object, world: object, worlds_dir: Any = None
 ) -> object:
-    from server.multi import MultiSimServer, make_sims
-    from server.sim import WorldError
+    from hsoc.server.multi import MultiSimServer, make_sims
+    from hsoc.server.sim import WorldError
 
     if args.pioneer_tcp is not None or args.laser_tcp is not None:
         raise SystemExit("hsoc: --pioneer-tcp/--laser-tcp serve one robot; not with --robots")
@@ -237,9 +237,9 @@ def _make_multi_server(
 
 
 def _make_sim_server(args: argparse.Namespace, session: object) -> object:
-    from server.core import RobotServer
-    from server.sim import Simulator, WorldError, load_world
-    from server.simbackend import SimBackend
+    from hsoc.server.core import RobotServer
+    from hsoc.server.sim import Simulator, WorldError, load_world
+    from hsoc.server.simbackend import SimBackend
 
     try:
         world = load_world(
@@ -297,8 +297,8 @@ def cmd_server_sim(args: argparse.Namespace) -> int:
 
 
 def cmd_server_pioneer(args: argparse.Namespace) -> int:
-    from server.core import RobotServer
-    from server.pioneer import PioneerBackend
+    from hsoc.server.core import RobotServer
+    from hsoc.server.pioneer import PioneerBackend
 
     stop = threading.Event()
     _stop_on_signals(stop)
@@ -330,7 +330,7 @@ def cmd_server_pioneer(args: argparse.Namespace) -> int:
 
 def _add_client_args(p: argparse.ArgumentParser, standalone: bool = True) -> None:
     """Client options; ``standalone`` False when the simulator's options (robot, seed) are there."""
-    from controller import registry
+    from hsoc.controller import registry
 
     if standalone:
         p.add_argument("--robot", default=DEFAULT_ROBOT, help="robot id (default r1)")
@@ -406,7 +406,7 @@ def _add_client_args(p: argparse.ArgumentParser, standalone: bool = True) -> Non
 def _controller_and_planner(args: argparse.Namespace) -> tuple[str, str]:
     """``--controller`` and ``--planner`` as a run request takes them: ``cm+gradient`` is
     ``cm`` with the gradient planner; ValueError when the two say different things."""
-    from controller import registry
+    from hsoc.controller import registry
 
     base, suffix = registry.split(args.controller)
     planner = getattr(args, "planner", None)
@@ -422,7 +422,7 @@ def _known_map(args: argparse.Namespace, planner: str) -> Any:
         return None
     if planner == "none":
         raise ValueError("--map is the planner's: add --planner gradient")
-    from server.sim import WorldError, load_world
+    from hsoc.server.sim import WorldError, load_world
 
     try:
         return load_world(path).segments
@@ -445,10 +445,10 @@ def _run_client(args: argparse.Namespace, session: object, stop: threading.Event
     ``--data-dir`` and published as telemetry, through the daemon's own code path."""
     from pathlib import Path
 
-    from client.history import History, HistoryError
-    from client.robot import RobotClient
-    from client.service import RunFailed, Runner, declare_run_publishers
-    from protocol.runs import LEARNING_CONTROLLERS, RunRequest
+    from hsoc.client.history import History, HistoryError
+    from hsoc.client.robot import RobotClient
+    from hsoc.client.service import RunFailed, Runner, declare_run_publishers
+    from hsoc.protocol.runs import LEARNING_CONTROLLERS, RunRequest
 
     try:
         controller, planner = _controller_and_planner(args)
@@ -586,8 +586,8 @@ def cmd_client(args: argparse.Namespace) -> int:
 
 def _export_mcap(args: argparse.Namespace) -> int:
     """``hsoc client --export-mcap RUN_ID FILE``: a run of the history as MCAP (docs/RUNS.md)."""
-    from client.history import HistoryError
-    from client.mcap_export import ExportError, export_run
+    from hsoc.client.history import HistoryError
+    from hsoc.client.mcap_export import ExportError, export_run
 
     run_id, path = args.export_mcap
     try:
@@ -601,9 +601,9 @@ def _export_mcap(args: argparse.Namespace) -> int:
 
 def _serve(args: argparse.Namespace, stop: threading.Event) -> int:
     """``hsoc client --serve``: the daemon, until SIGTERM/SIGINT (docs/RUNS.md)."""
-    from client.history import HistoryError
-    from client.service import RunService
-    from protocol import keys
+    from hsoc.client.history import HistoryError
+    from hsoc.client.service import RunService
+    from hsoc.protocol import keys
 
     robots = [r.strip() for r in (args.robots or args.robot).split(",") if r.strip()]
     name = args.name or _zenoh_user(args) or "hsoc-client"
@@ -650,9 +650,9 @@ def cmd_up(args: argparse.Namespace) -> int:
     default controller (the next run, seed + 1, when one finishes) so the robot moves."""
     import secrets
 
-    from client.history import HistoryError
-    from client.service import RunFailed, RunService
-    from protocol.runs import LEARNING_CONTROLLERS, RunRequest, acting_name
+    from hsoc.client.history import HistoryError
+    from hsoc.client.service import RunFailed, RunService
+    from hsoc.protocol.runs import LEARNING_CONTROLLERS, RunRequest, acting_name
 
     try:
         controller, planner = _controller_and_planner(args)
@@ -774,7 +774,7 @@ def cmd_up(args: argparse.Namespace) -> int:
 def _follow_run(svc: Any, run_id: str, stop: threading.Event, as_json: bool = False) -> str:
     """Print a run's progress once a second until it ends (or ``stop``: then stop it); with
     ``as_json`` only its summary at the end, as one JSON line."""
-    from protocol.runs import RunStop, summary_dict
+    from hsoc.protocol.runs import RunStop, summary_dict
 
     progress = _Progress(enabled=not as_json)
     while True:
@@ -880,7 +880,7 @@ def _bind(host: str, port: int, tries: int = 10) -> Any:
 
 
 def _web_settings(args: argparse.Namespace, session: Any, login_token: str | None) -> Any:
-    from web.settings import Settings, SettingsError, read_token_file
+    from hsoc.web.settings import Settings, SettingsError, read_token_file
 
     try:
         tokens = [*args.token]
@@ -908,7 +908,7 @@ def _uvicorn(app: Any) -> Any:
 
 
 def _start_web(args: argparse.Namespace, session: Any, login_token: str | None) -> _Web:
-    from web.app import create_app
+    from hsoc.web.app import create_app
 
     app = create_app(_web_settings(args, session, login_token))
     sock = _bind(args.web_host, args.web_port)
@@ -928,7 +928,7 @@ def cmd_web(args: argparse.Namespace) -> int:
     """``hsoc web``: the dashboard alone, a client-role zenoh node (session in the lifespan)."""
     import secrets
 
-    from web.app import create_app
+    from hsoc.web.app import create_app
 
     settings = _web_settings(args, None, None)
     login = None

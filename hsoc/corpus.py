@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from server.sim import World
+    from hsoc.server.sim import World
 
 #: BARN's start (x, y, heading in degrees), goal and success radius, in the world file's frame.
 BARN_START = (-2.0, 3.0, 90.0)
@@ -94,11 +94,11 @@ class WorldSpec:
     def load(self) -> World:
         """The world, loaded or generated; ``WorldError`` when it cannot be."""
         if self.kind == "generated":
-            from server.sim.generate import generate
+            from hsoc.server.sim.generate import generate
 
             assert self.family is not None and self.seed is not None
             return generate(self.family, self.seed)[1]
-        from server.sim import load_world
+        from hsoc.server.sim import load_world
 
         assert self.path is not None
         return load_world(self.path, **self.task)
@@ -193,7 +193,7 @@ def _generated(text: str) -> list[WorldSpec]:
     parts = text.split(":")
     if len(parts) not in (3, 4):
         raise CorpusError(f"{text!r}: write generated:FAMILY:COUNT or generated:FAMILY:COUNT:FIRST")
-    from server.sim.generate import FAMILIES
+    from hsoc.server.sim.generate import FAMILIES
 
     family = parts[1]
     if family not in FAMILIES:
@@ -263,7 +263,7 @@ def resolve(text: str, barn_dir: str | None = None) -> list[WorldSpec]:
         return _folder(p)
     if p.is_file():
         return [_file_spec(p)]
-    from server.sim import world_names
+    from hsoc.server.sim import world_names
 
     if text in world_names():
         return [WorldSpec(name=text, kind="file", split="shipped", path=text)]

@@ -29,11 +29,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from controller import registry
-from controller.base import Controller, Observation, observation_from
+from hsoc.controller import registry
+from hsoc.controller.base import Controller, Observation, observation_from
 
 if TYPE_CHECKING:
-    from server.sim import World
+    from hsoc.server.sim import World
 
 #: The step budget of one 15-target run (0.1 s cycles): 8000 steps are 800 s, 240 m at 0.3 m/s,
 #: 16 m per target. The innate blend needs a median of about 3300 steps for table3 and table4
@@ -108,7 +108,7 @@ def make_controller(
     leaves it as it is (a fresh or loaded controller learns).
     """
     if state is not None:
-        from controller.state import load_controller
+        from hsoc.controller.state import load_controller
 
         ctl: Controller = load_controller(state)
         name, kw = (
@@ -191,9 +191,9 @@ def run_episode(
     (world, ranger, model, controller, seed, steps_budget, learning); ``capture_steps``: the
     step of every capture, in order.
     """
-    from client.actions import action_commands
-    from protocol import Command, EventKind
-    from server.sim import Simulator, World, load_world
+    from hsoc.client.actions import action_commands
+    from hsoc.protocol import Command, EventKind
+    from hsoc.server.sim import Simulator, World, load_world
 
     ctl = make_controller(controller, learning=learning, state=state)
     w = world if isinstance(world, World) else load_world(world)
@@ -336,7 +336,7 @@ def _near_misses(ctl: Controller) -> int | None:
 
 def _jitter_start(sim: Any, world: Any, seed: int, jitter: tuple[float, float]) -> Any:
     """Move the robot to a seeded free pose near the world's start; return the new output."""
-    from protocol import Cmd, Command
+    from hsoc.protocol import Cmd, Command
 
     rng = np.random.default_rng([seed, 0x5EED])
     dxy, dth = jitter
@@ -524,7 +524,7 @@ def bench_cm_decision(
     ``learn`` at a collision (10 inputs of credit). ``params``: the CM's parameters other
     than its defaults (``{"without": ["arc"]}``, say). Not a test: a figure for the docs.
     """
-    from controller.cm import CoordinationModule
+    from hsoc.controller.cm import CoordinationModule
 
     rng = np.random.default_rng(seed)
     angles = np.radians(np.linspace(-90.0, 90.0, beams)).astype(np.float32)
@@ -796,7 +796,7 @@ def parse_spec(text: str) -> ControllerSpec:
     """
     import json
 
-    from controller import registry
+    from hsoc.controller import registry
 
     name, sep, params = text.partition(":")
     try:
@@ -900,7 +900,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         specs = [parse_spec(t) for t in (a.spec or ["cm"])]
         if a.what == "grid":
-            from server.sim import load_world
+            from hsoc.server.sim import load_world
 
             for w in a.worlds:
                 load_world(w)  # a bad name fails here, with the shipped worlds listed

@@ -22,7 +22,7 @@ import threading
 
 import zenoh
 
-from hsoc.zconf import ZenohOptions, add_zenoh_args, open_session
+from hsoc.protocol.zconf import ZenohOptions, add_zenoh_args, open_session
 
 log = logging.getLogger(__name__)
 

@@ -76,8 +76,8 @@ def _fmt_difficulty(d: dict[str, float]) -> list[str]:
 
 
 def cmd_worlds_generate(args: argparse.Namespace) -> int:
-    from server.sim.generate import generate
-    from server.sim.world import WorldError
+    from hsoc.server.sim.generate import generate
+    from hsoc.server.sim.world import WorldError
 
     try:
         text, world, report = generate(args.family, args.seed)
@@ -103,8 +103,8 @@ def cmd_worlds_generate(args: argparse.Namespace) -> int:
 
 
 def cmd_worlds_check(args: argparse.Namespace) -> int:
-    from server.sim.grid import difficulty, passable
-    from server.sim.world import WorldError, load_world
+    from hsoc.server.sim.grid import difficulty, passable
+    from hsoc.server.sim.world import WorldError, load_world
 
     kw: dict[str, Any] = {}
     if args.start is not None:
@@ -145,8 +145,8 @@ def cmd_worlds_check(args: argparse.Namespace) -> int:
 
 
 def cmd_worlds_list(args: argparse.Namespace) -> int:
-    from server.sim.generate import FAMILIES
-    from server.sim.world import load_world, world_names
+    from hsoc.server.sim.generate import FAMILIES
+    from hsoc.server.sim.world import load_world, world_names
 
     shipped = {n: load_world(n).description for n in world_names()}
     families = {n: (f.__doc__ or "").strip().splitlines()[0] for n, f in FAMILIES.items()}

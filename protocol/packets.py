@@ -5,7 +5,7 @@ counter-clockwise. World poses have the origin at the world's lower-left corner.
 
 Typical use::
 
-    from protocol import Sip, encode, decode
+    from hsoc.protocol import Sip, encode, decode
     data = encode(Sip(seq=1, t=0.1, x=1.0, y=2.0, th=0.0))
     sip = decode(data, Sip)
 """

@@ -31,7 +31,7 @@ from typing import Any, Protocol
 import msgpack
 import zenoh
 
-from protocol import (
+from hsoc.protocol import (
     SHARED_COMMANDS,
     SIM_COMMANDS,
     Cmd,

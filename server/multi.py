@@ -32,13 +32,13 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import zenoh
 
-from protocol import Cmd, Command, keys
-from server.core import IDLE_POLL_S, MAX_LAG_CYCLES, RobotServer
-from server.sim import Simulator, World, WorldError
-from server.sim.batch import cast_discs_many, cast_many
-from server.sim.geometry import Pose
-from server.sim.worlds_dir import WorldsDir
-from server.simbackend import SimBackend
+from hsoc.protocol import Cmd, Command, keys
+from hsoc.server.core import IDLE_POLL_S, MAX_LAG_CYCLES, RobotServer
+from hsoc.server.sim import Simulator, World, WorldError
+from hsoc.server.sim.batch import cast_discs_many, cast_many
+from hsoc.server.sim.geometry import Pose
+from hsoc.server.sim.worlds_dir import WorldsDir
+from hsoc.server.simbackend import SimBackend
 
 log = logging.getLogger(__name__)
 

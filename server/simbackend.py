@@ -14,9 +14,9 @@ import os
 from collections.abc import Callable
 from pathlib import Path
 
-from protocol import Cmd, Command, RobotInfo, WorldDescription
-from server.sim import Simulator, StepOutput, WorldError, load_world, world_names
-from server.sim.worlds_dir import WorldsDir
+from hsoc.protocol import Cmd, Command, RobotInfo, WorldDescription
+from hsoc.server.sim import Simulator, StepOutput, WorldError, load_world, world_names
+from hsoc.server.sim.worlds_dir import WorldsDir
 
 #: Commands whose setpoints the robot resumes after a watchdog stop.
 _MOTION = frozenset({Cmd.VEL, Cmd.RVEL, Cmd.ROTATE})

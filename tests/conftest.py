@@ -18,7 +18,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 def _compiled_kernels() -> None:
     """The controller's numba kernels compiled before any test: the first call would otherwise
     compile them inside a test (2.5 s on a new machine, past a hypothesis deadline)."""
-    from controller import kernels
+    from hsoc.controller import kernels
 
     kernels.warm_up()
 

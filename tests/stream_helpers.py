@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from protocol.framing import FrameStream
+from hsoc.protocol.framing import FrameStream
 
 
 def feed_in_chunks(stream: FrameStream[Any], data: bytes, cuts: list[int]) -> list[object]:

@@ -112,7 +112,7 @@ def test_the_quick_bench_runs_every_controller_in_two_configurations(
     quick: tuple[dict[str, Any], Path, str],
 ) -> None:
     doc, _, _ = quick
-    from controller import registry
+    from hsoc.controller import registry
 
     expected = [c for c in bn.CONTROLLERS if c in registry.names()]
     assert doc["meta"]["controllers"] == expected
@@ -346,7 +346,7 @@ def test_train_gives_each_learner_an_arm_that_starts_from_its_experience(
     """``--train``: cm first learns through the train world (one run per configuration), saves
     its state in the out folder, and its ``cm@TRAIN`` arm runs the test world from it beside the
     fresh cm and ramp, compared run for run with both; train and test worlds must differ."""
-    from controller.state import load_controller
+    from hsoc.controller.state import load_controller
 
     test, train = str(BARN / "world_0.world.gz"), str(BARN / "world_6.world.gz")
     code = bn.main(

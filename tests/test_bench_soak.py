@@ -115,8 +115,8 @@ def test_the_listener_counts_commands_and_sees_a_missing_one() -> None:
     """The accounting itself: a hole in a sender's running count is a lost message."""
     from zenoh_helpers import wait_until
 
-    from hsoc.zconf import ZenohOptions, open_session
-    from protocol import Cmd, Command, CommandBatch, encode, keys
+    from hsoc.protocol import Cmd, Command, CommandBatch, encode, keys
+    from hsoc.protocol.zconf import ZenohOptions, open_session
 
     s = open_session(ZenohOptions(listen=[], connect=[]))
     try:

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from controller.cm import CoordinationModule
 from hsoc import experiments as ex
+from hsoc.controller.cm import CoordinationModule
 
 
 def test_a_run_reports_what_the_tables_need() -> None:

@@ -26,32 +26,32 @@ def _modules_after(code: str) -> set[str]:
     "code",
     [
         "from hsoc import cli; cli.build_parser()",  # every `hsoc ...` command line
-        "from controller import registry; registry.names()",
-        "import web.app",  # the dashboard
+        "from hsoc.controller import registry; registry.names()",
+        "import hsoc.web.app",  # the dashboard
         "import hsoc.router",
-        "from server.core import RobotServer; from server.simbackend import SimBackend",
+        "from hsoc.server.core import RobotServer; from hsoc.server.simbackend import SimBackend",
     ],
 )
 def test_no_controller_code_is_loaded_where_none_runs(code: str) -> None:
     loaded = _modules_after(code)
-    assert "numba" not in loaded and "controller.kernels" not in loaded
-    assert "controller.cm" not in loaded
+    assert "numba" not in loaded and "hsoc.controller.kernels" not in loaded
+    assert "hsoc.controller.cm" not in loaded
 
 
 def test_building_a_controller_loads_it_and_every_public_name_resolves() -> None:
     loaded = _modules_after(
-        "import controller\n"
-        "from controller import registry\n"
+        "from hsoc import controller\n"
+        "from hsoc.controller import registry\n"
         "assert sorted(controller.__all__) == sorted(controller._LAZY)\n"
         "assert all(getattr(controller, n) is not None for n in controller.__all__)\n"
         "assert type(registry.make('cm')).__name__ == 'CoordinationModule'"
     )
-    assert {"controller.cm", "controller.kernels", "numba"} <= loaded
+    assert {"hsoc.controller.cm", "hsoc.controller.kernels", "numba"} <= loaded
 
 
 def test_an_unknown_name_is_an_attribute_error_and_an_unknown_controller_a_value_error() -> None:
-    import controller
-    from controller import registry
+    from hsoc import controller
+    from hsoc.controller import registry
 
     with pytest.raises(AttributeError, match="no attribute 'Nope'"):
         controller.Nope  # noqa: B018

@@ -8,7 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from server.sim import load_world
+from hsoc.server.sim import load_world
 
 ROOT = Path(__file__).resolve().parent.parent
 

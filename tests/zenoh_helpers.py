@@ -22,7 +22,7 @@ from typing import IO
 
 import zenoh
 
-from hsoc.zconf import ZenohOptions, open_session
+from hsoc.protocol.zconf import ZenohOptions, open_session
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -28,23 +28,23 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, JSONResponse, RedirectResponse, Response
 from fastapi.staticfiles import StaticFiles
 
-from client.mcap_export import record_to_mcap, shipped_world
-from controller import registry
-from hsoc.zconf import open_session
-from protocol import ProtocolError, WorldDescription, decode, keys
-from protocol.runs import RunQuery, RunRequest
-from server.sim.world import world_names
-from web import auth as auth_mod
-from web.auth import COOKIE, Auth, Operator, operator, viewer
-from web.errors import ApiError
-from web.guard import Guard
-from web.models import ID_PATTERN, DriveBody, LoginBody, RunBody, RunFilters, StopBody
-from web.robots import Directory, world_dict
-from web.runs import Runs, RunsError
-from web.settings import Settings
-from web.stream import Streamer
-from web.teleop import Teleop
-from web.values import json_safe
+from hsoc.client.mcap_export import record_to_mcap, shipped_world
+from hsoc.controller import registry
+from hsoc.protocol import ProtocolError, WorldDescription, decode, keys
+from hsoc.protocol.runs import RunQuery, RunRequest
+from hsoc.protocol.zconf import open_session
+from hsoc.server.sim.world import world_names
+from hsoc.web import auth as auth_mod
+from hsoc.web.auth import COOKIE, Auth, Operator, operator, viewer
+from hsoc.web.errors import ApiError
+from hsoc.web.guard import Guard
+from hsoc.web.models import ID_PATTERN, DriveBody, LoginBody, RunBody, RunFilters, StopBody
+from hsoc.web.robots import Directory, world_dict
+from hsoc.web.runs import Runs, RunsError
+from hsoc.web.settings import Settings
+from hsoc.web.stream import Streamer
+from hsoc.web.teleop import Teleop
+from hsoc.web.values import json_safe
 
 log = logging.getLogger(__name__)
 

@@ -7,7 +7,7 @@ from typing import Annotated, Literal
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
-from protocol.runs import CONTROLLERS, MAX_LIMIT, MAX_STEPS
+from hsoc.protocol.runs import CONTROLLERS, MAX_LIMIT, MAX_STEPS
 
 #: One zenoh key chunk (robot ids, run ids, world and daemon names): protocol.keys.check_id.
 ID_PATTERN = r"^[A-Za-z0-9_.\-]{1,64}$"

@@ -31,7 +31,7 @@ from typing import Any, Generic, TypeVar
 import numpy as np
 import zenoh
 
-from protocol import (
+from hsoc.protocol import (
     Event,
     EventKind,
     ProtocolError,
@@ -42,9 +42,9 @@ from protocol import (
     decode,
     keys,
 )
-from protocol.plan import PlanMap, cells_array, decode_plan
-from protocol.runs import Telemetry, decode_run
-from web.values import MAX_ITEMS, MAX_TEXT
+from hsoc.protocol.plan import PlanMap, cells_array, decode_plan
+from hsoc.protocol.runs import Telemetry, decode_run
+from hsoc.web.values import MAX_ITEMS, MAX_TEXT
 
 log = logging.getLogger(__name__)
 

@@ -20,8 +20,8 @@ from typing import Any, TypeVar
 
 import zenoh
 
-from protocol import ProtocolError, keys
-from protocol.runs import (
+from hsoc.protocol import ProtocolError, keys
+from hsoc.protocol.runs import (
     ClientStatus,
     RunError,
     RunList,

@@ -16,7 +16,7 @@ import re
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 
-from hsoc.zconf import ZenohOptions
+from hsoc.protocol.zconf import ZenohOptions
 
 TOKENS_ENV = "HSOC_WEB_TOKENS"
 #: A token shorter than this is refused at start-up: it could be guessed.

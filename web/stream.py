@@ -39,7 +39,7 @@ from typing import Any
 
 from fastapi import WebSocket, WebSocketDisconnect
 
-from web.robots import Directory, RobotState
+from hsoc.web.robots import Directory, RobotState
 
 log = logging.getLogger(__name__)
 

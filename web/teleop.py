@@ -25,9 +25,9 @@ from typing import Any
 
 import zenoh
 
-from protocol import Cmd, Command, CommandBatch, Event, EventKind, encode, keys
-from web.errors import ApiError
-from web.robots import Directory
+from hsoc.protocol import Cmd, Command, CommandBatch, Event, EventKind, encode, keys
+from hsoc.web.errors import ApiError
+from hsoc.web.robots import Directory
 
 log = logging.getLogger(__name__)
 

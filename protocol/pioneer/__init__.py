@@ -3,7 +3,7 @@
 Byte-level reference: ``PIONEER-SICK-PROTOCOL.md`` sections 1-5; ``docs/WIRE-PROTOCOLS.md``
 maps modules to sections. No I/O here: a bridge or an emulator owns the port::
 
-    from protocol.pioneer import PioneerStream, Direction, vel, units_for
+    from hsoc.protocol.pioneer import PioneerStream, Direction, vel, units_for
 
     port.write(vel(250).encode())
     stream = PioneerStream(Direction.FROM_SERVER)

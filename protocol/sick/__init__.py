@@ -2,7 +2,7 @@
 
 ``docs/WIRE-PROTOCOLS.md`` maps modules to the reference's sections. No I/O here::
 
-    from protocol.sick import SickStream, Direction, Scan, PLS, install_mode, start_continuous
+    from hsoc.protocol.sick import SickStream, Direction, Scan, PLS, install_mode, start_continuous
 
     port.write(install_mode(PLS.password).encode())
     port.write(start_continuous().encode())

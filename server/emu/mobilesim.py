@@ -23,8 +23,8 @@ import logging
 import math
 from collections.abc import Callable
 
-from protocol import Command
-from server.sim import Simulator
+from hsoc.protocol import Command
+from hsoc.server.sim import Simulator
 
 from .pioneer import PioneerFirmware, StepLike
 from .sick import SickLaser

@@ -40,9 +40,9 @@ from typing import Protocol
 
 import numpy as np
 
-from protocol import Cmd, Command, RangeScan, Sip
-from protocol.pioneer import Command as PCommand
-from protocol.pioneer import (
+from hsoc.protocol import Cmd, Command, RangeScan, Sip
+from hsoc.protocol.pioneer import Command as PCommand
+from hsoc.protocol.pioneer import (
     ConfigPacket,
     Direction,
     PioneerCmd,
@@ -55,8 +55,8 @@ from protocol.pioneer import (
     units_for,
     validate_command,
 )
-from protocol.pioneer import Sip as PSip
-from server.sim.geometry import Pose, compose, inverse, wrap
+from hsoc.protocol.pioneer import Sip as PSip
+from hsoc.server.sim.geometry import Pose, compose, inverse, wrap
 
 log = logging.getLogger(__name__)
 

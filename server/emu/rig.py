@@ -26,8 +26,8 @@ import threading
 import time
 from typing import Protocol
 
-from protocol import Command
-from server.sim import SimCommandError, Simulator, StepOutput
+from hsoc.protocol import Command
+from hsoc.server.sim import SimCommandError, Simulator, StepOutput
 
 from .pioneer import StepLike
 from .transport import CYCLE_WRITE_TIMEOUT_S, Endpoint

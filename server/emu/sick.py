@@ -35,8 +35,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from protocol import RangeScan
-from protocol.sick import (
+from hsoc.protocol import RangeScan
+from hsoc.protocol.sick import (
     ACK_BYTE,
     LMS2XX,
     LMS_8M_FORMAT,
@@ -65,8 +65,8 @@ from protocol.sick import (
     nack_telegram,
     status_reply,
 )
-from protocol.sick import Direction as SickDirection
-from protocol.sick.commands import CONFIG_MEASURING_MODE, CONFIG_UNITS
+from hsoc.protocol.sick import Direction as SickDirection
+from hsoc.protocol.sick.commands import CONFIG_MEASURING_MODE, CONFIG_UNITS
 
 from .pioneer import StepLike
 

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from protocol import (
+from hsoc.protocol import (
     Cmd,
     Command,
     Event,
@@ -34,9 +34,17 @@ from protocol import (
     Sip,
     WorldDescription,
 )
-from protocol.pioneer import Odometry, PioneerError, command_from_si, dhead, pulse, units_for, vel
-from protocol.pioneer import Sip as PioneerSip
-from protocol.sick import LMS2XX, PLS, Scan, SensorModel
+from hsoc.protocol.pioneer import (
+    Odometry,
+    PioneerError,
+    command_from_si,
+    dhead,
+    pulse,
+    units_for,
+    vel,
+)
+from hsoc.protocol.pioneer import Sip as PioneerSip
+from hsoc.protocol.sick import LMS2XX, PLS, Scan, SensorModel
 
 from .link import LaserLink, LinkFault, PioneerLink
 

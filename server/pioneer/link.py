@@ -18,7 +18,7 @@ from typing import Any
 
 import serial
 
-from protocol.pioneer import (
+from hsoc.protocol.pioneer import (
     ClientHandshake,
     Direction,
     PioneerStream,
@@ -27,8 +27,8 @@ from protocol.pioneer import (
     enable,
     open_,
 )
-from protocol.pioneer import Sip as PioneerSip
-from protocol.sick import (
+from hsoc.protocol.pioneer import Sip as PioneerSip
+from hsoc.protocol.sick import (
     PLS,
     Scan,
     SensorModel,
@@ -38,7 +38,7 @@ from protocol.sick import (
     stop_continuous,
     variant_request,
 )
-from protocol.sick import Direction as SickDirection
+from hsoc.protocol.sick import Direction as SickDirection
 
 log = logging.getLogger(__name__)
 

@@ -2,7 +2,7 @@
 
 Gymnasium-style and pure Python + numpy; the zenoh server wraps it::
 
-    from server.sim import Simulator, load_world
+    from hsoc.server.sim import Simulator, load_world
     sim = Simulator(load_world("table1"), ranger="laser", model="ideal", seed=0)
     out = sim.reset()
     out = sim.step([Command(Cmd.VEL, 0.5), Command(Cmd.DHEAD, 0.2)])

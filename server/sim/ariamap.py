@@ -14,7 +14,7 @@ The format (AriaCoda ``src/ArMap.cpp``, "Map File Format"): a ``2D-Map`` line (o
     DATA
     5000 4000
 
-    from server.sim.ariamap import load_ariamap
+    from hsoc.server.sim.ariamap import load_ariamap
     geom = load_ariamap(Path("lab.map"), "lab.map")      # a MapGeometry, map frame (metres)
 
 A LINE becomes a rectangle LINE_THICKNESS thick along it (half a thickness longer at each end,

@@ -5,7 +5,7 @@ when the front is close or the robot stalls, otherwise weave gently) and times o
 ``sim.step``, so the figure is the simulator's own cost per cycle -- kinematics, collision check,
 capture, ray casting and packet construction::
 
-    from server.sim.bench import bench_sim
+    from hsoc.server.sim.bench import bench_sim
     bench_sim("clutter30", ranger="laser", model="ideal", steps=5000)
     # {'steps_per_s': ..., 'us_per_step': ..., ...}
     bench_sim(BARN)                         # a BARN world (worlds/barn/README.md), BARN's task
@@ -21,7 +21,7 @@ import math
 import time
 from importlib import resources
 
-from protocol import Cmd, Command
+from hsoc.protocol import Cmd, Command
 
 from .raycast import cast, cast_brute, cast_compiled
 from .simulator import Simulator

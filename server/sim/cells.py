@@ -5,7 +5,7 @@ y (an image must be flipped first: its row 0 is the top). Each row's runs of occ
 found, and a run repeated with the same columns in consecutive rows grows one rectangle, so a
 wall of N cells is one rectangle (4 segments) instead of N squares (4 N)::
 
-    from server.sim.cells import merge_cells, cell_boxes
+    from hsoc.server.sim.cells import merge_cells, cell_boxes
     rects = merge_cells(occ)                       # [(iy, ix, rows, cols), ...]: disjoint, exact
     boxes = cell_boxes(rects, 0.05, (-10.0, -10.0))  # [(x0, y0, x1, y1), ...] in metres
 

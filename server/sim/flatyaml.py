@@ -5,7 +5,7 @@ ROS map YAMLs are one level of ``key: value`` with numbers, strings, booleans an
 and refuses anything else -- nesting, flow mappings, anchors, multi-line strings, a repeated
 key -- with the line number::
 
-    from server.sim.flatyaml import parse_flat_yaml
+    from hsoc.server.sim.flatyaml import parse_flat_yaml
     entries = parse_flat_yaml(text, "map.yaml")
     entries["resolution"].value, entries["resolution"].line     # 0.05, 2
 

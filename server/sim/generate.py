@@ -18,7 +18,7 @@ A candidate is kept only if :func:`server.sim.grid.passable` finds the start fre
 target reachable in sequence for the robot's disc; otherwise the next candidate is drawn from
 the same stream, up to MAX_CANDIDATES::
 
-    from server.sim.generate import generate
+    from hsoc.server.sim.generate import generate
     text, world, report = generate("barn", 7)
     Path("barn-7.toml").write_text(text)        # load_world("barn-7.toml") gives `world` again
     report.difficulty["tortuosity"], report.candidates

@@ -5,8 +5,8 @@ A :class:`World` is rasterised once per resolution into a :class:`Grid` (cell ``
 ``i`` (y), column ``j`` (x), its centre at ``((j + 0.5) res, (i + 0.5) res)``); inflating it by
 the robot's radius gives the cells where the robot's centre may be, on which paths are planned::
 
-    from server.sim import load_world
-    from server.sim.grid import difficulty, passable, shortest_path
+    from hsoc.server.sim import load_world
+    from hsoc.server.sim.grid import difficulty, passable, shortest_path
     world = load_world("table1")
     path = shortest_path(world, (1.0, 1.0), (9.0, 9.0), goal_tolerance=0.3)
     path.length, path.points            # m, (K, 2) from the start to within 0.3 m of the goal

@@ -4,7 +4,7 @@ map_server maps are grey images; what a pixel means is :mod:`server.sim.mapserve
 This returns, per pixel, the brightness in [0, 1] and the opacity in [0, 1] (1 where the image has
 no alpha channel), row 0 at the top as in the file::
 
-    from server.sim.mapimage import read_image
+    from hsoc.server.sim.mapimage import read_image
     img = read_image(Path("map.pgm"), "map.pgm")
     img.shade     # (H, W) float64: 0 black ... 1 white
     img.alpha     # (H, W) float64, or None without an alpha channel

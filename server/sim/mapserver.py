@@ -12,7 +12,7 @@ The YAML is Nav2's (``map_io.cpp``): ``image`` (relative to the YAML's folder), 
     occupied_thresh: 0.65
     free_thresh: 0.196
 
-    from server.sim.mapserver import load_mapserver
+    from hsoc.server.sim.mapserver import load_mapserver
     geom = load_mapserver(Path("lab.yaml"), "lab.yaml")     # a MapGeometry, map frame
 
 Each pixel is classified as Nav2 classifies it (``occ`` = 1 - brightness, or the brightness with

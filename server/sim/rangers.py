@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from protocol import SensorGeometry
+from hsoc.protocol import SensorGeometry
 
 from .batch import cast_discs_many
 from .geometry import Pose

@@ -13,7 +13,7 @@ one:
 
 Typical call::
 
-    from server.sim.raycast import cast, prepare_beams, prepare_segments
+    from hsoc.server.sim.raycast import cast, prepare_beams, prepare_segments
     beams = prepare_beams(np.radians(np.arange(-90, 90.5, 0.5)))   # sorted, robot frame
     segs = prepare_segments(world.segments)                        # once per world
     ranges, hit = cast((x, y, th), beams, segs, max_range=50.0)

@@ -8,7 +8,7 @@ Gazebo does when it loads the world. Ground planes, lights, visuals, and ``<incl
 model by URI, which cannot be resolved here) are skipped; non-static models and other geometry
 (mesh, sphere, ...) are skipped with a counted warning::
 
-    from server.sim.sdf import load_sdf
+    from hsoc.server.sim.sdf import load_sdf
     geom = load_sdf(Path("world_0.world.gz"), "world_0.world.gz")   # a MapGeometry, map frame
 
 Shapes: a cylinder of radius <= SMALL_CYLINDER is its circumscribed square (side 2 r, turned by

@@ -38,7 +38,7 @@ from typing import TypeGuard, cast
 
 import numpy as np
 
-from protocol import (
+from hsoc.protocol import (
     Cmd,
     Command,
     Event,
@@ -48,7 +48,7 @@ from protocol import (
     Sip,
     WorldDescription,
 )
-from protocol.commands import ARG_KIND
+from hsoc.protocol.commands import ARG_KIND
 
 from . import raycast
 from .geometry import Pose, compose, inverse, transform_point, wrap

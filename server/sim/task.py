@@ -10,7 +10,7 @@ small TOML sidecar, ``<stem>.task.toml`` next to the map (``world_0.world.gz`` -
     goal_radius = 1.0              # optional (m): captured within this distance
     robot_radius = 0.25            # optional (m)
 
-    from server.sim.task import load_task, task_from_args
+    from hsoc.server.sim.task import load_task, task_from_args
     t = task_from_args(start=(-2, 3, 90), goal=(-2, 13)).over(load_task("world_0.task.toml"))
 
 Every problem raises :class:`~server.sim.world.WorldError` naming the file (or the argument), the

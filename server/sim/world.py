@@ -4,7 +4,7 @@ A world is a rectangle ``size = [w, h]`` metres with its origin at the lower-lef
 on its bounds, obstacles as rotated rectangles or simple polygons, a robot start pose and a target
 sequence. Shipped worlds live in ``server/sim/worlds/<name>.toml``::
 
-    from server.sim import load_world, world_names
+    from hsoc.server.sim import load_world, world_names
     world = load_world("table1")            # a shipped name ...
     world = load_world("/tmp/mine.toml")    # ... or a path
     world.segments                          # (M, 4) every edge the rangers and collisions see

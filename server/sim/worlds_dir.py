@@ -26,7 +26,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from protocol import keys
+from hsoc.protocol import keys
 
 from .mapworld import MAP_FORMATS
 from .task import SIDECAR_SUFFIX

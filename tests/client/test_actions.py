@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from client.actions import action_commands
-from controller.base import Action, Observation, observation_from
+from hsoc.client.actions import action_commands
+from hsoc.controller.base import Action, Observation, observation_from
 from hsoc.experiments import run_episode
-from protocol import Cmd, Command
-from server.sim import Simulator, load_world
+from hsoc.protocol import Cmd, Command
+from hsoc.server.sim import Simulator, load_world
 
 DEG = math.pi / 180
 

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from client.history import APP_ID, DB_NAME, SCHEMA_VERSION, History, HistoryError
-from protocol.runs import RunEvent, RunQuery, RunSummary
+from hsoc.client.history import APP_ID, DB_NAME, SCHEMA_VERSION, History, HistoryError
+from hsoc.protocol.runs import RunEvent, RunQuery, RunSummary
 
 #: the ``tmpfs`` fixture of tests/conftest.py
 Tmpfs = Callable[[Path, str], contextlib.AbstractContextManager[Path]]
@@ -111,8 +111,8 @@ def test_has_state_follows_the_state_file(tmp_path: Path) -> None:
 
 _WRITER = """
 import sys, time
-from client.history import History
-from protocol.runs import RunSummary
+from hsoc.client.history import History
+from hsoc.protocol.runs import RunSummary
 h = History(sys.argv[1])
 rec = h.begin(RunSummary(run_id=sys.argv[2], robot="r1", controller="cm", status="running",
                          source="cli", started=time.time()))

@@ -21,14 +21,14 @@ from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
 from zenoh_helpers import wait_until
 
-from client.mcap_export import CHANNELS, CYCLE_S, record_to_mcap, shipped_world, write_mcap
-from client.service import RunService
-from hsoc.zconf import ZenohOptions, open_session
-from protocol import ProtocolError, keys
-from protocol.runs import RunError, RunRecord, RunRequest, decode_run, record_dict
-from server.core import RobotServer
-from server.sim import Simulator, load_world
-from server.simbackend import SimBackend
+from hsoc.client.mcap_export import CHANNELS, CYCLE_S, record_to_mcap, shipped_world, write_mcap
+from hsoc.client.service import RunService
+from hsoc.protocol import ProtocolError, keys
+from hsoc.protocol.runs import RunError, RunRecord, RunRequest, decode_run, record_dict
+from hsoc.protocol.zconf import ZenohOptions, open_session
+from hsoc.server.core import RobotServer
+from hsoc.server.sim import Simulator, load_world
+from hsoc.server.simbackend import SimBackend
 
 NAME = "mcapd"
 STEPS = 1500
@@ -346,7 +346,7 @@ def planned(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Exported]:
 
 
 def test_a_planned_run_carries_its_map_as_a_foxglove_grid_and_its_path(planned: Exported) -> None:
-    from protocol.plan import map_from_dict
+    from hsoc.protocol.plan import map_from_dict
 
     rec = planned.record
     assert rec.summary.controller == "cm+gradient"

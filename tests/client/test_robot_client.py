@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 import zenoh
 
-from client.robot import COMPLETE_WAIT_S, LOCKSTEP_COMPLETE_WAIT_S, RobotClient, Update
-from hsoc.zconf import ZenohOptions, open_session
-from protocol import EventKind, RangeScan, Sip, encode, keys
+from hsoc.client.robot import COMPLETE_WAIT_S, LOCKSTEP_COMPLETE_WAIT_S, RobotClient, Update
+from hsoc.protocol import EventKind, RangeScan, Sip, encode, keys
+from hsoc.protocol.zconf import ZenohOptions, open_session
 
 RID = "r1"
 
@@ -80,11 +80,11 @@ def test_a_run_starts_on_its_own_reset_not_on_a_reset_the_server_published_befor
     after the reset it asked for: deciding on the start-up state (another seed's sonar noise)
     made ``hsoc client`` another run than the in-process one (the harness test's 4 captures
     against 2, in 13 of 19 runs of its client here)."""
-    from client.daemon import LOCKSTEP_COMPLETE_WAIT_S as WAIT
-    from client.daemon import _start
-    from server.core import RobotServer
-    from server.sim import Simulator
-    from server.simbackend import SimBackend
+    from hsoc.client.daemon import LOCKSTEP_COMPLETE_WAIT_S as WAIT
+    from hsoc.client.daemon import _start
+    from hsoc.server.core import RobotServer
+    from hsoc.server.sim import Simulator
+    from hsoc.server.simbackend import SimBackend
 
     client = RobotClient(session, RID, name="first")
     sim = Simulator("table3", ranger="sonar", model="realistic", seed=0)

@@ -5,9 +5,9 @@ from __future__ import annotations
 import msgpack
 import pytest
 
-from controller import registry
-from protocol import ProtocolError
-from protocol.runs import (
+from hsoc.controller import registry
+from hsoc.protocol import ProtocolError
+from hsoc.protocol.runs import (
     CONTROLLERS,
     PLANNERS,
     ActiveRun,
@@ -166,7 +166,7 @@ def test_the_controller_list_is_the_registry() -> None:
 def test_the_planner_list_is_the_registrys_and_the_dashboards() -> None:
     from typing import get_args
 
-    from web.models import Planner
+    from hsoc.web.models import Planner
 
     assert PLANNERS == ("none", *registry.PLANNERS) == get_args(Planner)
 

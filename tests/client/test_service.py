@@ -13,13 +13,13 @@ import pytest
 import zenoh
 from zenoh_helpers import wait_until
 
-from client.history import History
-from client.service import RunService
-from hsoc.zconf import ZenohOptions, open_session
-from protocol.runs import RunRequest, RunStop
-from server.core import RobotServer
-from server.sim import Simulator, load_world
-from server.simbackend import SimBackend
+from hsoc.client.history import History
+from hsoc.client.service import RunService
+from hsoc.protocol.runs import RunRequest, RunStop
+from hsoc.protocol.zconf import ZenohOptions, open_session
+from hsoc.server.core import RobotServer
+from hsoc.server.sim import Simulator, load_world
+from hsoc.server.simbackend import SimBackend
 
 Tmpfs = Callable[[Path, str], contextlib.AbstractContextManager[Path]]
 LONG = 1_000_000

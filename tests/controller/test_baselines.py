@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from controller import MAX_TURN, Controller, Observation, ObstacleAvoidance, registry
-from controller.baselines import VFH, PriorityArbitration
+from hsoc.controller import MAX_TURN, Controller, Observation, ObstacleAvoidance, registry
+from hsoc.controller.baselines import VFH, PriorityArbitration
 
 MAX_RANGE = 5.0
 LASER = np.linspace(-math.pi / 2, math.pi / 2, 361).astype(np.float32)

@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from controller import MAX_TURN, Controller, FixedBlend, Observation, registry
-from controller.cm import CoordinationModule, SectorPool
-from controller.fields import decode_bearing
-from controller.innate import Proposal, ts_yield_behind
-from controller.parts import FORMS, REFLEX_SILENT, Reflex, Switch
+from hsoc.controller import MAX_TURN, Controller, FixedBlend, Observation, registry
+from hsoc.controller.cm import CoordinationModule, SectorPool
+from hsoc.controller.fields import decode_bearing
+from hsoc.controller.innate import Proposal, ts_yield_behind
+from hsoc.controller.parts import FORMS, REFLEX_SILENT, Reflex, Switch
 
 MAX_RANGE = 5.0
 LASER = np.linspace(-math.pi / 2, math.pi / 2, 361).astype(np.float32)

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from controller.cm import CoordinationModule
+from hsoc.controller.cm import CoordinationModule
 from hsoc.experiments import run_episode
 
 #: The weighted output neuron and what worked with it (cm's defaults of versions 4-11): TS on

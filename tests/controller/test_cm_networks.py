@@ -8,8 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from controller.fields import target_direction_field
-from controller.networks import SIMILARITIES, FuzzyNetwork, spread_kernel
+from hsoc.controller.fields import target_direction_field
+from hsoc.controller.networks import SIMILARITIES, FuzzyNetwork, spread_kernel
 
 N = 50
 

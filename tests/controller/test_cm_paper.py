@@ -12,11 +12,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from controller import MAX_TURN, Action, Observation, registry
-from controller.cm import CoordinationModule
-from controller.cm_paper import ADDITIONS_OFF, PAPER_EVENTS, PAPER_PARAM_NAMES, PaperCM
-from controller.innate import ObstacleAvoidance, Proposal, resolve
-from controller.state import StateError, load_controller
+from hsoc.controller import MAX_TURN, Action, Observation, registry
+from hsoc.controller.cm import CoordinationModule
+from hsoc.controller.cm_paper import ADDITIONS_OFF, PAPER_EVENTS, PAPER_PARAM_NAMES, PaperCM
+from hsoc.controller.innate import ObstacleAvoidance, Proposal, resolve
+from hsoc.controller.state import StateError, load_controller
 from hsoc.experiments import run_episode
 
 MAX_RANGE = 5.0
@@ -240,7 +240,7 @@ def test_its_state_saves_and_loads_bit_exactly(
 
 
 def test_a_cm_paper_state_with_a_cm_parameter_is_refused(tmp_path: Path) -> None:
-    from controller.state import save_state
+    from hsoc.controller.state import save_state
 
     ctl = PaperCM()
     path = tmp_path / "bad.state"

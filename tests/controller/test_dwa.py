@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from controller import MAX_TURN, Controller, Observation, registry
-from controller.dwa import (
+from hsoc.controller import MAX_TURN, Controller, Observation, registry
+from hsoc.controller.dwa import (
     DWA,
     PROFILES,
     arc_clearance,
@@ -18,7 +18,7 @@ from controller.dwa import (
     heading_score,
     window,
 )
-from controller.dwa_kernel import arc_clearance_min, arc_contact_min
+from hsoc.controller.dwa_kernel import arc_clearance_min, arc_contact_min
 from hsoc.experiments import run_episode
 
 DEG = math.pi / 180

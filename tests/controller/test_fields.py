@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from controller.fields import (
+from hsoc.controller.fields import (
     DEFAULT_D_MAX,
     N_SENSORS,
     decode_bearing,

@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from controller.base import MAX_TURN, Observation
-from controller.gap import GapSeeking
-from controller.innate import TargetSeeking
-from controller.limiter import SpeedLimiter
-from controller.ramp import Ramp
+from hsoc.controller.base import MAX_TURN, Observation
+from hsoc.controller.gap import GapSeeking
+from hsoc.controller.innate import TargetSeeking
+from hsoc.controller.limiter import SpeedLimiter
+from hsoc.controller.ramp import Ramp
 
 LASER = np.radians(np.linspace(-90.0, 90.0, 361))
 
@@ -98,7 +98,7 @@ def test_the_limiter_caps_by_the_free_distance() -> None:
 
 
 def test_the_cm_and_ramp_take_the_parts_by_name() -> None:
-    from controller.cm import CoordinationModule
+    from hsoc.controller.cm import CoordinationModule
 
     o = obs(wall_scan(1.0, (0.4, 1.2)))
     for ctl in (Ramp(), CoordinationModule()):  # both by default
@@ -125,7 +125,7 @@ def _free_numpy(gap: GapSeeking, pts: np.ndarray) -> np.ndarray:
 
 
 def test_the_compiled_corridor_and_the_dense_points_are_the_numpy_ones_bit_for_bit() -> None:
-    from controller.scanpoints import scan_points
+    from hsoc.controller.scanpoints import scan_points
 
     rng = np.random.default_rng(3)
     gap = GapSeeking()

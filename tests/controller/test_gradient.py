@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from controller.gradient import GradientPlanner
-from controller.occupancy import OccupancyGrid
-from server.sim import load_world
-from server.sim.grid import rasterize, shortest_path
-from server.sim.world import World
+from hsoc.controller.gradient import GradientPlanner
+from hsoc.controller.occupancy import OccupancyGrid
+from hsoc.server.sim import load_world
+from hsoc.server.sim.grid import rasterize, shortest_path
+from hsoc.server.sim.world import World
 
 
 def known_map(world: World, cell: float = 0.05) -> OccupancyGrid:

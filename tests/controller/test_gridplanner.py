@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from controller.base import Observation
-from controller.grid_kernels import obstacle_distance
-from controller.gridplanner import GP_INFLATION_WEIGHT, GridPlanner
+from hsoc.controller.base import Observation
+from hsoc.controller.grid_kernels import obstacle_distance
+from hsoc.controller.gridplanner import GP_INFLATION_WEIGHT, GridPlanner
 
 
 def planner(**kw: float) -> GridPlanner:

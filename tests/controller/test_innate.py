@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from controller import (
+from hsoc.controller import (
     MAX_TURN,
     Controller,
     FixedBlend,
@@ -21,11 +21,11 @@ from controller import (
     TargetSeeking,
     resolve,
 )
-from controller.base import SameAngles
-from controller.baselines import PriorityArbitration
-from controller.cm import CoordinationModule
-from controller.fields import target_direction_field
-from controller.innate import (
+from hsoc.controller.base import SameAngles
+from hsoc.controller.baselines import PriorityArbitration
+from hsoc.controller.cm import CoordinationModule
+from hsoc.controller.fields import target_direction_field
+from hsoc.controller.innate import (
     ARC_LIMIT,
     TURN_MARGIN,
     arc_points,

@@ -12,16 +12,16 @@ from dataclasses import dataclass
 
 import pytest
 
-sim_mod = pytest.importorskip("server.sim")
+sim_mod = pytest.importorskip("hsoc.server.sim")
 
-from controller import (  # noqa: E402
+from hsoc.controller import (  # noqa: E402
     Controller,
     FixedBlend,
     ObstacleAvoidance,
     TargetSeeking,
     observation_from,
 )
-from protocol import Cmd, Command, EventKind  # noqa: E402
+from hsoc.protocol import Cmd, Command, EventKind  # noqa: E402
 
 #: Table I's run length (steps of 0.1 s): 150 m of travel at the default speed.
 TABLE1_STEPS = 5000

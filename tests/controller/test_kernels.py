@@ -12,16 +12,16 @@ import math
 import numpy as np
 import pytest
 
-from controller import kernels
-from controller.cm import SectorPool
-from controller.innate import (
+from hsoc.controller import kernels
+from hsoc.controller.cm import SectorPool
+from hsoc.controller.innate import (
     _FAR,
     ARC_LIMIT,
     ObstacleAvoidance,
     _arc_table,
     _BeamGeometry,
 )
-from controller.networks import FuzzyNetwork
+from hsoc.controller.networks import FuzzyNetwork
 
 RNG_SEEDS = range(40)
 LASER = np.radians(np.linspace(-90.0, 90.0, 361)).astype(np.float32)

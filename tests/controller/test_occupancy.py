@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from controller import Action, Observation
-from controller.cm import CoordinationModule
-from controller.occupancy import L_FREE, L_OCC, OccupancyGrid
 from hsoc import experiments as ex
-from server.sim import load_world
-from server.sim.grid import rasterize
+from hsoc.controller import Action, Observation
+from hsoc.controller.cm import CoordinationModule
+from hsoc.controller.occupancy import L_FREE, L_OCC, OccupancyGrid
+from hsoc.server.sim import load_world
+from hsoc.server.sim.grid import rasterize
 
 
 class Recorder:

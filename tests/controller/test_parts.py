@@ -9,10 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from controller import Observation
-from controller.cm import OWN_PARAMS, CoordinationModule
-from controller.cm_flat import FLAT_DEFAULTS, from_flat, hint, to_flat
-from controller.parts import (
+from hsoc import experiments as ex
+from hsoc.controller import Observation
+from hsoc.controller.cm import OWN_PARAMS, CoordinationModule
+from hsoc.controller.cm_flat import FLAT_DEFAULTS, from_flat, hint, to_flat
+from hsoc.controller.parts import (
     DEFAULT_PARTS,
     SLOT_DEFAULTS,
     Hold,
@@ -20,8 +21,7 @@ from controller.parts import (
     Weighted,
     build,
 )
-from controller.state import load_controller
-from hsoc import experiments as ex
+from hsoc.controller.state import load_controller
 
 LASER = np.linspace(-math.pi / 2, math.pi / 2, 361).astype(np.float32)
 SONAR = np.radians([-90.0, -30.0, -15.0, 0.0, 15.0, 30.0, 90.0]).astype(np.float32)

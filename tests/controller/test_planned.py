@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from controller import Action, Observation, registry
-from controller.cm import CoordinationModule
-from controller.planned import Planned
 from hsoc import experiments as ex
+from hsoc.controller import Action, Observation, registry
+from hsoc.controller.cm import CoordinationModule
+from hsoc.controller.planned import Planned
 
 
 class Seeker:
@@ -164,7 +164,7 @@ def test_a_known_map_seeds_the_grid_so_the_first_plan_goes_around_what_it_has_no
     """``trap``: a barrier between the start and the first target. With no scan yet (nothing
     in range), the unseeded layer plans straight through the barrier; seeded with the world's
     map it plans around it from the first cycle, and again after a reset (each run)."""
-    from server.sim import load_world
+    from hsoc.server.sim import load_world
 
     w = load_world("trap")
     x, y, th = w.robot_start

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from controller import MAX_TURN, Controller, Observation, registry
-from controller.ramp import (
+from hsoc.controller import MAX_TURN, Controller, Observation, registry
+from hsoc.controller.ramp import (
     DEFAULT_PATH,
     DEFAULT_SEEK_WEIGHT,
     DEFAULT_SWITCH_DISTANCE,

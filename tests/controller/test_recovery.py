@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from controller.base import Action, Observation
-from controller.occupancy import OccupancyGrid
-from controller.planned import Planned
-from controller.recovery import Recovery
 from hsoc import experiments as ex
-from server.sim import World
+from hsoc.controller.base import Action, Observation
+from hsoc.controller.occupancy import OccupancyGrid
+from hsoc.controller.planned import Planned
+from hsoc.controller.recovery import Recovery
+from hsoc.server.sim import World
 
 
 def vee(angle: float = 40.0, gap: float = 0.05) -> World:

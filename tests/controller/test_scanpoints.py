@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from controller.scanpoints import (
+from hsoc.controller.scanpoints import (
     MAX_BEAM_HALF,
     PointMemory,
     beam_extents,

@@ -18,10 +18,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from controller import Observation
-from controller.cm import CoordinationModule
-from controller.cm_flat import to_flat
-from controller.state import (
+from hsoc.controller import Observation
+from hsoc.controller.cm import CoordinationModule
+from hsoc.controller.cm_flat import to_flat
+from hsoc.controller.state import (
     FLAT_VERSION,
     FORMAT,
     HEADER,
@@ -315,7 +315,7 @@ def test_params_and_counters_must_be_plain_values(tmp_path: Path) -> None:
 def _write_version(src: Path, dst: Path, version: int, drop: tuple[str, ...] = ()) -> None:
     """``src`` rewritten as a file of another format version (valid checksum), without the
     parameters and counters in ``drop`` -- as an older build would have written it."""
-    from controller.state import _digest
+    from hsoc.controller.state import _digest
 
     rec = load_state(src)
     params = dict(rec.params)

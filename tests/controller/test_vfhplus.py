@@ -9,8 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from controller import MAX_TURN, Controller, Observation, registry
-from controller.vfhplus import (
+from hsoc.controller import MAX_TURN, Controller, Observation, registry
+from hsoc.controller.vfhplus import (
     CertaintyGrid,
     VFHPlus,
     binary_histogram,

@@ -20,8 +20,8 @@ from dataclasses import dataclass
 import pytest
 from zenoh_helpers import ROOT, endpoint, free_port, hsoc_cmd, session_to, start_server, stop
 
-from client.robot import RobotClient
-from protocol.pioneer import (
+from hsoc.client.robot import RobotClient
+from hsoc.protocol.pioneer import (
     ClientHandshake,
     ConfigPacket,
     Direction,
@@ -34,8 +34,8 @@ from protocol.pioneer import (
     pulse,
     units_for,
 )
-from protocol.pioneer import Sip as PSip
-from protocol.sick import (
+from hsoc.protocol.pioneer import Sip as PSip
+from hsoc.protocol.sick import (
     LMS_8M_FORMAT,
     LMS_32M_FORMAT,
     Ack,
@@ -47,7 +47,7 @@ from protocol.sick import (
     TypeReply,
     VariantReply,
 )
-from protocol.sick import Direction as SickDirection
+from hsoc.protocol.sick import Direction as SickDirection
 
 P3DX = units_for("p3dx")
 H = bytes.fromhex

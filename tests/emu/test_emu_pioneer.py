@@ -13,8 +13,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from protocol import Cmd, Command
-from protocol.pioneer import (
+from hsoc.protocol import Cmd, Command
+from hsoc.protocol.pioneer import (
     ConfigPacket,
     Direction,
     PioneerStream,
@@ -42,9 +42,9 @@ from protocol.pioneer import (
     vel,
     vel2,
 )
-from protocol.pioneer import Sip as PSip
-from server.emu import PioneerFirmware, SimRig
-from server.sim import Simulator, load_world
+from hsoc.protocol.pioneer import Sip as PSip
+from hsoc.server.emu import PioneerFirmware, SimRig
+from hsoc.server.sim import Simulator, load_world
 
 SYNC0 = bytes.fromhex("FAFB03000000")
 SYNC1 = bytes.fromhex("FAFB03010001")

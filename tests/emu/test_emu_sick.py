@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from protocol.sick import (
+from hsoc.protocol.sick import (
     LMS_8M_FORMAT,
     LMS_32M_FORMAT,
     PLS_FORMAT,
@@ -26,8 +26,8 @@ from protocol.sick import (
     read_config,
     status_request,
 )
-from server.emu import SickLaser
-from server.sim import Simulator, StepOutput, load_world
+from hsoc.server.emu import SickLaser
+from hsoc.server.sim import Simulator, StepOutput, load_world
 
 START = bytes.fromhex("0200020020243408")
 STOP = bytes.fromhex("0200020020253508")

@@ -10,12 +10,12 @@ import time
 import pytest
 import serial
 
-from protocol import Command
-from protocol.pioneer import Direction, PioneerStream, RobotIdentity, SyncEcho, open_, vel
-from protocol.pioneer import Sip as PSip
-from protocol.sick import PLS, Ack, ModeReply, SickStream, install_mode
-from protocol.sick import Direction as SickDirection
-from server.emu import (
+from hsoc.protocol import Command
+from hsoc.protocol.pioneer import Direction, PioneerStream, RobotIdentity, SyncEcho, open_, vel
+from hsoc.protocol.pioneer import Sip as PSip
+from hsoc.protocol.sick import PLS, Ack, ModeReply, SickStream, install_mode
+from hsoc.protocol.sick import Direction as SickDirection
+from hsoc.server.emu import (
     FdEndpoint,
     PioneerFirmware,
     SickLaser,
@@ -25,7 +25,7 @@ from server.emu import (
     serve_socket,
     serve_tcp,
 )
-from server.sim import Simulator, load_world
+from hsoc.server.sim import Simulator, load_world
 
 SYNCS = [bytes.fromhex(h) for h in ("FAFB03000000", "FAFB03010001", "FAFB03020002")]
 

@@ -37,7 +37,7 @@ from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
-from protocol.pioneer import (
+from hsoc.protocol.pioneer import (
     Command,
     ConfigPacket,
     Direction,
@@ -57,8 +57,8 @@ from protocol.pioneer import (
     units_for,
     validate_command,
 )
-from protocol.pioneer import commands as pc
-from protocol.sick import (
+from hsoc.protocol.pioneer import commands as pc
+from hsoc.protocol.sick import (
     PLS_FORMAT,
     PLS_PASSWORD,
     RangeUnit,
@@ -72,8 +72,8 @@ from protocol.sick import (
     decode_any,
     decode_telegram,
 )
-from protocol.sick import Direction as SickDirection
-from protocol.sick import commands as sc
+from hsoc.protocol.sick import Direction as SickDirection
+from hsoc.protocol.sick import commands as sc
 
 UNITS = units_for("p3dx")
 ALPHABET = bytes([0xFA, 0xFB, 0x02, 0x80, 0x06, 0x15, 0x00, 0x03, 0x3B, 0x1B, 0x2B, 0x32, 0x33])

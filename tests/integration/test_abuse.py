@@ -16,10 +16,10 @@ import pytest
 import zenoh
 from zenoh_helpers import free_port, session_to, start_server, stderr_of, stop, wait_until
 
-from client.robot import RobotClient
 from hsoc.bench_soak import rss_kib
-from protocol import Cmd, Command, Event, EventKind, Sip, decode, encode, keys
-from server.core import BAD_EVENTS_PER_S
+from hsoc.client.robot import RobotClient
+from hsoc.protocol import Cmd, Command, Event, EventKind, Sip, decode, encode, keys
+from hsoc.server.core import BAD_EVENTS_PER_S
 
 
 class Tap:

@@ -22,8 +22,8 @@ import zenoh
 from zenoh_helpers import ROOT, endpoint, free_port, start, stop, wait_until
 
 from hsoc import acl
-from hsoc.zconf import ZenohOptions, open_session
-from protocol import keys
+from hsoc.protocol import keys
+from hsoc.protocol.zconf import ZenohOptions, open_session
 
 SHIPPED = ROOT / "examples" / "acl-roles.json5"
 #: the roles of the shipped file (its first line says the command that made it)

@@ -26,13 +26,13 @@ from zenoh_helpers import (
     wait_until,
 )
 
-from client.daemon import RunConfig, run_controller
-from client.robot import RobotClient
-from controller.innate import ObstacleAvoidance, TargetSeeking
-from hsoc.zconf import ZenohOptions, open_session
-from server.core import RobotServer
-from server.sim import Simulator, load_world
-from server.simbackend import SimBackend
+from hsoc.client.daemon import RunConfig, run_controller
+from hsoc.client.robot import RobotClient
+from hsoc.controller.innate import ObstacleAvoidance, TargetSeeking
+from hsoc.protocol.zconf import ZenohOptions, open_session
+from hsoc.server.core import RobotServer
+from hsoc.server.sim import Simulator, load_world
+from hsoc.server.simbackend import SimBackend
 
 #: the ``tmpfs`` fixture of tests/conftest.py
 Tmpfs = Callable[[Path, str], contextlib.AbstractContextManager[Path]]
@@ -70,7 +70,7 @@ def test_up_with_the_planner_and_a_known_map_records_the_planned_controller(
 ) -> None:
     """``hsoc up --planner gradient --map trap`` in ``trap``: the run acts as ``cm+gradient``,
     its grid seeded with the world's map, and its record keeps the plan."""
-    from client.history import History
+    from hsoc.client.history import History
 
     port = free_port()
     proc = subprocess.run(
@@ -140,7 +140,7 @@ def test_up_by_default_runs_the_learning_controller_run_after_run(tmp_path: obje
     finally:
         _, err = stop(up)
     assert "run not started" not in err, err[-2000:]
-    from client.history import History
+    from hsoc.client.history import History
 
     h = History(str(tmp_path))
     try:

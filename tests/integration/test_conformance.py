@@ -28,8 +28,8 @@ from zenoh_helpers import (
     wait_until,
 )
 
-from client.robot import ControlRefused, RobotClient
-from protocol import Cmd, Event, RangeScan, Sip, decode, keys
+from hsoc.client.robot import ControlRefused, RobotClient
+from hsoc.protocol import Cmd, Event, RangeScan, Sip, decode, keys
 
 WORLD = "open"
 

@@ -8,8 +8,8 @@ import os
 import pytest
 from zenoh_helpers import free_port, hsoc_cmd, run_client, session_to, start_server, stop
 
-from client.robot import RobotClient
 from hsoc.affinity import START
+from hsoc.client.robot import RobotClient
 
 pytestmark = pytest.mark.skipif(
     not hasattr(os, "sched_setaffinity"), reason="CPU affinity is Linux-only"

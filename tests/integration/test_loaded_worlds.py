@@ -20,8 +20,8 @@ from zenoh_helpers import (
     stop,
 )
 
-from client.robot import RobotClient
-from protocol import Sip
+from hsoc.client.robot import RobotClient
+from hsoc.protocol import Sip
 
 BARN0 = str(ROOT / "tests" / "data" / "barn" / "world_0.world.gz")
 #: BARN's protocol (its README): start and goal in the world's frame; 1000 steps is its 100 s.

@@ -29,8 +29,8 @@ from zenoh_helpers import (
     wait_until,
 )
 
-from client.robot import RobotClient, Update
-from protocol import Cmd
+from hsoc.client.robot import RobotClient, Update
+from hsoc.protocol import Cmd
 
 RADIUS = 0.25  # the robot radius of the "open" world
 ZERO_DEG = 180  # the laser's 0 deg beam (361 beams from -90 to +90)

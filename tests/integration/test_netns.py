@@ -201,7 +201,7 @@ def test_learning_run_across_three_hosts_through_a_router(tmp_path: Path) -> Non
             keys = ("captures", "collisions", "steps", "final_pose")
             assert {k: routed[k] for k in keys} == {k: direct[k] for k in keys}
             # ... of a run that learned something: the state saved on the client's host has it
-            from controller.cm import CoordinationModule
+            from hsoc.controller.cm import CoordinationModule
 
             cm = CoordinationModule.load(state)
             # (300 steps: monotony events at least, which teach TA and TD)
@@ -238,8 +238,8 @@ while True:
 VIEWER_COMMANDS = """
 import sys, time, zenoh
 import msgpack
-from hsoc.zconf import ZenohOptions, open_session
-from protocol import Cmd, Command, encode, keys
+from hsoc.protocol.zconf import ZenohOptions, open_session
+from hsoc.protocol import Cmd, Command, encode, keys
 
 
 def stats(s):

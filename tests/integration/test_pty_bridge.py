@@ -17,13 +17,13 @@ from pathlib import Path
 import pytest
 from zenoh_helpers import endpoint, free_port, session_to, start, stop, wait_until
 
-from client.robot import RobotClient
-from protocol import Cmd, Event, EventKind, RangeScan, Sip, decode, keys
-from server.emu.pioneer import PioneerFirmware
-from server.emu.rig import SimRig
-from server.emu.sick import SickLaser
-from server.emu.transport import FdEndpoint, Pty, open_pty
-from server.sim import Simulator, load_world
+from hsoc.client.robot import RobotClient
+from hsoc.protocol import Cmd, Event, EventKind, RangeScan, Sip, decode, keys
+from hsoc.server.emu.pioneer import PioneerFirmware
+from hsoc.server.emu.rig import SimRig
+from hsoc.server.emu.sick import SickLaser
+from hsoc.server.emu.transport import FdEndpoint, Pty, open_pty
+from hsoc.server.sim import Simulator, load_world
 
 
 class Bench:

@@ -36,10 +36,10 @@ from zenoh_helpers import (
     wait_until,
 )
 
-from client.robot import RobotClient
-from hsoc.zconf import ZenohOptions, open_session
-from protocol import Cmd, Command, Sip, decode, encode, keys
-from protocol.runs import RunRequest, encode_run
+from hsoc.client.robot import RobotClient
+from hsoc.protocol import Cmd, Command, Sip, decode, encode, keys
+from hsoc.protocol.runs import RunRequest, encode_run
+from hsoc.protocol.zconf import ZenohOptions, open_session
 
 EXAMPLES = ROOT / "examples"
 LOCKSTEP = ("--world", "table2", "--model", "realistic", "--clock", "lockstep")
@@ -400,7 +400,7 @@ def test_tls_router_needs_the_right_ca(tmp_path: Path) -> None:
 
 STALLED_SUBSCRIBER = """
 import sys, time, zenoh
-from hsoc.zconf import ZenohOptions, open_session
+from hsoc.protocol.zconf import ZenohOptions, open_session
 s = open_session(ZenohOptions(connect=[sys.argv[1]]))
 # a FIFO of one that is never read: once full, it blocks this session's whole receive path
 subs = [s.declare_subscriber(k, zenoh.handlers.FifoChannel(1))

@@ -30,10 +30,10 @@ from zenoh_helpers import (
     wait_until,
 )
 
-from client.robot import RobotClient
-from controller.cm import CoordinationModule
-from protocol import keys
-from protocol.runs import (
+from hsoc.client.robot import RobotClient
+from hsoc.controller.cm import CoordinationModule
+from hsoc.protocol import keys
+from hsoc.protocol.runs import (
     ClientStatus,
     RunError,
     RunList,

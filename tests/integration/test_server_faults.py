@@ -25,9 +25,9 @@ from zenoh_helpers import (
     wait_until,
 )
 
-from client.robot import ControlRefused, RobotClient, Update
-from protocol import Cmd, Command, Event, EventKind, Sip, decode, encode, keys
-from server.core import BAD_EVENTS_PER_S
+from hsoc.client.robot import ControlRefused, RobotClient, Update
+from hsoc.protocol import Cmd, Command, Event, EventKind, Sip, decode, encode, keys
+from hsoc.server.core import BAD_EVENTS_PER_S
 
 
 def oa_client(port: int, steps: int, *args: str) -> subprocess.Popen[str]:
@@ -129,8 +129,8 @@ def test_a_client_releases_control_by_close_not_by_vanishing(clock: str) -> None
     the CLOSE. Without the wait, 134 of 300 quick sessions were released as "client vanished",
     their STOP and CLOSE refused, and 2 of 5 `hsoc client` runs against a realtime server
     (measured 2026-12-20)."""
-    from client.daemon import RunConfig, run_controller
-    from controller.innate import ObstacleAvoidance
+    from hsoc.client.daemon import RunConfig, run_controller
+    from hsoc.controller.innate import ObstacleAvoidance
 
     port = free_port()
     extra = ("--speedup", "5") if clock == "realtime" else ()
@@ -297,7 +297,7 @@ def test_a_lockstep_robot_waits_for_a_slow_client_without_a_watchdog_stop() -> N
     it: a client that takes longer than the watchdog period over one decision (a state saved
     with fsync on a slow disk) gets the run it would have had without the pause. A wall-clock
     stop there zeroed the heading setpoint mid-turn and made a run over zenoh another run."""
-    from client.daemon import _start
+    from hsoc.client.daemon import _start
 
     port = free_port()
     server = start_server(port, "--world", "open", "--clock", "lockstep", "--watchdog", "0.3")
@@ -337,7 +337,7 @@ def test_the_planners_map_survives_a_server_restart_mid_run(tmp_path: object) ->
     """``hsoc client --planner gradient`` keeps its map and plan across a server killed and
     restarted mid-run: the map took every one of the run's scans (a reset when the server
     came back would have left it those since), and the run recorded what acted."""
-    from client.history import History
+    from hsoc.client.history import History
 
     port = free_port()
     args = ("--world", "trap", "--clock", "realtime", "--speedup", "5")

@@ -21,7 +21,7 @@ import logging, sys, threading
 sys.path.insert(0, {root!r})
 import zenoh
 from hsoc import shutdown
-from hsoc.zconf import ZenohOptions, open_session
+from hsoc.protocol.zconf import ZenohOptions, open_session
 
 logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
 stop = threading.Event()

@@ -13,8 +13,8 @@ import pytest
 import zenoh
 from zenoh_helpers import free_port, session_to, start_server, stop, wait_until
 
-from client.robot import RobotClient
-from protocol import Cmd, Event, EventKind, Sip, decode, keys
+from hsoc.client.robot import RobotClient
+from hsoc.protocol import Cmd, Event, EventKind, Sip, decode, keys
 
 ROOM = """name = "{name}"
 size = [10.0, 10.0]

@@ -8,8 +8,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from protocol.commands import Cmd
-from protocol.pioneer import (
+from hsoc.protocol.commands import Cmd
+from hsoc.protocol.pioneer import (
     ARG_KIND,
     Command,
     PioneerCmd,

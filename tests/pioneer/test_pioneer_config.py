@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from protocol.pioneer import (
+from hsoc.protocol.pioneer import (
     ConfigPacket,
     EncoderPacket,
     PioneerError,
@@ -16,7 +16,7 @@ from protocol.pioneer import (
     SimLaserPacket,
     decode_packet,
 )
-from protocol.pioneer.config import CONFIG_FIELD_NAMES, CONFIG_FIELDS, HIGH_TEMP_ABSENT
+from hsoc.protocol.pioneer.config import CONFIG_FIELD_NAMES, CONFIG_FIELDS, HIGH_TEMP_ABSENT
 
 AMRISIM_LIKE = ConfigPacket(
     robot_type="Pioneer", subtype="p3dx", serial_number="SIM", rot_vel_top=500,

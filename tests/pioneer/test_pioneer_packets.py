@@ -6,8 +6,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from protocol.errors import ProtocolError
-from protocol.pioneer import (
+from hsoc.protocol.errors import ProtocolError
+from hsoc.protocol.pioneer import (
     MAX_PACKET_SIZE,
     ArgType,
     PioneerError,

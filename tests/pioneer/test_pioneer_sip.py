@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from protocol.pioneer import (
+from hsoc.protocol.pioneer import (
     SIP_MOVING,
     SIP_STOPPED,
     Odometry,
@@ -20,7 +20,7 @@ from protocol.pioneer import (
     decode_packet,
     units_for,
 )
-from protocol.pioneer.sip import TAIL_FIELDS
+from hsoc.protocol.pioneer.sip import TAIL_FIELDS
 
 P3 = units_for("p3dx")
 P1 = units_for("psos1m")

@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from stream_helpers import feed_in_chunks
 
-from protocol.pioneer import (
+from hsoc.protocol.pioneer import (
     Command,
     ConfigPacket,
     Direction,

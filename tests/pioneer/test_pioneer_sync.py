@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from protocol.pioneer import (
+from hsoc.protocol.pioneer import (
     ClientHandshake,
     Command,
     Direction,

@@ -8,8 +8,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from protocol.pioneer import GENERIC, UNIT_TABLES, PioneerError, units_for, unwrap_pos
-from protocol.pioneer.units import round_half_away, signed_pos
+from hsoc.protocol.pioneer import GENERIC, UNIT_TABLES, PioneerError, units_for, unwrap_pos
+from hsoc.protocol.pioneer.units import round_half_away, signed_pos
 
 #: name: (AngleConvFactor, units/rev, DistConvFactor, VelConvFactor, RangeConvFactor, Vel2Divisor)
 TABLE_4_2 = {

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from protocol.pioneer import (
+from hsoc.protocol.pioneer import (
     Command,
     Direction,
     PioneerCmd,

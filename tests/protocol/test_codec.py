@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from protocol import (
+from hsoc.protocol import (
     Cmd,
     Command,
     CommandBatch,
@@ -26,7 +26,7 @@ from protocol import (
     encode,
     keys,
 )
-from protocol.commands import ARG_KIND
+from hsoc.protocol.commands import ARG_KIND
 
 finite = st.floats(allow_nan=False, allow_infinity=False, width=64, min_value=-1e9, max_value=1e9)
 pos = st.floats(min_value=0.0, max_value=1e6, allow_nan=False)

@@ -8,9 +8,9 @@ import msgpack
 import numpy as np
 import pytest
 
-from protocol import ProtocolError
-from protocol.packets import PROTOCOL_VERSION
-from protocol.plan import (
+from hsoc.protocol import ProtocolError
+from hsoc.protocol.packets import PROTOCOL_VERSION
+from hsoc.protocol.plan import (
     MAX_CELLS,
     MAX_PATH,
     UNKNOWN,

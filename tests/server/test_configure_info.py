@@ -8,12 +8,12 @@ import threading
 
 from zenoh_helpers import wait_until
 
-from client.robot import RobotClient
-from hsoc.zconf import ZenohOptions, open_session
-from protocol import Cmd, EventKind
-from server.core import RobotServer
-from server.sim import Simulator, load_world
-from server.simbackend import SimBackend
+from hsoc.client.robot import RobotClient
+from hsoc.protocol import Cmd, EventKind
+from hsoc.protocol.zconf import ZenohOptions, open_session
+from hsoc.server.core import RobotServer
+from hsoc.server.sim import Simulator, load_world
+from hsoc.server.simbackend import SimBackend
 
 
 def test_configure_refreshes_the_info_and_the_scans() -> None:

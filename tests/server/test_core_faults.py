@@ -17,12 +17,12 @@ import pytest
 import zenoh
 from zenoh_helpers import wait_until
 
-from client.robot import RobotClient
-from hsoc.zconf import ZenohOptions, open_session
-from protocol import Cmd, Event, EventKind, decode, keys
-from server.core import RobotServer
-from server.sim import Simulator, StepOutput, load_world
-from server.simbackend import SimBackend
+from hsoc.client.robot import RobotClient
+from hsoc.protocol import Cmd, Event, EventKind, decode, keys
+from hsoc.protocol.zconf import ZenohOptions, open_session
+from hsoc.server.core import RobotServer
+from hsoc.server.sim import Simulator, StepOutput, load_world
+from hsoc.server.simbackend import SimBackend
 
 
 class BrokenSim(SimBackend):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import threading
 
-from server.inbox import (
+from hsoc.server.inbox import (
     MAX_COMMAND_BYTES,
     MAX_CONTROL_KEYS,
     MAX_QUEUED_BYTES,

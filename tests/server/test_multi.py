@@ -11,12 +11,12 @@ import pytest
 import zenoh
 from zenoh_helpers import free_port
 
-from hsoc.zconf import ZenohOptions, open_session
-from protocol import Cmd, Command
-from server.multi import MultiSimServer, make_sims, robot_ids, spread_starts
-from server.sim import StepOutput, WorldError, load_world
-from server.sim.batch import cast_discs_many, cast_many
-from server.sim.raycast import cast, prepare_beams, prepare_segments
+from hsoc.protocol import Cmd, Command
+from hsoc.protocol.zconf import ZenohOptions, open_session
+from hsoc.server.multi import MultiSimServer, make_sims, robot_ids, spread_starts
+from hsoc.server.sim import StepOutput, WorldError, load_world
+from hsoc.server.sim.batch import cast_discs_many, cast_many
+from hsoc.server.sim.raycast import cast, prepare_beams, prepare_segments
 
 
 def _free_poses(world: str, n: int, seed: int = 0) -> np.ndarray:

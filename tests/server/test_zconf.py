@@ -10,8 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from hsoc.router import add_router_args, describe
-from hsoc.zconf import (
+from hsoc.protocol.zconf import (
     ENV_PASSWORD,
     ENV_USER,
     ZenohOptions,
@@ -19,6 +18,7 @@ from hsoc.zconf import (
     make_config,
     open_session,
 )
+from hsoc.router import add_router_args, describe
 
 
 def _args(*argv: str, router: bool = False) -> argparse.Namespace:

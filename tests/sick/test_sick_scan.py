@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from protocol.sick import (
+from hsoc.protocol.sick import (
     LMS2XX,
     LMS_8M_FORMAT,
     LMS_32M_FORMAT,

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from stream_helpers import feed_in_chunks
 
-from protocol.sick import (
+from hsoc.protocol.sick import (
     ACK_BYTE,
     NAK_BYTE,
     Ack,

@@ -6,8 +6,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from protocol.errors import ProtocolError
-from protocol.sick import (
+from hsoc.protocol.errors import ProtocolError
+from hsoc.protocol.sick import (
     ACK_BYTE,
     MAX_LEN,
     NAK_BYTE,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from protocol.sick import (
+from hsoc.protocol.sick import (
     PLS_PASSWORD,
     Direction,
     Mode,

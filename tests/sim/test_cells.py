@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from server.sim.cells import cell_boxes, lattice_cells, merge_cells
+from hsoc.server.sim.cells import cell_boxes, lattice_cells, merge_cells
 
 
 def paint(rects: list[tuple[int, int, int, int]], shape: tuple[int, int]) -> np.ndarray:

@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from server.sim import load_world
-from server.sim.generate import (
+from hsoc.server.sim import load_world
+from hsoc.server.sim.generate import (
     BARN_GOAL,
     BARN_GOAL_RADIUS,
     BARN_SIZE,
@@ -23,8 +23,8 @@ from server.sim.generate import (
     barn_smooth,
     generate,
 )
-from server.sim.grid import DEFAULT_RESOLUTION, VIEW_RANGE, passable
-from server.sim.world import WorldError
+from hsoc.server.sim.grid import DEFAULT_RESOLUTION, VIEW_RANGE, passable
+from hsoc.server.sim.world import WorldError
 
 SEEDS = (0, 1, 2)
 

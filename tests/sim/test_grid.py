@@ -10,9 +10,9 @@ import math
 import numpy as np
 import pytest
 
-from server.sim import World, load_world, world_names
-from server.sim.geometry import disc_clearance2
-from server.sim.grid import (
+from hsoc.server.sim import World, load_world, world_names
+from hsoc.server.sim.geometry import disc_clearance2
+from hsoc.server.sim.grid import (
     DEFAULT_RESOLUTION,
     VIEW_RANGE,
     Grid,
@@ -22,7 +22,7 @@ from server.sim.grid import (
     rasterize,
     shortest_path,
 )
-from server.sim.world import world_from_dict
+from hsoc.server.sim.world import world_from_dict
 
 RES = DEFAULT_RESOLUTION
 R = 0.25

@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from protocol import Cmd, Command, EventKind
-from server.sim import SimCommandError, Simulator, WorldError, load_world
-from server.sim.ariamap import LINE_THICKNESS, load_ariamap
-from server.sim.geometry import signed_area
+from hsoc.protocol import Cmd, Command, EventKind
+from hsoc.server.sim import SimCommandError, Simulator, WorldError, load_world
+from hsoc.server.sim.ariamap import LINE_THICKNESS, load_ariamap
+from hsoc.server.sim.geometry import signed_area
 
 #: An 8 x 6 m room (mm): four walls and an interior wall from (4, 0) to (4, 3) m as LINES,
 #: a few laser points as DATA, a home, two goals, and cairns that are not obstacles.

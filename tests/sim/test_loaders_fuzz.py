@@ -12,7 +12,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from server.sim import WorldError, load_world
+from hsoc.server.sim import WorldError, load_world
 
 SDF = (
     b"<sdf version='1.6'><world name='w'><model name='a'><static>1</static>"

@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from server.sim import Simulator, WorldError, load_world
-from server.sim.flatyaml import parse_flat_yaml
-from server.sim.geometry import signed_area
-from server.sim.mapserver import load_mapserver, obstacle_cells
+from hsoc.server.sim import Simulator, WorldError, load_world
+from hsoc.server.sim.flatyaml import parse_flat_yaml
+from hsoc.server.sim.geometry import signed_area
+from hsoc.server.sim.mapserver import load_mapserver, obstacle_cells
 
 FREE, OCC, UNKNOWN = 254, 0, 205  # what map_saver writes for free, occupied and unknown cells
 RES = 0.1

@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from server.sim import Simulator, WorldError, load_world
-from server.sim.geometry import disc_clearance2, signed_area
-from server.sim.sdf import CYLINDER_SIDES, load_sdf
+from hsoc.server.sim import Simulator, WorldError, load_world
+from hsoc.server.sim.geometry import disc_clearance2, signed_area
+from hsoc.server.sim.sdf import CYLINDER_SIDES, load_sdf
 
 BARN = Path(__file__).resolve().parent.parent / "data" / "barn"
 #: BARN's protocol (its run.py, /work/shared/barn/README.md): start, heading +y, goal 10 m ahead.

@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from server.sim import WorldError, load_world
-from server.sim.task import load_task, map_stem, sidecar_path, task_from_args
+from hsoc.server.sim import WorldError, load_world
+from hsoc.server.sim.task import load_task, map_stem, sidecar_path, task_from_args
 
 ROOM = """\
 image: room.pgm

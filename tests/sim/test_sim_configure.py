@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import pytest
 
-from protocol import Cmd, Command, EventKind
-from server.sim import SimCommandError, Simulator, load_world
+from hsoc.protocol import Cmd, Command, EventKind
+from hsoc.server.sim import SimCommandError, Simulator, load_world
 
 
 def _run(sim: Simulator, n: int = 40) -> list[tuple[float, float, float]]:

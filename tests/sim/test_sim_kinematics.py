@@ -9,9 +9,9 @@ import math
 import numpy as np
 import pytest
 
-from protocol import Cmd, Command
-from server.sim import Simulator, World
-from server.sim.motion import P1_ACCEL, P1_MAX_RVEL, P1_MAX_VEL
+from hsoc.protocol import Cmd, Command
+from hsoc.server.sim import Simulator, World
+from hsoc.server.sim.motion import P1_ACCEL, P1_MAX_RVEL, P1_MAX_VEL
 
 DEG = math.pi / 180
 

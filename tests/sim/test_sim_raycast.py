@@ -10,9 +10,9 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from protocol import Cmd, Command
-from server.sim import Simulator, World
-from server.sim.rangers import (
+from hsoc.protocol import Cmd, Command
+from hsoc.server.sim import Simulator, World
+from hsoc.server.sim.rangers import (
     LASER_ERROR_MAX,
     LASER_MAX_RANGE,
     SONAR_MAX_RANGE,
@@ -20,7 +20,7 @@ from server.sim.rangers import (
     SonarRanger,
     make_ranger,
 )
-from server.sim.raycast import cast, cast_brute, cast_compiled, prepare_beams, prepare_segments
+from hsoc.server.sim.raycast import cast, cast_brute, cast_compiled, prepare_beams, prepare_segments
 
 LASER = prepare_beams(np.radians(np.linspace(-90.0, 90.0, 361)))
 
@@ -254,7 +254,7 @@ def test_realistic_sonar_cone_sees_off_axis_obstacles() -> None:
 
 
 def test_the_simulator_casts_alike_with_either_caster_and_refuses_an_unknown_one() -> None:
-    from server.sim.bench import barn_world
+    from hsoc.server.sim.bench import barn_world
 
     world = barn_world()  # 444 segments
     scans = []

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from protocol import (
+from hsoc.protocol import (
     Cmd,
     Command,
     EventKind,
@@ -19,8 +19,8 @@ from protocol import (
     decode,
     encode,
 )
-from server.sim import SimCommandError, Simulator, StepOutput, World, WorldError, load_world
-from server.sim.bench import bench_sim
+from hsoc.server.sim import SimCommandError, Simulator, StepOutput, World, WorldError, load_world
+from hsoc.server.sim.bench import bench_sim
 
 DEG = math.pi / 180
 
@@ -472,8 +472,8 @@ def test_bench_runs_and_reports() -> None:
 
 
 def test_observe_reports_the_current_state_and_pending_events_once() -> None:
-    from protocol import Cmd, Command, EventKind
-    from server.sim import Simulator, load_world
+    from hsoc.protocol import Cmd, Command, EventKind
+    from hsoc.server.sim import Simulator, load_world
 
     sim = Simulator(load_world("open"), ranger="laser")
     sim.reset()
@@ -498,7 +498,7 @@ def test_a_reset_then_observe_reads_the_noise_once(ranger: str) -> None:
     """A server publishes a reset with observe(); in process the harness uses reset()'s own
     output. Both must be the same reading -- a second one draws the realistic model's noise
     again, and the same seed then gives another run over zenoh than in process."""
-    from protocol import Cmd, Command
+    from hsoc.protocol import Cmd, Command
 
     sim = Simulator(load_world("table3"), ranger=ranger, model="realistic", seed=3)
     first = sim.reset(0)

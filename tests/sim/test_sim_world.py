@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from server.sim import World, WorldError, load_world, world_names
-from server.sim.geometry import signed_area
+from hsoc.server.sim import World, WorldError, load_world, world_names
+from hsoc.server.sim.geometry import signed_area
 
 GOOD = """
 name = "tiny"

@@ -9,7 +9,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from server.sim.geometry import _segments_cross, is_simple, segments_of
+from hsoc.server.sim.geometry import _segments_cross, is_simple, segments_of
 
 
 def pairwise(poly: np.ndarray) -> bool:

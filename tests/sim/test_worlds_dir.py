@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from protocol import ProtocolError
-from protocol.runs import ClientStatus, decode_run, encode_run
-from server.sim.worlds_dir import WorldsDir, is_world_file_name
+from hsoc.protocol import ProtocolError
+from hsoc.protocol.runs import ClientStatus, decode_run, encode_run
+from hsoc.server.sim.worlds_dir import WorldsDir, is_world_file_name
 
 WORLD_FILES = ("a.world.gz", "b.sdf", "c.yaml", "d.yml", "e.map", "f.toml", "G.WORLD")
 NOT_LISTED = ("c.task.toml", "c.pgm", ".hidden.toml", "notes.txt", "x" * 70 + ".toml")

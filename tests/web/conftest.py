@@ -16,7 +16,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from web_helpers import Stack, robot_ready, wait_for
 from zenoh_helpers import free_port, start_server, stop
 
-from web.app import create_app
+from hsoc.web.app import create_app
 
 
 @pytest.fixture(scope="module")

@@ -13,7 +13,7 @@ from starlette.websockets import WebSocketDisconnect
 from web_helpers import AUTH, AUTH_BOB, BOB, ONE_TIME, Stack, robot_ready, wait_for
 from zenoh_helpers import stderr_of
 
-from web.app import create_app
+from hsoc.web.app import create_app
 
 pytestmark = pytest.mark.timeout(180)
 

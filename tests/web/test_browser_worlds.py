@@ -28,7 +28,7 @@ from web_helpers import wait_for
 from world_files import BARN_GOAL, BARN_START, write_worlds
 from zenoh_helpers import ROOT, endpoint, free_port, hsoc_cmd, stop
 
-from server.sim import World, load_world
+from hsoc.server.sim import World, load_world
 
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run"]

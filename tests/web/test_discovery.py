@@ -12,9 +12,9 @@ from fastapi.testclient import TestClient
 from web_helpers import wait_for
 from zenoh_helpers import endpoint, finish, free_port, kill9, start, start_server, stop
 
-from hsoc.zconf import ZenohOptions
-from web.app import create_app
-from web.settings import Settings
+from hsoc.protocol.zconf import ZenohOptions
+from hsoc.web.app import create_app
+from hsoc.web.settings import Settings
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -130,7 +130,7 @@ def test_hsoc_up_serves_the_dashboard_and_starts_a_default_run(tmp_path: object)
     finally:
         _, err = stop(up)
     assert up.returncode == 0, err[-2000:]
-    from client.history import History
+    from hsoc.client.history import History
 
     h = History(str(tmp_path))
     try:

@@ -15,8 +15,8 @@ import zenoh
 from web_helpers import start_web, wait_for
 from zenoh_helpers import endpoint, free_port, stop
 
-from hsoc.zconf import ZenohOptions, open_session
-from protocol import RobotInfo, encode, keys
+from hsoc.protocol import RobotInfo, encode, keys
+from hsoc.protocol.zconf import ZenohOptions, open_session
 
 pytestmark = pytest.mark.timeout(120)
 

@@ -17,8 +17,8 @@ from hypothesis import HealthCheck, settings
 from schemathesis.checks import not_a_server_error
 from web_helpers import AUTH, Stack, serve, wait_for
 
-from web.app import create_app
-from web.settings import Settings
+from hsoc.web.app import create_app
+from hsoc.web.settings import Settings
 
 pytestmark = pytest.mark.timeout(600)
 

@@ -15,9 +15,9 @@ import pytest
 import zenoh
 from web_helpers import Stack, serve, wait_for
 
-from hsoc.zconf import ZenohOptions, open_session
-from protocol import keys
-from web.app import create_app
+from hsoc.protocol import keys
+from hsoc.protocol.zconf import ZenohOptions, open_session
+from hsoc.web.app import create_app
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -133,6 +133,6 @@ def test_a_slow_page_in_ack_mode_gets_fewer_fresher_frames(stack: Stack) -> None
 
 
 def _seq(sample: zenoh.Sample) -> int:
-    from protocol import Sip, decode
+    from hsoc.protocol import Sip, decode
 
     return decode(sample.payload.to_bytes(), Sip).seq

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 from starlette.requests import Request
 
-from protocol import RangeScan, Sip
-from web.auth import Auth
-from web.robots import RobotState, Series
-from web.runs import finite
-from web.settings import SettingsError, parse_tokens
+from hsoc.protocol import RangeScan, Sip
+from hsoc.web.auth import Auth
+from hsoc.web.robots import RobotState, Series
+from hsoc.web.runs import finite
+from hsoc.web.settings import SettingsError, parse_tokens
 
 
 def _request(headers: dict[str, str]) -> Request:

@@ -16,10 +16,10 @@ from web_helpers import AUTH, Stack, robot_ready, wait_for
 from world_files import write_worlds
 from zenoh_helpers import free_port, start_server, stop
 
-from protocol import WorldDescription
-from server.sim import load_world
-from web.app import create_app
-from web.robots import same_world
+from hsoc.protocol import WorldDescription
+from hsoc.server.sim import load_world
+from hsoc.web.app import create_app
+from hsoc.web.robots import same_world
 
 pytestmark = pytest.mark.timeout(180)
 

@@ -14,8 +14,8 @@ from typing import Any
 from fastapi.testclient import TestClient
 from zenoh_helpers import endpoint, free_port, start, stop
 
-from hsoc.zconf import ZenohOptions
-from web.settings import Settings
+from hsoc.protocol.zconf import ZenohOptions
+from hsoc.web.settings import Settings
 
 ALICE = "alice-token-0123456789"
 BOB = "bob-token-0123456789"
