@@ -12,7 +12,7 @@ TEST_STAMP := $(VENV)/.test-stamp
 # what running needs: hsoc and its dependencies
 $(RUN_STAMP): pyproject.toml
 	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "hsoc needs Python >= 3.11")'
-	@echo "make: creating $(VENV) and installing hsoc (first time only, about 30 s)"
+	@echo "make: creating $(VENV) and installing hsoc (first time only)"
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q -e .
