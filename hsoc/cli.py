@@ -40,9 +40,50 @@ DEFAULT_WORLD = "table1"
 EXIT_NOT_RECORDED = 4
 
 
+#: the SICK models every --laser-type takes
+LASER_TYPES = ("lms200", "pls")
+LOG_LEVELS = ("debug", "info", "warning", "error")
+LOG_ENV = "HSOC_LOG"
+
+
+def _log_level(text: str) -> str:
+    level = text.strip().lower()
+    if level not in LOG_LEVELS:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a log level: choose from {', '.join(LOG_LEVELS)}"
+        )
+    return level
+
+
+def _default_log_level() -> str:
+    env = os.environ.get(LOG_ENV)
+    if env is None:
+        return "warning"
+    try:
+        return _log_level(env)
+    except argparse.ArgumentTypeError as e:
+        raise SystemExit(f"hsoc: {LOG_ENV}: {e}") from None
+
+
+def _log_level_everywhere(parser: argparse.ArgumentParser, top: bool = True) -> None:
+    """``--log-level`` before or after any subcommand (a subcommand's copy sets the value only
+    when given, so it never overrides one given before it)."""
+    parser.add_argument(
+        "--log-level",
+        type=_log_level,
+        default=_default_log_level() if top else argparse.SUPPRESS,
+        metavar="|".join(LOG_LEVELS),
+        help=f"log level (default warning, or ${LOG_ENV})",
+    )
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for child in action.choices.values():
+                _log_level_everywhere(child, top=False)
+
+
 def _setup_logging(level: str) -> None:
     logging.basicConfig(
-        level=getattr(logging, level.upper(), logging.INFO),
+        level=getattr(logging, level.upper()),
         format="%(asctime)s %(levelname)s %(name)s: %(message)s",
         stream=sys.stderr,
     )
@@ -79,11 +120,28 @@ def _add_sim_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--task", default=None, metavar="FILE", help="a task sidecar (start, goal, ...) to use"
     )
-    p.add_argument("--ranger", choices=["laser", "sonar", "ideal"], default="laser")
-    p.add_argument("--model", choices=["ideal", "realistic"], default="ideal")
-    p.add_argument("--clock", choices=["realtime", "lockstep"], default="realtime")
+    p.add_argument(
+        "--ranger",
+        choices=["laser", "sonar", "ideal"],
+        default="laser",
+        help="range sensor: the SICK laser, the Pioneer's sonar ring, or ideal beams "
+        "(default laser)",
+    )
+    p.add_argument(
+        "--model",
+        choices=["ideal", "realistic"],
+        default="ideal",
+        help="ideal (exact readings) or realistic (laser noise; sonar cones, misses and "
+        "dropouts; odometry drift) (default ideal)",
+    )
+    p.add_argument(
+        "--clock",
+        choices=["realtime", "lockstep"],
+        default="realtime",
+        help="realtime cycles, or one cycle per client SIM_STEP (deterministic; default realtime)",
+    )
     p.add_argument("--speedup", type=float, default=1.0, help="realtime speed-up factor")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="the simulator's first seed (default 0)")
     p.add_argument("--cycle", type=float, default=0.1, help="seconds per SIP cycle")
     p.add_argument(
         "--watchdog", type=float, default=2.0, help="seconds; 0 disables (lockstep has none)"
@@ -122,7 +180,12 @@ def _add_sim_args(p: argparse.ArgumentParser) -> None:
         default="hsoc",
         help="SYNC2 robot name (ARIA treats a robot named MobileSim as a simulator)",
     )
-    tcp.add_argument("--laser-type", choices=["lms", "pls"], default="lms")
+    tcp.add_argument(
+        "--laser-type",
+        choices=LASER_TYPES,
+        default="lms200",
+        help="the SICK the laser port speaks: lms200 (8N1, mm) or pls (8E1, cm) (default lms200)",
+    )
     tcp.add_argument("--tcp-host", default="127.0.0.1", help="address the TCP ports listen on")
 
 
@@ -1090,9 +1153,7 @@ def cmd_bench_scale(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="hsoc", description=__doc__.split("\n\n")[0])
-    p.add_argument(
-        "--log-level", default=os.environ.get("HSOC_LOG", "warning"), help="debug|info|warning"
-    )
+    p.add_argument("--version", action="version", version=f"hsoc {_version()}")
     sub = p.add_subparsers(dest="command", required=True)
 
     up = sub.add_parser("up", help="simulator + controller client on loopback (the default job)")
@@ -1136,8 +1197,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     pio.add_argument("--baud", type=int, default=9600, help="robot baud rate (default 9600)")
     pio.add_argument("--laser", default=None, help="laser serial device or URL")
-    pio.add_argument("--laser-type", choices=["pls", "lms200"], default="pls")
-    pio.add_argument("--laser-baud", type=int, default=9600)
+    pio.add_argument(
+        "--laser-type",
+        choices=LASER_TYPES,
+        default="pls",
+        help="the SICK on --laser: pls or lms200 (default pls, the paper's robot's)",
+    )
+    pio.add_argument(
+        "--laser-baud", type=int, default=9600, help="the laser's baud rate (default 9600)"
+    )
     pio.add_argument("--watchdog", type=float, default=2.0, help="seconds; 0 disables")
     pio.add_argument(
         "--control-lease",
@@ -1191,14 +1259,14 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="benchmarks")
     bench_sub = bench.add_subparsers(dest="bench", required=True)
     perf = bench_sub.add_parser("perf", help="simulator, controller and zenoh loop figures")
-    perf.add_argument("--json", action="store_true")
+    perf.add_argument("--json", action="store_true", help="one JSON document on stdout")
     perf.add_argument("--quick", action="store_true", help="fewer steps (a smoke run)")
     perf.set_defaults(func=cmd_bench_perf)
     bweb = bench_sub.add_parser("web", help="dashboard load: WebSocket viewers on a 10 Hz robot")
     bweb.add_argument("--viewers", type=int, default=20, help="concurrent viewers (default 20)")
     bweb.add_argument("--seconds", type=float, default=20.0, help="seconds per phase")
     bweb.add_argument("--quick", action="store_true", help="5 s per phase (a smoke run)")
-    bweb.add_argument("--json", action="store_true")
+    bweb.add_argument("--json", action="store_true", help="one JSON document on stdout")
     bweb.set_defaults(func=cmd_bench_web)
     soak = bench_sub.add_parser(
         "soak", help="a long real-time run: learning client, dashboard viewers, memory, losses"
@@ -1208,12 +1276,12 @@ def build_parser() -> argparse.ArgumentParser:
     soak.add_argument("--viewers", type=int, default=5, help="WebSocket viewers (default 5)")
     soak.add_argument("--sample", type=float, default=None, metavar="S", help="sample every S s")
     soak.add_argument("--router", action="store_true", help="every process behind an hsoc router")
-    soak.add_argument("--json", action="store_true")
+    soak.add_argument("--json", action="store_true", help="one JSON document on stdout")
     soak.set_defaults(func=cmd_bench_soak)
     scale = bench_sub.add_parser(
         "scale", help="robots stepped in real time by one process; latency through a router"
     )
-    scale.add_argument("--json", action="store_true")
+    scale.add_argument("--json", action="store_true", help="one JSON document on stdout")
     scale.add_argument("--quick", action="store_true", help="a smoke run")
     scale.set_defaults(func=cmd_bench_scale)
     paper = bench_sub.add_parser(
@@ -1322,6 +1390,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--doc", metavar="FILE", default=None, help="rewrite the ablate block of a Markdown file"
     )
     ablate.set_defaults(func=cmd_bench_ablate)
+    _log_level_everywhere(p)
     return p
 
 
@@ -1345,6 +1414,15 @@ def _glue_coordinates(argv: Sequence[str]) -> list[str]:
             continue
         out.append(a)
     return out
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("hsoc")
+    except PackageNotFoundError:  # a checkout that was never installed
+        return "unknown (not installed)"
 
 
 def main(argv: Sequence[str] | None = None) -> int:

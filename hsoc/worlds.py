@@ -62,12 +62,18 @@ def add_worlds_parser(sub: Any) -> None:
     chk = ws.add_parser("check", help="is a world passable for the robot's disc? its difficulty")
     chk.add_argument("world", help="a shipped world's name or any file load_world reads")
     chk.add_argument("--radius", type=float, default=None, help="robot radius (m; the world's)")
-    chk.add_argument("--start", type=comma_numbers(3), default=None, metavar="X,Y,DEG")
-    chk.add_argument("--goal", type=comma_numbers(2), default=None, metavar="X,Y")
+    chk.add_argument(
+        "--start", type=comma_numbers(3), default=None, metavar="X,Y,DEG",
+        help="the start pose (default: the world's)",
+    )  # fmt: skip
+    chk.add_argument(
+        "--goal", type=comma_numbers(2), default=None, metavar="X,Y",
+        help="the goal (default: the world's)",
+    )  # fmt: skip
     chk.add_argument("--json", action="store_true", help="print one JSON object")
     chk.set_defaults(func=cmd_worlds_check)
     lst = ws.add_parser("list", help="the shipped worlds and the generator's families")
-    lst.add_argument("--json", action="store_true")
+    lst.add_argument("--json", action="store_true", help="print one JSON object")
     lst.set_defaults(func=cmd_worlds_list)
 
 
