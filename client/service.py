@@ -43,6 +43,7 @@ from hsoc.client.history import History, HistoryError, RunRecorder
 from hsoc.client.robot import Back, ClientError, ControlRefused, Lost, NoServerError, RobotClient
 from hsoc.controller.state import StateError
 from hsoc.protocol import Cmd, Event, EventKind, ProtocolError, RobotInfo, keys
+from hsoc.protocol.names import unknown
 from hsoc.protocol.plan import MAX_CELLS, MAX_PATH, PlanMap, encode_plan, pack_cells, plan_map_dict
 from hsoc.protocol.runs import (
     LEARNING_CONTROLLERS,
@@ -343,7 +344,7 @@ class Runner:
             return
         if self.worlds is None:
             raise RunFailed(
-                f"world: {world!r} is not a shipped world; known: {', '.join(known)}",
+                f"world: {unknown('shipped world', world, known)}",
                 field="world",
             )
         try:

@@ -11,6 +11,8 @@ import importlib
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
+from hsoc.protocol.names import unknown
+
 if TYPE_CHECKING:
     from .base import Controller
 
@@ -38,7 +40,7 @@ def factory(name: str) -> Callable[..., Controller]:
     try:
         module, cls = FACTORIES[name]
     except KeyError:
-        raise ValueError(f"unknown controller {name!r}; known: {', '.join(names())}") from None
+        raise ValueError(unknown("controller", name, names())) from None
     built: Callable[..., Controller] = getattr(
         importlib.import_module(f".{module}", __package__), cls
     )

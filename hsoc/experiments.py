@@ -801,10 +801,9 @@ def parse_spec(text: str) -> ControllerSpec:
     name, sep, params = text.partition(":")
     try:
         registry.split(name)
-    except ValueError:
+    except ValueError as e:
         raise ValueError(
-            f"{text!r}: unknown controller {name!r}; known: {registry.names()}, "
-            f"each optionally +{'|+'.join(registry.PLANNERS)}"
+            f"{text!r}: {e}, each optionally +{'|+'.join(registry.PLANNERS)}"
         ) from None
     if not sep:
         return name

@@ -20,6 +20,7 @@ import argparse
 import json
 import logging
 import os
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -228,18 +229,33 @@ def make_config(opts: ZenohOptions) -> zenoh.Config:
 
 
 def open_session(opts: ZenohOptions) -> zenoh.Session:
-    """Open a session, turning zenoh's terse errors into one a person can act on."""
+    """Open a session, turning zenoh's terse errors into one line a person can act on."""
     try:
         return zenoh.open(make_config(opts))
     except zenoh.ZError as e:
-        msg = str(e)
-        hint = ""
-        if "Address already in use" in msg or "bind" in msg.lower():
-            hint = " (is another hsoc server or up already listening there? use --listen)"
-        elif "Unable to connect" in msg:
-            hint = (
-                " (is the router or server running there? with auth on, are --user/--password "
-                "right? for tls/ endpoints, is --tls-ca the CA that signed its certificate?)"
-            )
-        where = f"listen {opts.listen}, connect {opts.connect}"
-        raise SystemExit(f"cannot open zenoh session ({opts.mode}; {where}): {msg}{hint}") from None
+        raise SystemExit(session_error(opts, str(e))) from None
+
+
+#: where in zenoh's Rust source an error was raised (" at /root/.cargo/.../tcp.rs:61.")
+_RUST_AT = re.compile(r"\s+at\s+/\S+?\.rs:\d+\.?")
+_TAKEN = re.compile(r"bound to (\S+?):\s*\[")
+
+
+def session_error(opts: ZenohOptions, msg: str) -> str:
+    """One line for a session that would not open: what failed and what to change."""
+    if "Address already in use" in msg:
+        got = _TAKEN.search(msg)
+        where = got.group(1) if got else " or ".join(opts.listen) or "its endpoint"
+        return (
+            f"hsoc: {where} is taken (another hsoc server, up or router listens there?): "
+            f"stop it, or listen elsewhere with --listen ENDPOINT"
+        )
+    short = _RUST_AT.sub("", msg).strip()
+    hint = ""
+    if "Unable to connect" in msg:
+        hint = (
+            " (is the router or server running there? with auth on, are --user/--password "
+            "right? for tls/ endpoints, is --tls-ca the CA that signed its certificate?)"
+        )
+    where = f"listen {opts.listen}, connect {opts.connect}"
+    return f"cannot open zenoh session ({opts.mode}; {where}): {short}{hint}"

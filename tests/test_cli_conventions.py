@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import argparse
 import os
+import socket
 import subprocess
 import sys
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from zenoh_helpers import free_port, start, stop, wait_until
 
 from hsoc.cli import LASER_TYPES, build_parser
 
@@ -81,3 +83,35 @@ def test_every_option_has_help() -> None:
         if a.option_strings and not a.help and a.dest != "help"
     ]
     assert not missing, missing
+
+
+@pytest.mark.parametrize(
+    ("args", "hint"),
+    [
+        (("client", "--controller", "cn", "--steps", "1"), "did you mean 'cm'?"),
+        (("server", "sim", "--world", "tabel1"), "did you mean 'table1'"),
+        (("bench", "navigate", "--controllers", "vfhplu"), "did you mean 'vfhplus'"),
+    ],
+)
+def test_a_misspelt_name_gets_a_did_you_mean(args: tuple[str, ...], hint: str) -> None:
+    got = _hsoc(*args)
+    assert got.returncode != 0 and hint in got.stderr, got.stderr
+
+
+def test_a_taken_port_is_one_line_with_the_fix() -> None:
+    port = free_port()
+    first = start("server", "sim", "--listen", f"tcp/127.0.0.1:{port}")
+    try:
+        assert wait_until(lambda: _listening(port), 20), "the first server never listened"
+        second = _hsoc("server", "sim", "--listen", f"tcp/127.0.0.1:{port}")
+        lines = second.stderr.strip().splitlines()
+        assert second.returncode != 0 and len(lines) == 1, second.stderr
+        assert f"tcp/127.0.0.1:{port} is taken" in lines[0] and "--listen" in lines[0]
+        assert ".rs:" not in lines[0]
+    finally:
+        stop(first)
+
+
+def _listening(port: int) -> bool:
+    with socket.socket() as s:
+        return s.connect_ex(("127.0.0.1", port)) == 0

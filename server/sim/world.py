@@ -50,6 +50,8 @@ from typing import Any, TypeGuard
 
 import numpy as np
 
+from hsoc.protocol.names import unknown
+
 from .geometry import (
     Pose,
     disc_clearance2,
@@ -256,8 +258,7 @@ def _load_toml(arg: str) -> World:
         return parse_world(shipped.read_text(encoding="utf-8"), label=f"{arg}.toml", stem=arg)
     path = Path(arg)
     if not path.is_file():
-        known = ", ".join(world_names())
-        raise WorldError(f"{arg}: no such world file or shipped world (shipped: {known})")
+        raise WorldError(f"{arg}: no such world file, and {unknown('world', arg, world_names())}")
     from .mapworld import read_capped  # MAX_FILE_BYTES at most
 
     try:
