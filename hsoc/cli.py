@@ -580,6 +580,9 @@ def _run_client(args: argparse.Namespace, session: object, stop: threading.Event
         result = runner.result
         assert result is not None
         progress.finish(result)
+        signum = shutdown.first_signal() if stop.is_set() else None
+        if signum is not None:
+            _say_interrupted(signum, summary.run_id, result.steps, runner, history, state)
         if args.json:
             out = result.summary()
             out.update(
@@ -589,11 +592,29 @@ def _run_client(args: argparse.Namespace, session: object, stop: threading.Event
                 record_error=runner.record_error,
             )
             print(json.dumps(out), flush=True)
-        return EXIT_NOT_RECORDED if runner.record_error is not None else 0
+        if runner.record_error is not None:
+            return EXIT_NOT_RECORDED
+        return 128 + signum if signum is not None else 0
     finally:
         robot.close()
         pubs.undeclare()
         history.close()
+
+
+def _say_interrupted(
+    signum: int, run_id: str, steps: int, runner: Any, history: Any, state: str | None
+) -> None:
+    """What a run stopped by a signal (Ctrl-C) left behind: its record and learned state."""
+    name = signal.Signals(signum).name
+    where = (
+        f"recorded as stopped in {history.db_path}"
+        if runner.record_error is None
+        else "NOT recorded (see above)"
+    )
+    learning = runner.summary is not None and runner.summary.learning
+    kept = f"; learned state saved to {state}" if state is not None and learning else ""
+    print(f"\nhsoc: {name}: run {run_id} stopped after {steps} steps, {where}{kept}",
+          file=sys.stderr)  # fmt: skip
 
 
 class _Progress:

@@ -203,3 +203,8 @@ def stop_on_signals(stop: threading.Event, stuck_after: float = STUCK_AFTER_S) -
         _guard.finish()
     _guard = SignalGuard(stop, stuck_after).install()
     return _guard
+
+
+def first_signal() -> int | None:
+    """The first signal the process's guard received, or None (no guard, or no signal yet)."""
+    return _guard.received[0] if _guard is not None and _guard.received else None

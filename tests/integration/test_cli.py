@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import signal
 import sqlite3
 import subprocess
 import threading
@@ -340,3 +341,39 @@ def test_a_run_whose_record_cannot_be_written_exits_4_and_says_so(
         if client is not None:
             stop(client)
         stop(server)
+
+
+def test_ctrl_c_of_a_client_says_what_was_recorded_and_exits_130(tmp_path: Path) -> None:
+    """A client interrupted by Ctrl-C exited 0 and did not say what was recorded."""
+    port = free_port()
+    server = start_server(port, "--world", "table3", "--clock", "lockstep")
+    data = tmp_path / "data"
+    state = tmp_path / "cm.npz"
+    client = start(
+        "client", "--connect", endpoint(port), "--controller", "cm", "--steps", "0",
+        "--keep-going", "--data-dir", str(data), "--state", str(state), "--json",
+    )  # fmt: skip
+    try:
+
+        def steps_recorded() -> bool:
+            db = data / "history.sqlite"
+            if not db.exists():
+                return False
+            with contextlib.closing(sqlite3.connect(db)) as c:
+                try:
+                    return bool(c.execute("select count(*) from runs").fetchone()[0])
+                except sqlite3.Error:
+                    return False
+
+        assert wait_until(steps_recorded, 60), "the run never started"
+        time.sleep(1.0)
+        os.killpg(client.pid, signal.SIGINT)
+        out, err = finish(client, 30)
+    finally:
+        stop(server)
+    assert client.returncode == 130, err[-2000:]
+    line = [ln for ln in err.splitlines() if "SIGINT: run" in ln]
+    assert line and "recorded as stopped in" in line[0] and str(state) in line[0], err[-2000:]
+    result = json.loads(out.strip().splitlines()[-1])
+    assert result["status"] == "stopped" and result["recorded"] is True
+    assert state.exists()
