@@ -81,7 +81,7 @@ def test_a_run_starts_on_its_own_reset_not_on_a_reset_the_server_published_befor
     made ``hsoc client`` another run than the in-process one (the harness test's 4 captures
     against 2, in 13 of 19 runs of its client here)."""
     from hsoc.client.daemon import LOCKSTEP_COMPLETE_WAIT_S as WAIT
-    from hsoc.client.daemon import _start
+    from hsoc.client.daemon import start_control as _start
     from hsoc.server.core import RobotServer
     from hsoc.server.sim import Simulator
     from hsoc.server.simbackend import SimBackend

@@ -257,7 +257,7 @@ def test_bad_requests_get_clear_error_replies_and_the_daemon_goes_on(rig: Rig) -
         (_raw(robot="r9"), "unknown_robot", "robot", "r9"),
         (b"\xc1\xc1 not msgpack", "bad_request", None, "not a msgpack packet"),
         (msgpack.packb({"v": 1, "type": "run_stop"}), "bad_request", None, "expected"),
-        (_raw(world="atlantis"), "bad_request", "world", "not a shipped world"),
+        (_raw(world="atlantis"), "bad_request", "world", "unknown shipped world 'atlantis'"),
         (_raw(initial_state="20000101T000000-00000000"), "not_found", "initial_state", "no "),
         (_raw(controller="oa", initial_state="x"), "bad_request", "initial_state", "no learned"),
     ]

@@ -297,7 +297,7 @@ def test_a_lockstep_robot_waits_for_a_slow_client_without_a_watchdog_stop() -> N
     it: a client that takes longer than the watchdog period over one decision (a state saved
     with fsync on a slow disk) gets the run it would have had without the pause. A wall-clock
     stop there zeroed the heading setpoint mid-turn and made a run over zenoh another run."""
-    from hsoc.client.daemon import _start
+    from hsoc.client.daemon import start_control as _start
 
     port = free_port()
     server = start_server(port, "--world", "open", "--clock", "lockstep", "--watchdog", "0.3")
