@@ -917,6 +917,22 @@ def _add_web_args(p: argparse.ArgumentParser, prefix: str = "") -> None:
         help="live WebSocket viewers at once (default 256; more are told 'too many viewers')",
     )
     g.add_argument(
+        "--header-timeout",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="seconds a connection has to send a complete request, head and body (default 10; "
+        "a slower one is closed: slowloris)",
+    )
+    g.add_argument(
+        "--max-connections",
+        type=int,
+        default=1000,
+        metavar="N",
+        help="HTTP and WebSocket connections open at once (default 1000; more are answered 503 "
+        "and closed); keep it above --max-viewers",
+    )
+    g.add_argument(
         "--stream-hz", type=float, default=10.0, help="highest frame rate per viewer (default 10)"
     )
     g.add_argument(
@@ -984,11 +1000,14 @@ def _web_settings(args: argparse.Namespace, session: Any, login_token: str | Non
         raise SystemExit(f"hsoc: {e}") from None
 
 
-def _uvicorn(app: Any) -> Any:
-    import uvicorn
+def _uvicorn(app: Any, args: argparse.Namespace) -> Any:
+    """The dashboard's uvicorn server, with the connection limits of ``args`` (web/conn.py)."""
+    from hsoc.web.conn import make_server
 
-    config = uvicorn.Config(app, log_level="warning", lifespan="on", ws="websockets-sansio")
-    return uvicorn.Server(config)
+    try:
+        return make_server(app, args.header_timeout, args.max_connections)
+    except ValueError as e:
+        raise SystemExit(f"hsoc: {e}") from None
 
 
 def _start_web(args: argparse.Namespace, session: Any, login_token: str | None) -> _Web:
@@ -997,7 +1016,7 @@ def _start_web(args: argparse.Namespace, session: Any, login_token: str | None) 
     app = create_app(_web_settings(args, session, login_token))
     sock = _bind(args.web_host, args.web_port)
     host, port = sock.getsockname()[:2]
-    server = _uvicorn(app)
+    server = _uvicorn(app, args)
     thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, name="web")
     thread.start()
     deadline = time.monotonic() + 10
@@ -1018,6 +1037,7 @@ def cmd_web(args: argparse.Namespace) -> int:
     login = None
     if not settings.tokens:
         login = settings.login_token = secrets.token_urlsafe(24)
+    server = _uvicorn(create_app(settings), args)
     sock = _bind(args.host, args.port)
     host, port = sock.getsockname()[:2]
     url = f"http://{host}:{port}"
@@ -1029,7 +1049,6 @@ def cmd_web(args: argparse.Namespace) -> int:
         )
     else:
         print(f"hsoc web: dashboard {url}/  ({len(settings.tokens)} operator token(s))", flush=True)
-    server = _uvicorn(create_app(settings))
 
     def on_signal(signum: int, frame: FrameType | None) -> None:
         if server.should_exit:  # a second Ctrl-C: do not wait for open connections

@@ -16,7 +16,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import IO
 
@@ -68,8 +68,11 @@ def hsoc_cmd(*args: str) -> list[str]:
 _STDERR: dict[int, IO[bytes]] = {}
 
 
-def start(*args: str, log_level: str = "info") -> subprocess.Popen[str]:
-    """Start ``hsoc ARGS`` in its own process (group); stdout a text pipe, stderr a file.
+def start(
+    *args: str, log_level: str = "info", preexec_fn: Callable[[], object] | None = None
+) -> subprocess.Popen[str]:
+    """Start ``hsoc ARGS`` in its own process (group); stdout a text pipe, stderr a file;
+    ``preexec_fn`` runs in the child before ``hsoc`` (e.g. to set a resource limit).
 
     The log goes to an unnamed temporary file rather than a pipe: a pipe nobody reads fills at
     64 KiB and then blocks the process inside ``logging``, which would freeze a chatty server
@@ -86,6 +89,7 @@ def start(*args: str, log_level: str = "info") -> subprocess.Popen[str]:
             stderr=err,
             text=True,
             start_new_session=True,
+            preexec_fn=preexec_fn,
         )
     except BaseException:
         err.close()

@@ -242,6 +242,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             "dropped_samples": d.dropped,
             "bad_packets": d.bad_packets,
             "refused_logins": st.auth.refused,
+            "connections": conns.as_dict() if (conns := getattr(st, "connections", None)) else None,
         }
 
     @app.get("/api/robots", tags=["robots"])

@@ -24,12 +24,14 @@ AUTH = {"Authorization": f"Bearer {ALICE}"}
 AUTH_BOB = {"Authorization": f"Bearer {BOB}"}
 
 
-def start_web(zport: int, *args: str) -> tuple[Any, str]:
+def start_web(
+    zport: int, *args: str, preexec_fn: Callable[[], object] | None = None
+) -> tuple[Any, str]:
     """``hsoc web ARGS`` in its own process, connected to zenoh on ``zport``; the process and
-    the dashboard URL it prints."""
+    the dashboard URL it prints (``preexec_fn``: as :func:`zenoh_helpers.start`'s)."""
     web = start(
         "web", "--port", str(free_port()), "--connect", endpoint(zport), *args,
-        log_level="warning",
+        log_level="warning", preexec_fn=preexec_fn,
     )  # fmt: skip
     line = web.stdout.readline() if web.stdout else ""
     m = re.search(r"(http://127\.0\.0\.1:\d+)/", line)
