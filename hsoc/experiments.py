@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from hsoc.controller import registry
-from hsoc.controller.base import Controller, Observation, observation_from
+from hsoc.controller.base import Controller, Observation
 
 if TYPE_CHECKING:
     from hsoc.server.sim import World
@@ -191,72 +191,22 @@ def run_episode(
     (world, ranger, model, controller, seed, steps_budget, learning); ``capture_steps``: the
     step of every capture, in order.
     """
-    from hsoc.client.actions import action_commands
-    from hsoc.protocol import Command, EventKind
+    from hsoc.client.env import SimEnv
+    from hsoc.client.episode import Hooks, RunConfig, run
     from hsoc.server.sim import Simulator, World, load_world
 
     ctl = make_controller(controller, learning=learning, state=state)
     w = world if isinstance(world, World) else load_world(world)
     sim = Simulator(w, ranger=ranger, model=model, seed=seed, caster="compiled")
-    out = sim.reset(seed)
-    if start_jitter is not None and seed > 0:
-        out = _jitter_start(sim, w, seed, start_jitter)
-    ctl.reset()
-    total = len(w.targets)
-    split = _halves(total)
-    captures = collisions = stalled = 0
-    first_half = second_half = 0
-    curve: list[tuple[int, int, int]] = []
-    capture_steps: list[int] = []
-    path = 0.0
-    x0, y0, _ = sim.pose
-    xs: list[tuple[float, float]] = [(x0, y0)]
-    hits: list[tuple[float, float]] = []
-    new_col = new_cap = False
-    steps = 0
-    pressed = 0  # consecutive stalled cycles
-    nm0 = _near_misses(ctl)  # the CM's own near-miss events (None: the controller has none)
-    nm_split: int | None = None
-    stuck = False
+
+    def start(s: Any, seed: int) -> Any:
+        return _jitter_start(s, w, seed, start_jitter) if start_jitter and seed > 0 else None
+
+    env = SimEnv(sim, start=start)
+    metrics = _Metrics(env, ctl, len(w.targets), trace, stuck_steps, stop_on_collision)
+    cfg = RunConfig(steps=steps_budget, seed=seed, until_done=not keep_going)
     t0 = time.perf_counter()
-    while steps < steps_budget and (keep_going or not out.done):
-        # the daemon's order: learn at the events of this cycle, then decide
-        obs = _learn_at_events(ctl, out, new_col, new_cap)
-        act = ctl.step(obs)
-        out = sim.step([Command(c, arg) for c, arg in action_commands(act)])
-        steps += 1
-        kinds = [e.kind for e in out.events]
-        new_col = EventKind.COLLISION in kinds
-        new_cap = EventKind.CAPTURE in kinds
-        if new_col:
-            collisions += 1
-            if captures < split:
-                first_half += 1
-            else:
-                second_half += 1
-        if new_cap:
-            captures += 1
-            capture_steps.append(steps)
-            if captures == split and nm0 is not None:
-                nm_split = _near_misses(ctl)
-        if new_col or new_cap:
-            curve.append((steps, captures, collisions))
-        stalled += bool(out.sip.stall)
-        pressed = pressed + 1 if out.sip.stall else 0
-        x, y, _ = sim.pose
-        path += math.hypot(x - x0, y - y0)
-        x0, y0 = x, y
-        if trace:
-            xs.append((x, y))
-            if new_col:
-                hits.append((x, y))
-        if stuck_steps is not None and pressed >= stuck_steps:
-            stuck = True
-            break
-        if stop_on_collision and new_col:
-            break
-    if new_col or new_cap:  # the last cycle's events: the loop ended before it could learn
-        _learn_at_events(ctl, out, new_col, new_cap)
+    r = run(env, ctl, cfg, Hooks(on_state=metrics.on_state))
     elapsed = time.perf_counter() - t0
     neurons: dict[str, int] = {}
     intro = ctl.introspect()
@@ -269,6 +219,7 @@ def run_episode(
         if save is None:
             raise TypeError(f"controller {ctl.name!r} has no learned state to save")
         save(save_state)
+    m = metrics
     result: dict[str, Any] = {
         "world": w.name,
         "ranger": ranger,
@@ -277,55 +228,90 @@ def run_episode(
         "seed": seed,
         "steps_budget": steps_budget,
         "learning": bool(getattr(ctl, "learning", False)),
-        "captures": captures,
-        "collisions": collisions,
-        "steps": steps,
-        "targets_total": total,
-        "path_length": round(path, 3),
-        "stalled_steps": stalled,
-        "stuck": stuck,
-        "collisions_first_half": first_half,
-        "collisions_second_half": second_half,
-        "steps_per_capture": round(steps / captures, 1) if captures else None,
-        "collisions_per_capture": round(collisions / captures, 3) if captures else None,
-        "curve": curve,
-        "capture_steps": capture_steps,
+        "captures": r.captures,
+        "collisions": r.collisions,
+        "steps": r.steps,
+        "targets_total": m.total,
+        "path_length": round(m.path, 3),
+        "stalled_steps": m.stalled,
+        "stuck": m.stuck,
+        "collisions_first_half": m.first_half,
+        "collisions_second_half": m.second_half,
+        "steps_per_capture": round(r.steps / r.captures, 1) if r.captures else None,
+        "collisions_per_capture": round(r.collisions / r.captures, 3) if r.captures else None,
+        "curve": r.curve,
+        "capture_steps": m.capture_steps,
         "neurons": neurons,
         "elapsed_s": round(elapsed, 3),
     }
     nm_end = _near_misses(ctl)
-    if nm0 is not None and nm_end is not None:
-        first = (nm_split if nm_split is not None else nm_end) - nm0
-        result["near_misses"] = nm_end - nm0
+    if m.nm0 is not None and nm_end is not None:
+        first = (m.nm_split if m.nm_split is not None else nm_end) - m.nm0
+        result["near_misses"] = nm_end - m.nm0
         result["near_misses_first_half"] = first
-        result["near_misses_second_half"] = nm_end - nm0 - first
+        result["near_misses_second_half"] = nm_end - m.nm0 - first
     if trace:
-        result["trajectory"] = xs
-        result["collision_poses"] = hits
+        result["trajectory"] = m.xs
+        result["collision_poses"] = m.hits
     return result
 
 
-def _learn_at_events(ctl: Controller, out: Any, collision: bool, capture: bool) -> Observation:
-    """The observation of the simulator's output ``out`` with this cycle's event sensors, after
-    ``ctl`` has learned at its events (a collision, then a capture), as the client daemon does."""
-    sip, scan = out.sip, out.scans[0]
-    obs = observation_from(
-        (sip.x, sip.y, sip.th),
-        sip.target,
-        scan.ranges,
-        scan.angles,
-        scan.max_range,
-        collision=collision,
-        capture=capture,
-        stall=sip.stall,
-        vel=sip.v,
-        rvel=sip.w,
-    )
-    if collision:
-        ctl.learn("collision", obs)
-    if capture:
-        ctl.learn("capture", obs)
-    return obs
+class _Metrics:
+    """What the benches measure of a run beyond the loop's counts, state by state: the true
+    path, stalls, collisions before and after half the targets, near misses, and the stuck and
+    BARN (first collision) stops."""
+
+    def __init__(
+        self,
+        env: Any,
+        ctl: Controller,
+        total: int,
+        trace: bool,
+        stuck_steps: int | None,
+        stop_on_collision: bool,
+    ) -> None:
+        self.env, self.ctl, self.total = env, ctl, total
+        self.split = _halves(total)
+        self.trace, self.stuck_steps, self.stop_on_collision = trace, stuck_steps, stop_on_collision
+        self.stalled = self.first_half = self.second_half = self.pressed = 0
+        self.path = 0.0
+        self.stuck = False
+        self.capture_steps: list[int] = []
+        self.xs: list[tuple[float, float]] = []
+        self.hits: list[tuple[float, float]] = []
+        self.nm0 = _near_misses(ctl)  # the CM's own near-miss events (None: it has none)
+        self.nm_split: int | None = None
+        self._at: tuple[float, float] | None = None
+
+    def on_state(self, r: Any, state: Any, new_col: int, new_cap: int) -> bool:
+        x, y, _ = self.env.pose
+        if self._at is None:  # the state the run begins on: where the path starts
+            self._at = (x, y)
+            self.xs.append((x, y))
+            return False
+        if new_col:
+            if r.captures - new_cap < self.split:
+                self.first_half += 1
+            else:
+                self.second_half += 1
+        if new_cap:
+            self.capture_steps.append(r.steps)
+            if r.captures == self.split and self.nm0 is not None:
+                self.nm_split = _near_misses(self.ctl)
+        stall = bool(state.sip.stall)
+        self.stalled += stall
+        self.pressed = self.pressed + 1 if stall else 0
+        x0, y0 = self._at
+        self.path += math.hypot(x - x0, y - y0)
+        self._at = (x, y)
+        if self.trace:
+            self.xs.append((x, y))
+            if new_col:
+                self.hits.append((x, y))
+        if self.stuck_steps is not None and self.pressed >= self.stuck_steps:
+            self.stuck = True
+            return True
+        return bool(self.stop_on_collision and new_col)
 
 
 def _near_misses(ctl: Controller) -> int | None:
