@@ -23,7 +23,7 @@ from hsoc.client.actions import action_commands
 from hsoc.client.env import Env, State
 from hsoc.client.robot import Back, ClientError, Lost
 from hsoc.controller.base import Controller, Observation, observation_from
-from hsoc.protocol import Event, EventKind, RobotInfo
+from hsoc.protocol import Event, EventKind, RobotInfo, Sip
 
 log = logging.getLogger(__name__)
 
@@ -86,6 +86,40 @@ class _Counter:
         return new
 
 
+class Counts:
+    """A run's collisions and captures, from the SIP's running counters (the one place they
+    are detected: every loop, ``hsoc.gym`` too)."""
+
+    __slots__ = ("captures", "collisions")
+
+    def __init__(self) -> None:
+        self.collisions, self.captures = _Counter(), _Counter()
+
+    def update(self, sip: Sip) -> tuple[int, int]:
+        """The new (collisions, captures) this SIP shows."""
+        return self.collisions.update(sip.collisions), self.captures.update(sip.captures)
+
+
+def observe(state: State, device: str | None, new_col: int, new_cap: int) -> Observation | None:
+    """The controller's observation of ``state`` (None: no scan of ``device`` in it), with this
+    cycle's event sensors."""
+    sip, scan = state.sip, state.scan(device)
+    if scan is None:
+        return None
+    return observation_from(
+        (sip.x, sip.y, sip.th),
+        sip.target,
+        scan.ranges,
+        scan.angles,
+        scan.max_range,
+        collision=new_col > 0,
+        capture=new_cap > 0,
+        stall=sip.stall,
+        vel=sip.v,
+        rvel=sip.w,
+    )
+
+
 #: Called with each new state after its events are counted, before the controller learns from
 #: them: (result, state, new collisions, new captures); True ends the run after the learning.
 OnState = Callable[[RunResult, State, int, int], bool]
@@ -116,7 +150,7 @@ class _Loop:
     def __init__(self, env: Env, controller: Controller, config: RunConfig, hooks: Hooks) -> None:
         self.env, self.ctl, self.cfg, self.hooks = env, controller, config, hooks
         self.result = RunResult(controller=controller.name, robot=env.robot_id, seed=config.seed)
-        self.collisions, self.captures = _Counter(), _Counter()
+        self.counts = Counts()
         self.last_seq = -1
         self.last_vel: float | None = None
         self.waiting_since: float | None = None
@@ -135,23 +169,6 @@ class _Loop:
             elif ev.kind == EventKind.DONE:
                 r.done = True
 
-    def _observe(self, state: State, new_col: int, new_cap: int) -> Observation | None:
-        sip, scan = state.sip, state.scan(self.cfg.device)
-        if scan is None:
-            return None
-        return observation_from(
-            (sip.x, sip.y, sip.th),
-            sip.target,
-            scan.ranges,
-            scan.angles,
-            scan.max_range,
-            collision=new_col > 0,
-            capture=new_cap > 0,
-            stall=sip.stall,
-            vel=sip.v,
-            rvel=sip.w,
-        )
-
     def on_state(self, state: State) -> None:
         """Count, learn and decide on one new state (sets ``ended`` when the run is over)."""
         r, sip = self.result, state.sip
@@ -159,11 +176,10 @@ class _Loop:
         if sip.seq == self.last_seq:
             return  # a repeated state (control grant, reset): already decided on it
         self.last_seq = sip.seq
-        new_col = self.collisions.update(sip.collisions)
-        new_cap = self.captures.update(sip.captures)
-        r.collisions, r.captures = self.collisions.total, self.captures.total
+        new_col, new_cap = self.counts.update(sip)
+        r.collisions, r.captures = self.counts.collisions.total, self.counts.captures.total
         stop = self.hooks.on_state is not None and self.hooks.on_state(r, state, new_col, new_cap)
-        obs = self._observe(state, new_col, new_cap)
+        obs = observe(state, self.cfg.device, new_col, new_cap)
         if obs is not None:
             if new_col:
                 self.ctl.learn("collision", obs)
@@ -184,7 +200,7 @@ class _Loop:
         act = self.ctl.step(obs)
         cycle = action_commands(act, self.last_vel)
         self.last_vel = act.vel
-        self.env.act(cycle)  # type: ignore[arg-type]
+        self.env.act(cycle)
         r.steps += 1
         if self.hooks.on_progress is not None:
             self.hooks.on_progress(r)
