@@ -46,7 +46,6 @@ from hsoc.protocol import Cmd, Event, EventKind, ProtocolError, RobotInfo, keys
 from hsoc.protocol.names import unknown
 from hsoc.protocol.plan import MAX_CELLS, MAX_PATH, PlanMap, encode_plan, pack_cells, plan_map_dict
 from hsoc.protocol.runs import (
-    LEARNING_CONTROLLERS,
     ActiveRun,
     ClientStatus,
     RunError,
@@ -136,6 +135,16 @@ def new_run_id() -> str:
 
 
 # ---------------------------------------------------------------- controllers and their state
+
+
+def _learns(name: str) -> bool:
+    """Whether controller ``name`` keeps a learned state; RunFailed for an unknown name."""
+    from hsoc.controller import registry
+
+    try:
+        return registry.learns(name)
+    except ValueError as e:
+        raise RunFailed(str(e), field="controller") from None
 
 
 def controller_with_state(
@@ -266,14 +275,14 @@ class Runner:
 
     def _initial_state(self) -> Path | None:
         req = self.req
+        learns = _learns(req.controller)
         if req.initial_state is None:
-            if req.controller in LEARNING_CONTROLLERS and self.state_file is not None:
+            if learns and self.state_file is not None:
                 return self.state_file if self.state_file.exists() else None
             return None
-        if req.controller not in LEARNING_CONTROLLERS:
+        if not learns:
             raise RunFailed(
-                f"initial_state: controller {req.controller!r} has no learned state "
-                f"(only {', '.join(LEARNING_CONTROLLERS)})",
+                f"initial_state: controller {req.controller!r} has no learned state",
                 field="initial_state",
             )
         if self.history is None:
@@ -290,6 +299,7 @@ class Runner:
     def prepare(self, timeout: float = START_TIMEOUT_S) -> None:
         """Everything before the first decision; RunFailed (nothing recorded) if it cannot be."""
         req = self.req
+        _learns(req.controller)  # an unknown controller: a bad request naming the close ones
         try:
             self.controller = controller_with_state(
                 req.controller, self._initial_state(), req.learning, req.planner
@@ -423,7 +433,7 @@ class Runner:
             ranger=device,
             seed=req.seed if info is None or info.kind == "sim" else None,
             budget=req.steps,
-            learning=bool(req.learning and req.controller in LEARNING_CONTROLLERS),
+            learning=bool(req.learning and _learns(req.controller)),
             initial_state=req.initial_state,
             operator=req.operator,
             started=time.time(),
@@ -680,7 +690,7 @@ class Runner:
             targets_total=self._targets_total,
             server_losses=live.server_losses,
         )
-        if self.req.controller in LEARNING_CONTROLLERS and hasattr(self.controller, "introspect"):
+        if _learns(self.req.controller) and hasattr(self.controller, "introspect"):
             intro = self.controller.introspect()
             for src, dst in _CM_TELEMETRY.items():
                 v = intro.get(src)

@@ -1,13 +1,19 @@
-"""Controllers by name, for the command line and the dashboard.
+"""Controllers by name, for the command line, the runs daemon, the benches and the dashboard.
+
+A controller is hsoc's (a line of :data:`FACTORIES`) or another package's: an entry point in the
+``hsoc.controllers`` group (``toy = mypkg.toy:Toy``, docs/EXTENDING.md), found when hsoc asks
+for the names. Every surface takes its names from here: ``hsoc client --controller``, a run
+request, the dashboard's form, ``hsoc bench navigate --controllers``.
 
 The names are known without importing any controller (:func:`names` is what every ``hsoc``
 command line and the dashboard ask for); a controller's module, and with it numba's compiled
-kernels, loads only when :func:`make` builds one.
+kernels, loads only when :func:`make` builds one (or :func:`learns` asks the class).
 """
 
 from __future__ import annotations
 
 import importlib
+import importlib.metadata
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
@@ -31,20 +37,40 @@ FACTORIES: dict[str, tuple[str, str]] = {
 }
 
 
+#: The entry-point group other packages name their controllers in.
+ENTRY_POINTS = "hsoc.controllers"
+
+
+def _plugins() -> dict[str, importlib.metadata.EntryPoint]:
+    found = importlib.metadata.entry_points(group=ENTRY_POINTS)
+    return {ep.name: ep for ep in found if ep.name not in FACTORIES}
+
+
 def names() -> list[str]:
-    return sorted(FACTORIES)
+    return sorted([*FACTORIES, *_plugins()])
 
 
 def factory(name: str) -> Callable[..., Controller]:
     """The class called ``name``; ValueError for an unknown name."""
-    try:
+    if name in FACTORIES:
         module, cls = FACTORIES[name]
-    except KeyError:
-        raise ValueError(unknown("controller", name, names())) from None
-    built: Callable[..., Controller] = getattr(
-        importlib.import_module(f".{module}", __package__), cls
-    )
-    return built
+        built: Callable[..., Controller] = getattr(
+            importlib.import_module(f".{module}", __package__), cls
+        )
+        return built
+    plugin = _plugins().get(name)
+    if plugin is None:
+        raise ValueError(unknown("controller", name, names()))
+    loaded: Callable[..., Controller] = plugin.load()
+    return loaded
+
+
+def learns(name: str) -> bool:
+    """Whether the controller ``name`` (a ``+planner`` name: its controller) keeps a learned
+    state: its class can ``save`` one and ``load`` it (the run history keeps it per run, and a
+    run may start from one). ValueError for an unknown name."""
+    cls = factory(split(name)[0])
+    return callable(getattr(cls, "save", None)) and callable(getattr(cls, "load", None))
 
 
 #: Planning layers a name may end with (``cm+gradient``: the cm steered along a gradient plan

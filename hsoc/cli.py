@@ -511,7 +511,8 @@ def _run_client(args: argparse.Namespace, session: object, stop: threading.Event
     from hsoc.client.history import History, HistoryError
     from hsoc.client.robot import RobotClient
     from hsoc.client.service import RunFailed, Runner, declare_run_publishers
-    from hsoc.protocol.runs import LEARNING_CONTROLLERS, RunRequest
+    from hsoc.controller import registry
+    from hsoc.protocol.runs import RunRequest
 
     try:
         controller, planner = _controller_and_planner(args)
@@ -520,7 +521,7 @@ def _run_client(args: argparse.Namespace, session: object, stop: threading.Event
         print(f"hsoc: {e}", file=sys.stderr)
         return 2
     state = getattr(args, "state", None)
-    if state is not None and controller not in LEARNING_CONTROLLERS:
+    if state is not None and not registry.learns(controller):
         print(f"hsoc: --state: controller {controller!r} has no learned state", file=sys.stderr)
         return 2
     try:
@@ -736,7 +737,8 @@ def cmd_up(args: argparse.Namespace) -> int:
 
     from hsoc.client.history import HistoryError
     from hsoc.client.service import RunFailed, RunService
-    from hsoc.protocol.runs import LEARNING_CONTROLLERS, RunRequest, acting_name
+    from hsoc.controller import registry
+    from hsoc.protocol.runs import RunRequest, acting_name
 
     try:
         controller, planner = _controller_and_planner(args)
@@ -836,7 +838,7 @@ def cmd_up(args: argparse.Namespace) -> int:
                 if args.once:
                     break
                 args.seed += 1
-                if controller in LEARNING_CONTROLLERS:
+                if registry.learns(controller):
                     learned = run_id
                 print(
                     f"hsoc up: next run, seed {args.seed}"

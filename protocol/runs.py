@@ -32,13 +32,9 @@ RUN_STATUSES = ("running", "finished", "stopped", "interrupted", "failed")
 SOURCES = ("cli", "daemon")
 MODELS = ("ideal", "realistic")
 RANGERS = ("laser", "sonar", "ideal")
-#: controller.registry's names (a test keeps the two equal; protocol/ imports no controller).
-CONTROLLERS = ("blend", "cm", "cm-paper", "dwa", "oa", "priority", "ramp", "ts", "vfh", "vfhplus")
 #: The planning layers a run may put over its controller (controller.registry's PLANNERS and
 #: "none"; a test keeps the two equal).
 PLANNERS = ("none", "gradient")
-#: Controllers with a learned state (saved per run, loadable as ``initial_state``).
-LEARNING_CONTROLLERS = ("cm", "cm-paper")
 #: Error reply codes: bad_request (a field is wrong), unknown_robot, busy (the robot runs or is
 #: controlled by someone else), not_found (no such run / state), unavailable (the history store
 #: cannot be written), internal (a bug: the message says what failed).
@@ -393,7 +389,7 @@ def _dec_request(r: _Reader) -> RunRequest:
         raise _fail(r, "steps", f"must be <= {MAX_STEPS}, got {steps}")
     return RunRequest(
         robot=_ident(r, "robot", "robot id"),
-        controller=_choice(r, "controller", CONTROLLERS, "cm"),
+        controller=_ident(r, "controller", "controller", "cm"),
         planner=_choice(r, "planner", PLANNERS, "none"),
         world=_ident(r, "world", "world name", None),
         model=_choice(r, "model", MODELS, None),
@@ -456,7 +452,7 @@ def _dec_query(r: _Reader) -> RunQuery:
         raise _fail(r, "limit", f"must be <= {MAX_LIMIT}, got {limit}")
     return RunQuery(
         robot=_ident(r, "robot", "robot id", None),
-        controller=_choice(r, "controller", CONTROLLERS, None),
+        controller=_ident(r, "controller", "controller", None),
         world=_ident(r, "world", "world name", None),
         status=_choice(r, "status", RUN_STATUSES, None),
         source=_choice(r, "source", SOURCES, None),

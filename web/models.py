@@ -7,7 +7,9 @@ from typing import Annotated, Literal
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
-from hsoc.protocol.runs import CONTROLLERS, MAX_LIMIT, MAX_STEPS
+from hsoc.controller import registry
+from hsoc.protocol.names import unknown
+from hsoc.protocol.runs import MAX_LIMIT, MAX_STEPS
 
 #: One zenoh key chunk (robot ids, run ids, world and daemon names): protocol.keys.check_id.
 ID_PATTERN = r"^[A-Za-z0-9_.\-]{1,64}$"
@@ -15,16 +17,17 @@ Ident = Annotated[str, Field(pattern=ID_PATTERN, description="letters, digits, _
 
 
 def _known_controller(name: str) -> str:
-    if name not in CONTROLLERS:
-        raise ValueError(f"not a controller; known: {', '.join(CONTROLLERS)}")
+    known = registry.names()
+    if name not in known:
+        raise ValueError(f"not a controller: {unknown('controller', name, known)}")
     return name
 
 
-#: The run protocol's controllers (protocol.runs.CONTROLLERS, kept equal to the registry's).
+#: controller.registry's names (hsoc's and other packages', as the registry finds them).
 Controller = Annotated[
     str,
     AfterValidator(_known_controller),
-    Field(json_schema_extra={"enum": list(CONTROLLERS)}),
+    Field(json_schema_extra={"enum": registry.names()}),
 ]
 #: protocol.runs.PLANNERS (a test keeps the two equal).
 Planner = Literal["none", "gradient"]

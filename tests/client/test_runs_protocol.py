@@ -8,7 +8,6 @@ import pytest
 from hsoc.controller import registry
 from hsoc.protocol import ProtocolError
 from hsoc.protocol.runs import (
-    CONTROLLERS,
     PLANNERS,
     ActiveRun,
     ClientStatus,
@@ -121,7 +120,7 @@ def _req(**fields: object) -> bytes:
         ({"steps": -1}, "steps", "must be >= 0"),
         ({"steps": 10**9}, "steps", "must be <="),
         ({"steps": "many"}, "steps", "must be an integer"),
-        ({"controller": "telepathy"}, "controller", "not one of"),
+        ({"controller": "tele/pathy"}, "controller", "is invalid"),
         ({"planner": "astar"}, "planner", "not one of"),
         ({"model": "cartoon"}, "model", "not one of"),
         ({"ranger": "radar"}, "ranger", "not one of"),
@@ -157,10 +156,6 @@ def test_empty_payloads_take_the_defaults_where_there_are_any() -> None:
         decode_run(b"", RunStop)
     with pytest.raises(ProtocolError, match="limit"):
         decode_run(msgpack.packb({"v": 1, "type": "run_query", "limit": 0}), RunQuery)
-
-
-def test_the_controller_list_is_the_registry() -> None:
-    assert list(CONTROLLERS) == registry.names()
 
 
 def test_the_planner_list_is_the_registrys_and_the_dashboards() -> None:

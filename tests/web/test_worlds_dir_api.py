@@ -142,7 +142,7 @@ def test_the_newer_controllers_start_from_the_dashboard(client: TestClient) -> N
     rec = _stop(client, r.json()["run_id"])
     assert rec["controller"] == "ramp" and rec["world"] == "table1"
     bad = _start(client, controller="skynet")
-    assert bad.status_code == 422 and "not a controller; known: blend, cm" in bad.text
+    assert bad.status_code == 422 and "not a controller: unknown controller" in bad.text
 
 
 def test_a_world_of_the_same_name_from_another_file_is_another_world() -> None:
