@@ -6,6 +6,7 @@
     hsoc server sim --robot r1 --world table1 --ranger laser --model ideal --clock realtime
     hsoc client --robot r1 --controller oa --steps 5000 --json
     hsoc bench perf --json
+    hsoc bench abuse                          # fuzz and flood beside a quiet baseline
     hsoc bench paper --out results/           # the paper's Tables I-IV, ours beside theirs
 """
 
@@ -1095,6 +1096,12 @@ def cmd_bench_soak(args: argparse.Namespace) -> int:
     return main_soak(seconds, args.viewers, args.sample, args.json, router=args.router)
 
 
+def cmd_bench_abuse(args: argparse.Namespace) -> int:
+    from hsoc.bench_abuse import main_abuse
+
+    return main_abuse(args.seconds, args.attacks, args.json)
+
+
 def cmd_bench_perf(args: argparse.Namespace) -> int:
     from hsoc.bench import run_perf
 
@@ -1320,6 +1327,24 @@ def build_parser() -> argparse.ArgumentParser:
     soak.add_argument("--router", action="store_true", help="every process behind an hsoc router")
     soak.add_argument("--json", action="store_true", help="one JSON document on stdout")
     soak.set_defaults(func=cmd_bench_soak)
+    abuse = bench_sub.add_parser(
+        "abuse", help="fuzz and flood: the loop's lateness and memory under attack, beside quiet"
+    )
+    abuse.add_argument(
+        "--seconds",
+        type=float,
+        default=30.0,
+        help="seconds per phase (default 30: a p99 of 300 cycles, not their maximum)",
+    )
+    abuse.add_argument(
+        "--attacks",
+        default=None,
+        metavar="NAMES",
+        help="the attacks to run, comma-separated, in this order (default all: oversize, "
+        "many-senders, fuzz, refused, sim-step)",
+    )
+    abuse.add_argument("--json", action="store_true", help="one JSON document on stdout")
+    abuse.set_defaults(func=cmd_bench_abuse)
     scale = bench_sub.add_parser(
         "scale", help="robots stepped in real time by one process; latency through a router"
     )
