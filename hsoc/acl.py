@@ -8,9 +8,10 @@ plays which role (docs/SECURITY.md, *Roles*)::
 - **viewer**: reads everything (robot state, run telemetry and plans, the robots' and daemons'
   queryables and liveliness) and nothing else: no command, no run started or stopped, no
   publication, no queryable, no token, no stats reset.
-- **operator**: a viewer that may also command robots, but only as itself (client names
-  ``<user>`` and ``<user>.<anything>``: the server takes the sender from the command key, so
-  the router's check binds control to the authenticated user), hold their control tokens,
+- **operator**: a viewer that may also command and E-stop robots, but only as itself (client
+  names ``<user>`` and ``<user>.<anything>``: the server takes the sender from the command and
+  E-stop keys, so the router's check binds control to the authenticated user), hold their
+  control tokens,
   start and stop runs and reset a robot's stats window. A **dashboard** is an operator: its
   teleop clients are ``<user>.<operator>``.
 - **robot**: a robot server publishes its robots' state (SIPs, scans, events), answers their
@@ -146,7 +147,10 @@ def _control_rules(user: str) -> list[dict[str, Any]]:
     runs = [_c(n, rest) for n in names for rest in ("telemetry", "plan", "run/changed")]
     return [
         _rule(
-            f"control-{user}-in", "ingress", ["put"], [*(_r("*", f"cmd/{n}") for n in names), *runs]
+            f"control-{user}-in",
+            "ingress",
+            ["put"],
+            [*(_r("*", f"{k}/{n}") for k in ("cmd", "estop") for n in names), *runs],
         ),
         _rule(
             f"control-{user}-token-in",
@@ -172,7 +176,7 @@ def _operator_rules() -> list[dict[str, Any]]:
 def _robot_rules(user: str, rids: Sequence[str]) -> list[dict[str, Any]]:
     pubs = [k for rid in rids for k in robot_publications(rid)]
     queryables = [k for rid in rids for k in robot_queryables(rid)]
-    cmds = [keys.cmd(rid, "*") for rid in rids]
+    cmds = [k for rid in rids for k in (keys.cmd(rid, "*"), keys.estop(rid, "*"))]
     controls = [keys.control(rid) for rid in rids]
     return [
         _rule(f"robot-{user}-pub-in", "ingress", ["put"], pubs),

@@ -48,6 +48,13 @@ def cmd(rid: str, client: str = "*") -> str:
     return f"{robot(rid)}/cmd/{client if client == '*' else check_id(client, 'client name')}"
 
 
+def estop(rid: str, client: str = "*") -> str:
+    """Where ``client`` E-stops a robot: a put of anything. A key of its own, apart from the
+    commands: the server never queues it behind them (a flood of commands cannot hold an E-stop
+    back), and a router's ACL can grant stopping apart from driving. ``"*"``: everyone's."""
+    return f"{robot(rid)}/estop/{client if client == '*' else check_id(client, 'client name')}"
+
+
 def info(rid: str) -> str:
     return f"{robot(rid)}/info"
 

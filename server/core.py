@@ -173,6 +173,7 @@ class RobotServer:
         self._bad_events = (0.0, 0)  # (second, refusal events of bad payloads in it)
         self._log_refused = RateLog(log, logging.INFO)
         self._log_bad = RateLog(log, logging.WARNING)
+        self._log_estop = RateLog(log, logging.WARNING)
         self._last_cmd = time.monotonic()
         self._tripped = False
         self._event_n = 0
@@ -218,6 +219,9 @@ class RobotServer:
                 data = (sample.payload.to_bytes(), time.perf_counter())
                 inbox.put(sender, "cmd", data, size, keep=self.holder)
 
+        def on_estop(sample: zenoh.Sample) -> None:
+            inbox.put_estop(str(sample.key_expr).rsplit("/", 1)[-1])  # the payload is not read
+
         def on_control(sample: zenoh.Sample) -> None:
             inbox.put_control(
                 str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT, self._holder_token
@@ -227,6 +231,7 @@ class RobotServer:
             self._pub_sip,
             self._pub_event,
             s.declare_subscriber(keys.cmd(rid, "*"), on_cmd),
+            s.declare_subscriber(keys.estop(rid, "*"), on_estop),
             s.liveliness().declare_subscriber(keys.control(rid), on_control, history=True),
             s.declare_queryable(keys.info(rid), self._on_info_query),
             s.declare_queryable(keys.world(rid), self._on_world_query),
@@ -532,6 +537,19 @@ class RobotServer:
         self._refresh_descriptions()
         self._publish(self.backend.observe())  # the new state and its RESET/TARGET events
 
+    def _estop_key(self, who: str) -> None:
+        """An E-stop on the robot's E-stop key: the holder's own stops the robot as its E_STOP
+        command does (it keeps control); anyone else's is :meth:`_emergency_stop`."""
+        try:
+            keys.check_id(who, "client name")
+        except ValueError:
+            who = "?"  # a key chunk no client has, or more E-stoppers than remembered
+        c = Command(Cmd.E_STOP, None, client=who)
+        if who == self.holder:
+            self._handle_command(c)
+        else:
+            self._emergency_stop(c)
+
     def _emergency_stop(self, c: Command) -> None:
         """E_STOP from a client that does not hold control: any client may stop the robot.
 
@@ -542,7 +560,7 @@ class RobotServer:
         by = c.client
         self.stats.commands += 1
         self.stats.by_cmd["E_STOP"] = self.stats.by_cmd.get("E_STOP", 0) + 1
-        log.warning("robot %s: emergency stop by %r", self.robot_id, by)
+        self._log_estop("robot %s: emergency stop by %r", self.robot_id, by)
         try:
             self.backend.apply(c)
         except Exception:
@@ -587,6 +605,8 @@ class RobotServer:
         if block and not self._inbox.wait(block):
             return self._pending
         self._finish_prepared()
+        for who in self._inbox.take_estops():  # first, whatever else waits
+            self._estop_key(who)
         for _ in range(DRAIN_BUDGET):
             busy = self._pending or self._loading is not None
             got = self._inbox.take(skip=self.holder if busy else None)

@@ -30,6 +30,9 @@ MAX_COMMAND_BYTES = 16 * 1024
 PER_SENDER = 64
 #: Senders with messages queued at once (the holder always finds a place).
 MAX_SENDERS = 64
+#: Senders of E-stops remembered between two loop turns (more stop the robot just the same,
+#: under the name ``"?"``).
+MAX_ESTOPS = 64
 #: Bytes queued at once, every sender's (the holder's are always taken, within PER_SENDER).
 MAX_QUEUED_BYTES = 4 * 1024 * 1024
 #: Control tokens whose last change is kept until the loop reads it.
@@ -49,6 +52,7 @@ class Inbox:
         self._bytes = 0
         self._senders: OrderedDict[str, deque[tuple[int, str, Any, int]]] = OrderedDict()
         self._control: OrderedDict[str, tuple[bool, int]] = OrderedDict()
+        self._estops: dict[str, None] = {}  # senders, in arrival order
         #: Messages dropped because their sender's queue, the sender table or the byte budget
         #: was full.
         self.dropped = 0
@@ -103,6 +107,21 @@ class Inbox:
             self._control[key] = (alive, self._seq)
         self._signal()
 
+    def put_estop(self, sender: str) -> None:
+        """Note an E-stop from ``sender``: it is never dropped, whatever else is queued (one per
+        sender until the loop takes them; past :data:`MAX_ESTOPS` senders, as ``"?"``)."""
+        with self._lock:
+            if sender not in self._estops and len(self._estops) >= MAX_ESTOPS:
+                sender = "?"
+            self._estops[sender] = None
+        self._signal()
+
+    def take_estops(self) -> list[str]:
+        """The senders of the E-stops noted since the last call, in arrival order."""
+        with self._lock:
+            got, self._estops = list(self._estops), {}
+        return got
+
     def poke(self) -> None:
         """Wake the loop without a message (work it waits for is done)."""
         self._signal()
@@ -144,7 +163,7 @@ class Inbox:
                 else:
                     del self._senders[sender]
                 return sender, kind, payload, seq
-            if not self._control:  # nothing, or only the skipped sender's: nothing to do now
+            if not self._control and not self._estops:  # nothing, or only the skipped sender's
                 self._ready.clear()
             return None
 

@@ -86,7 +86,10 @@ def test_the_dashboards_form_offers_it(
 
 def test_bench_navigate_runs_it(plugin: dict[str, str]) -> None:
     world = ROOT / "server" / "sim" / "worlds" / "table2.toml"
-    got = _hsoc(plugin, "bench", "navigate", "--worlds", str(world), "--controllers", "toy",
-                "--controller", 'toy:{"speed": 0.4}', "--configs", "laser:ideal", "--seeds", "1", "--budget", "80", "--json")  # fmt: skip
+    got = _hsoc(
+        plugin, "bench", "navigate", "--worlds", str(world), "--controllers", "toy",
+        "--controller", 'toy:{"speed": 0.4}', "--configs", "laser:ideal", "--seeds", "1",
+        "--budget", "80", "--json",
+    )  # fmt: skip
     assert got.returncode == 0, got.stderr[-2000:]
     assert '"toy"' in got.stdout and 'toy:{\\"speed\\": 0.4}' in got.stdout, got.stdout[-800:]

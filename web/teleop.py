@@ -200,12 +200,19 @@ class Teleop:
     async def estop(self, rid: str, operator: str, stop_runs: Any = None) -> dict[str, Any]:
         """E_STOP at once, whoever holds control; then stop any run on the robot.
 
-        The server accepts E_STOP from any client and takes control from its holder, so the stop
-        does not wait for a run to wind down; the run is then stopped so it ends as ``stopped``.
+        The server takes an E-stop on the robot's E-stop key from any client, ahead of every
+        queued command, and takes control from its holder, so the stop does not wait for a run
+        to wind down; the run is then stopped so it ends as ``stopped``.
         """
         self._robot(rid)
         ctl = self._control(rid, operator)
-        await self._send(ctl, [(Cmd.E_STOP, None)])
+        # on the E-stop key, which the server reads before any queued command
+        await asyncio.to_thread(
+            self.session.put,
+            keys.estop(rid, ctl.client),
+            b"",
+            congestion_control=zenoh.CongestionControl.BLOCK,
+        )
         steps = ["E_STOP sent"]
         ctl.held = False  # the server released control (ours or the run's) at the E-stop
         if stop_runs is not None:

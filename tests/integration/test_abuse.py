@@ -107,6 +107,68 @@ def test_a_flood_of_megabyte_commands_costs_no_memory_and_no_legitimate_command(
         stop(server)
 
 
+def _many_senders(session: zenoh.Session, seconds: float, names: int = 200) -> int:
+    """Small commands from ``names`` sender names, round robin: more senders than the inbox
+    keeps (found by ``hsoc bench abuse``: a bystander's E-stop then had no place)."""
+    pubs = [session.declare_publisher(keys.cmd("r1", f"flood{i}")) for i in range(names)]
+    data = [encode(Command(Cmd.VEL, 0.5, client=f"flood{i}")) for i in range(names)]
+    n = 0
+    end = time.monotonic() + seconds
+    try:
+        while time.monotonic() < end:
+            pubs[n % names].put(data[n % names])
+            n += 1
+    finally:
+        for p in pubs:
+            p.undeclare()
+    return n
+
+
+def _stopped(holder: RobotClient, estops_before: int) -> bool:
+    st = holder.stats()
+    return st["holder"] is None and st["by_cmd"].get("E_STOP", 0) > estops_before
+
+
+def test_an_e_stop_gets_through_a_flood_from_more_senders_than_the_inbox_keeps() -> None:
+    """With 200 sender names flooding the command key, 8 of 8 E-stops from a bystander were
+    dropped (the inbox keeps 64 senders, the holder's place reserved). E-stops have their own
+    key now, read before any queued command: each stops the robot (the first takes control
+    from its holder)."""
+    port = free_port()
+    server = start_server(port, "--clock", "realtime")
+    try:
+        with session_to(port) as s, session_to(port) as evil, session_to(port) as bystander:
+            holder = RobotClient(s, "r1", name="holder")
+            holder.wait_info(10.0)
+            holder.take_control()
+            done = threading.Event()
+            floods = [0]
+
+            def flood() -> None:
+                while not done.is_set():
+                    floods[0] += _many_senders(evil, 0.5)
+
+            t = threading.Thread(target=flood)
+            t.start()
+            obeyed = 0
+            try:
+                time.sleep(1.0)
+                for _ in range(5):
+                    before = holder.stats()["by_cmd"].get("E_STOP", 0)
+                    bystander.put(keys.estop("r1", "bystander"), b"")
+                    if wait_until(lambda b=before: _stopped(holder, b), 3):
+                        obeyed += 1
+            finally:
+                done.set()
+                t.join()
+            st = holder.stats()
+            holder.close()
+        assert floods[0] > 1000 and st["inbox_dropped"] > 0, (floods, st)
+        assert obeyed == 5, f"{obeyed} of 5 E-stops obeyed during the flood"
+    finally:
+        stop(server)
+
+
 def test_refusals_echo_and_log_only_a_bounded_part_of_what_a_peer_sent() -> None:
     """Finding 3: a refusal repeated the sender's client name, up to 4 MiB, to every
     subscriber, and every refusal was logged. Now what an event echoes is clipped and the log

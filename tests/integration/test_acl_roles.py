@@ -53,6 +53,8 @@ PUTS: list[tuple[str, set[str]]] = [
     (keys.cmd("r1", "viewer"), set()),
     (keys.cmd("r1", "robot"), set()),
     (keys.cmd("r1", "stranger"), set()),
+    *((keys.estop("r1", f"{u}.x"), {u}) for u in ("operator", "web", "lab")),
+    (keys.estop("r1", "viewer"), set()),
     (keys.telemetry("lab"), {"lab"}),
     (keys.plan("lab"), {"lab"}),
     (keys.run_changed("lab"), {"lab"}),
@@ -110,6 +112,7 @@ HEARS: list[tuple[str, set[str]]] = [
     (keys.plan("lab"), READERS),
     (keys.run_changed("lab"), READERS),
     (keys.cmd("r1", "operator.x"), {"robot"}),
+    (keys.estop("r1", "operator.x"), {"robot"}),
 ]
 #: (liveliness key expression, the roles that hear the audit user's tokens under it)
 WATCHES: list[tuple[str, set[str]]] = [
