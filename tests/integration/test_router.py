@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import shlex
 import shutil
 import socket
 import subprocess
@@ -461,3 +462,34 @@ def test_a_stalled_subscriber_does_not_slow_the_robot_loop() -> None:
         if stalled is not None:
             kill9(stalled)
         stop(server)
+
+
+def test_the_readmes_router_example_runs_as_written(tmp_path: Path) -> None:
+    """README's router and client lines, with only the address changed (this machine's
+    loopback and a free port for tcp/0.0.0.0:7447 and tcp/hub:7447): the shipped credentials
+    and role ACL admit a robot server and the operator's run."""
+    lines = [
+        ln.split("#", 1)[0].strip()
+        for ln in (ROOT / "README.md").read_text().splitlines()
+        if ln.startswith(("hsoc router ", "hsoc client --robot r1 --zenoh-mode client"))
+    ]
+    assert len(lines) == 2, lines
+    port = free_port()
+    here = f"tcp/127.0.0.1:{port}"
+    router_argv, client_argv = (
+        shlex.split(ln.replace("tcp/0.0.0.0:7447", here).replace("tcp/hub:7447", here))[1:]
+        for ln in lines
+    )
+    proc = start(*router_argv)
+    try:
+        wait_port(port)
+        robot = ("--user", "robot", "--password", "robot-secret")
+        server = start("server", "sim", "--clock", "lockstep", *via(port, *robot))
+        try:
+            got = client_run(*client_argv[1:], "--json", "--data-dir", str(tmp_path), timeout=120)
+        finally:
+            stop(server)
+    finally:
+        stop(proc)
+    assert got.returncode == 0, got.stderr[-2000:]
+    assert json.loads(got.stdout.strip().splitlines()[-1])["steps"] == 300
