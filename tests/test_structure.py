@@ -18,6 +18,7 @@ PACKAGES = set(FLOORS)
 def _modules() -> list[tuple[Path, int]]:
     found = [(p, FLOORS[d]) for d in FLOORS for p in sorted((ROOT / d).rglob("*.py"))]
     found += [(p, TOP) for p in sorted((ROOT / "hsoc").glob("*.py"))]
+    found += [(p, TOP) for p in sorted((ROOT / "hsoc" / "commands").glob("*.py"))]
     return found
 
 

@@ -227,7 +227,7 @@ def test_progress_log_skips_repeats_and_the_lines_before_the_first_step(
     still unknown), prints nothing; the final line is printed unless it is already the last."""
     from types import SimpleNamespace
 
-    from hsoc.cli import _Progress
+    from hsoc.commands.client import Progress as _Progress
 
     def run(steps: int, captures: int, total: int | None = 15) -> SimpleNamespace:
         return SimpleNamespace(steps=steps, captures=captures, collisions=0, targets_total=total)

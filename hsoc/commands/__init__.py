@@ -1,0 +1,1 @@
+"""The ``hsoc`` subcommands, one module each; ``hsoc/cli.py`` assembles them."""
