@@ -130,16 +130,33 @@ def cmd_bench_scale(args: argparse.Namespace) -> int:
 def add_parser(sub: Any) -> None:
     bench = sub.add_parser("bench", help="benchmarks")
     bench_sub = bench.add_subparsers(dest="bench", required=True)
+    _add_perf(bench_sub)
+    _add_bweb(bench_sub)
+    _add_soak(bench_sub)
+    _add_abuse(bench_sub)
+    _add_scale(bench_sub)
+    _add_paper(bench_sub)
+    _add_ablate(bench_sub)
+    _add_nav(bench_sub)
+
+
+def _add_perf(bench_sub: Any) -> None:
     perf = bench_sub.add_parser("perf", help="simulator, controller and zenoh loop figures")
     perf.add_argument("--json", action="store_true", help="one JSON document on stdout")
     perf.add_argument("--quick", action="store_true", help="fewer steps (a smoke run)")
     perf.set_defaults(func=cmd_bench_perf)
+
+
+def _add_bweb(bench_sub: Any) -> None:
     bweb = bench_sub.add_parser("web", help="dashboard load: WebSocket viewers on a 10 Hz robot")
     bweb.add_argument("--viewers", type=int, default=20, help="concurrent viewers (default 20)")
     bweb.add_argument("--seconds", type=float, default=20.0, help="seconds per phase")
     bweb.add_argument("--quick", action="store_true", help="5 s per phase (a smoke run)")
     bweb.add_argument("--json", action="store_true", help="one JSON document on stdout")
     bweb.set_defaults(func=cmd_bench_web)
+
+
+def _add_soak(bench_sub: Any) -> None:
     soak = bench_sub.add_parser(
         "soak", help="a long real-time run: learning client, dashboard viewers, memory, losses"
     )
@@ -150,6 +167,9 @@ def add_parser(sub: Any) -> None:
     soak.add_argument("--router", action="store_true", help="every process behind an hsoc router")
     soak.add_argument("--json", action="store_true", help="one JSON document on stdout")
     soak.set_defaults(func=cmd_bench_soak)
+
+
+def _add_abuse(bench_sub: Any) -> None:
     abuse = bench_sub.add_parser(
         "abuse", help="fuzz and flood: the loop's lateness and memory under attack, beside quiet"
     )
@@ -168,24 +188,21 @@ def add_parser(sub: Any) -> None:
     )
     abuse.add_argument("--json", action="store_true", help="one JSON document on stdout")
     abuse.set_defaults(func=cmd_bench_abuse)
+
+
+def _add_scale(bench_sub: Any) -> None:
     scale = bench_sub.add_parser(
         "scale", help="robots stepped in real time by one process; latency through a router"
     )
     scale.add_argument("--json", action="store_true", help="one JSON document on stdout")
     scale.add_argument("--quick", action="store_true", help="a smoke run")
     scale.set_defaults(func=cmd_bench_scale)
+
+
+def _add_paper(bench_sub: Any) -> None:
     paper = bench_sub.add_parser(
         "paper", help="the paper's Tables I-IV and the transfer test, ours beside theirs"
     )
-    ablate = bench_sub.add_parser(
-        "ablate",
-        help="what each part of the cm earns: a factorial over its parts on the test worlds",
-    )
-    for b in (paper, ablate):
-        b.add_argument("--json", action="store_true", help="one JSON document on stdout")
-        b.add_argument("--quick", action="store_true", help="few seeds and steps (a smoke run)")
-        b.add_argument("--out", metavar="DIR", default=None, help="write the result file here")
-        b.add_argument("--workers", type=int, default=2, help="worker processes (at most 2)")
     paper.add_argument(
         "--seeds", type=int, default=None, metavar="N", help="seeds 10..10+N-1 (default 10)"
     )
@@ -196,7 +213,52 @@ def add_parser(sub: Any) -> None:
     paper.add_argument(
         "--doc", metavar="FILE", default=None, help="rewrite the paper block of a Markdown file"
     )
+    _add_run_options(paper)
     paper.set_defaults(func=cmd_bench_paper)
+
+
+def _add_run_options(b: Any) -> None:
+    """What ``bench paper`` and ``bench ablate`` share."""
+    b.add_argument("--json", action="store_true", help="one JSON document on stdout")
+    b.add_argument("--quick", action="store_true", help="few seeds and steps (a smoke run)")
+    b.add_argument("--out", metavar="DIR", default=None, help="write the result file here")
+    b.add_argument("--workers", type=int, default=2, help="worker processes (at most 2)")
+
+
+def _add_ablate(bench_sub: Any) -> None:
+    ablate = bench_sub.add_parser(
+        "ablate",
+        help="what each part of the cm earns: a factorial over its parts on the test worlds",
+    )
+    _add_run_options(ablate)
+    ablate.add_argument(
+        "--worlds", default="barn", help="a corpus, as bench navigate's (default barn: test)"
+    )
+    ablate.add_argument(
+        "--factors",
+        default=None,
+        metavar="PARTS",
+        help="comma-separated parts for the full factorial (default gap,limiter,switch,learning)",
+    )
+    ablate.add_argument(
+        "--others",
+        default=None,
+        metavar="PARTS",
+        help="parts left out one at a time (default: every other part; 'none': none)",
+    )
+    ablate.add_argument(
+        "--configs", type=_configs, default=None, help="RANGER:MODEL,... (default the laser, both)"
+    )
+    ablate.add_argument("--budget", type=int, default=1000, help="steps per run (default 1000)")
+    ablate.add_argument("--barn-dir", default=None, help="BARN's worlds (default $HSOC_BARN_DIR)")
+    ablate.add_argument("--markdown", action="store_true", help="print the tables as Markdown")
+    ablate.add_argument(
+        "--doc", metavar="FILE", default=None, help="rewrite the ablate block of a Markdown file"
+    )
+    ablate.set_defaults(func=cmd_bench_ablate)
+
+
+def _add_nav(bench_sub: Any) -> None:
     nav = bench_sub.add_parser(
         "navigate", help="BARN's protocol on any corpus: success, SPL and score per controller"
     )
@@ -255,28 +317,3 @@ def add_parser(sub: Any) -> None:
         "then runs the test worlds from that state beside a fresh one (e.g. barn-train:40)",
     )
     nav.set_defaults(func=cmd_bench_navigate)
-    ablate.add_argument(
-        "--worlds", default="barn", help="a corpus, as bench navigate's (default barn: test)"
-    )
-    ablate.add_argument(
-        "--factors",
-        default=None,
-        metavar="PARTS",
-        help="comma-separated parts for the full factorial (default gap,limiter,switch,learning)",
-    )
-    ablate.add_argument(
-        "--others",
-        default=None,
-        metavar="PARTS",
-        help="parts left out one at a time (default: every other part; 'none': none)",
-    )
-    ablate.add_argument(
-        "--configs", type=_configs, default=None, help="RANGER:MODEL,... (default the laser, both)"
-    )
-    ablate.add_argument("--budget", type=int, default=1000, help="steps per run (default 1000)")
-    ablate.add_argument("--barn-dir", default=None, help="BARN's worlds (default $HSOC_BARN_DIR)")
-    ablate.add_argument("--markdown", action="store_true", help="print the tables as Markdown")
-    ablate.add_argument(
-        "--doc", metavar="FILE", default=None, help="rewrite the ablate block of a Markdown file"
-    )
-    ablate.set_defaults(func=cmd_bench_ablate)

@@ -48,7 +48,7 @@ def add_client_args(p: argparse.ArgumentParser, standalone: bool = True) -> None
         default="blend",
         metavar="NAME",
         help=f"one of {', '.join(registry.names())}; NAME+gradient is short for NAME "
-        "--planner gradient (default blend)",
+        "--planner gradient (default blend; cm for hsoc up)",
     )
     p.add_argument(
         "--planner",
