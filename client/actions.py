@@ -1,8 +1,8 @@
 """One controller decision as the robot commands that carry it: the one mapping every loop uses.
 
-The client daemon's sync loop (``client/daemon.py``, over zenoh) and the in-process harness
-(``hsoc/experiments.py``) both send what :func:`action_commands` returns, so a controller drives
-the same way in both::
+Every loop sends what :func:`action_commands` returns (the one episode loop,
+``client/episode.py``, over zenoh and in process; ``hsoc.gym``), so a controller drives the
+same way in all of them::
 
     action_commands(Action(dhead=0.1, vel=0.3))               # [(DHEAD, 0.1), (VEL, 0.3)]
     action_commands(Action(dhead=0.02, vel=0.3, rvel=0.2))    # [(RVEL, 0.2), (VEL, 0.3)]

@@ -80,7 +80,12 @@ def _version() -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(_glue_coordinates(sys.argv[1:] if argv is None else argv))
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:2] == ["bench", "experiments"]:  # its own command line, --help included
+        from hsoc.bench.experiments import main as main_experiments
+
+        return main_experiments(argv[2:])
+    args = build_parser().parse_args(_glue_coordinates(argv))
     setup_logging(args.log_level)
     # `kill -USR1 PID` prints every thread's Python stack to stderr, even while the main thread
     # is blocked inside zenoh: how a daemon that will not stop tells where it is stuck.

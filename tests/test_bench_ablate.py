@@ -10,8 +10,8 @@ from typing import Any
 
 import pytest
 
-from hsoc import bench_ablate as ba
-from hsoc import experiments as ex
+from hsoc.bench import ablate as ba
+from hsoc.bench import experiments as ex
 
 BARN = Path(__file__).resolve().parent / "data" / "barn"
 

@@ -16,7 +16,7 @@ from typing import Any
 
 import pytest
 
-from hsoc import bench_abuse
+from hsoc.bench import abuse as bench_abuse
 
 ROOT = Path(__file__).resolve().parent.parent
 PHASES = ["quiet", *(a.name for a in bench_abuse.ATTACKS), "quiet again"]

@@ -10,7 +10,7 @@ from typing import Any
 
 import pytest
 
-from hsoc import bench_navigate as bn
+from hsoc.bench import navigate as bn
 
 ROOT = Path(__file__).resolve().parent.parent
 BARN = ROOT / "tests" / "data" / "barn"
@@ -223,7 +223,7 @@ def test_doc_rewrites_only_its_own_block_and_refuses_a_file_without_one(
 
 
 def test_a_controller_given_with_parameters_runs_with_them_under_its_own_label() -> None:
-    from hsoc.corpus import barn_spec
+    from hsoc.bench.corpus import barn_spec
 
     spec = barn_spec(BARN / "world_0.world.gz")
     assert spec is not None

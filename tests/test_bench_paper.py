@@ -17,8 +17,8 @@ from typing import Any
 
 import pytest
 
-from hsoc import bench_paper as bp
-from hsoc import experiments as ex
+from hsoc.bench import experiments as ex
+from hsoc.bench import paper as bp
 
 ROOT = Path(__file__).resolve().parent.parent
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"

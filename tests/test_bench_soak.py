@@ -16,7 +16,7 @@ from typing import Any
 
 import pytest
 
-from hsoc import bench_soak
+from hsoc.bench import soak as bench_soak
 
 ROOT = Path(__file__).resolve().parent.parent
 VIEWERS = 2

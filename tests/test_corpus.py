@@ -1,4 +1,4 @@
-"""hsoc.corpus: corpus names resolve to world specs with the split declared before any run."""
+"""hsoc.bench.corpus: corpus names resolve to world specs with the split declared before any run."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from hsoc import corpus
+from hsoc.bench import corpus
 
 DATA = Path(__file__).resolve().parent / "data" / "barn"
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from hsoc import experiments as ex
+from hsoc.bench import experiments as ex
 from hsoc.controller.cm import CoordinationModule
 
 
@@ -159,7 +159,7 @@ def test_the_sign_test_pairs_runs_by_pareto() -> None:
 def test_the_grid_command_runs_specs_from_the_command_line(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
-    """``python -m hsoc.experiments grid``: worlds x configurations x specs given as text; the
+    """``python -m hsoc.bench.experiments grid``: worlds x configurations x specs given as text; the
     totals line sums every configuration and seed; bad specs and worlds are refused clearly."""
     argv = ["grid", "--worlds", "table2", "--spec", "ts", "--spec", 'oa:{"reach": 1.2}']
     assert ex.main([*argv, "--seeds", "10", "11", "--workers", "1"]) == 0

@@ -18,7 +18,8 @@ PACKAGES = set(FLOORS)
 def _modules() -> list[tuple[Path, int]]:
     found = [(p, FLOORS[d]) for d in FLOORS for p in sorted((ROOT / d).rglob("*.py"))]
     found += [(p, TOP) for p in sorted((ROOT / "hsoc").glob("*.py"))]
-    found += [(p, TOP) for p in sorted((ROOT / "hsoc" / "commands").glob("*.py"))]
+    for sub in ("commands", "bench"):
+        found += [(p, TOP) for p in sorted((ROOT / "hsoc" / sub).glob("*.py"))]
     return found
 
 

@@ -12,7 +12,7 @@ log = logging.getLogger("hsoc")
 
 
 def cmd_bench_web(args: argparse.Namespace) -> int:
-    from hsoc.bench_web import main_web
+    from hsoc.bench.web import main_web
 
     if args.viewers < 1:
         raise SystemExit("hsoc: --viewers must be at least 1")
@@ -20,20 +20,20 @@ def cmd_bench_web(args: argparse.Namespace) -> int:
 
 
 def cmd_bench_soak(args: argparse.Namespace) -> int:
-    from hsoc.bench_soak import main_soak
+    from hsoc.bench.soak import main_soak
 
     seconds = args.seconds if args.seconds is not None else args.minutes * 60
     return main_soak(seconds, args.viewers, args.sample, args.json, router=args.router)
 
 
 def cmd_bench_abuse(args: argparse.Namespace) -> int:
-    from hsoc.bench_abuse import main_abuse
+    from hsoc.bench.abuse import main_abuse
 
     return main_abuse(args.seconds, args.attacks, args.json)
 
 
 def cmd_bench_perf(args: argparse.Namespace) -> int:
-    from hsoc.bench import run_perf
+    from hsoc.bench.perf import run_perf
 
     figures = run_perf(quick=args.quick, out=None if args.json else sys.stdout)
     if args.json:
@@ -42,7 +42,7 @@ def cmd_bench_perf(args: argparse.Namespace) -> int:
 
 
 def cmd_bench_paper(args: argparse.Namespace) -> int:
-    from hsoc.bench_paper import main_paper
+    from hsoc.bench.paper import main_paper
 
     return main_paper(
         quick=args.quick,
@@ -70,8 +70,8 @@ def _configs(text: str) -> list[tuple[str, str]]:
 
 
 def cmd_bench_navigate(args: argparse.Namespace) -> int:
-    from hsoc.bench_navigate import main as main_navigate
-    from hsoc.bench_navigate import planned
+    from hsoc.bench.navigate import main as main_navigate
+    from hsoc.bench.navigate import planned
 
     chosen = (args.controllers.split(",") if args.controllers else []) + (args.controller or [])
     return main_navigate(
@@ -95,7 +95,7 @@ def cmd_bench_navigate(args: argparse.Namespace) -> int:
 
 
 def cmd_bench_ablate(args: argparse.Namespace) -> int:
-    from hsoc.bench_ablate import main as main_ablate
+    from hsoc.bench.ablate import main as main_ablate
 
     def parts(text: str | None) -> list[str] | None:
         if text is None:
@@ -118,8 +118,14 @@ def cmd_bench_ablate(args: argparse.Namespace) -> int:
     )
 
 
+def cmd_bench_experiments(args: argparse.Namespace) -> int:
+    from hsoc.bench.experiments import main as main_experiments
+
+    return main_experiments(args.rest)
+
+
 def cmd_bench_scale(args: argparse.Namespace) -> int:
-    from hsoc.bench_scale import run_scale
+    from hsoc.bench.scale import run_scale
 
     figures = run_scale(quick=args.quick, out=None if args.json else sys.stdout)
     if args.json:
@@ -131,6 +137,7 @@ def add_parser(sub: Any) -> None:
     bench = sub.add_parser("bench", help="benchmarks")
     bench_sub = bench.add_subparsers(dest="bench", required=True)
     _add_perf(bench_sub)
+    _add_experiments(bench_sub)
     _add_bweb(bench_sub)
     _add_soak(bench_sub)
     _add_abuse(bench_sub)
@@ -215,6 +222,16 @@ def _add_paper(bench_sub: Any) -> None:
     )
     _add_run_options(paper)
     paper.set_defaults(func=cmd_bench_paper)
+
+
+def _add_experiments(bench_sub: Any) -> None:
+    ex = bench_sub.add_parser(
+        "experiments",
+        help="the in-process experiments: grid, tables, chains, transfer (their own --help)",
+        add_help=False,
+    )
+    ex.add_argument("rest", nargs=argparse.REMAINDER, help="the experiments' own arguments")
+    ex.set_defaults(func=cmd_bench_experiments)
 
 
 def _add_run_options(b: Any) -> None:

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
+from hsoc.bench.experiments import run_episode
 from hsoc.client.actions import action_commands
 from hsoc.controller.base import Action, Observation, observation_from
-from hsoc.experiments import run_episode
 from hsoc.protocol import Cmd, Command
 from hsoc.server.sim import Simulator, load_world
 

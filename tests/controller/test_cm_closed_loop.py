@@ -2,7 +2,8 @@
 carries over, frozen, to a world it has never seen.
 
 Ideal model, laser: the runs are deterministic, and seeds >= 1 start from a jittered pose
-(``hsoc.experiments.START_JITTER``), so the seeds are different approaches to the same targets.
+(``hsoc.bench.experiments.START_JITTER``), so the seeds are different approaches to the same
+targets.
 The bounds are the robust ones of docs/RESULTS.md: the learning CM captures all 15 targets in
 every table3 run, with the ideal laser without a collision -- it learns at near misses (its
 virtual bumper, ``near_miss``) -- while the paper's rule, learning at collisions only, collides
@@ -15,8 +16,8 @@ from pathlib import Path
 
 import pytest
 
+from hsoc.bench.experiments import run_episode
 from hsoc.controller.cm import CoordinationModule
-from hsoc.experiments import run_episode
 
 #: The weighted output neuron and what worked with it (cm's defaults of versions 4-11): TS on
 #: the target's bearing, no limiter, OA's reflex where OD is silent.

@@ -1,7 +1,7 @@
 """``cm-paper``: the paper's events only, the additive output neuron, no hsoc addition, its state.
 
-The closed-loop checks drive the real harness (``hsoc.experiments.run_episode``) through a thin
-recorder that hands every call on to the real controller and notes what each call changed.
+The closed-loop checks drive the real harness (``hsoc.bench.experiments.run_episode``) through a
+thin recorder that hands every call on to the real controller and notes what each call changed.
 """
 
 from __future__ import annotations
@@ -12,12 +12,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hsoc.bench.experiments import run_episode
 from hsoc.controller import MAX_TURN, Action, Observation, registry
 from hsoc.controller.cm import CoordinationModule
 from hsoc.controller.cm_paper import ADDITIONS_OFF, PAPER_EVENTS, PAPER_PARAM_NAMES, PaperCM
 from hsoc.controller.innate import ObstacleAvoidance, Proposal, resolve
 from hsoc.controller.state import StateError, load_controller
-from hsoc.experiments import run_episode
 
 MAX_RANGE = 5.0
 LASER = np.linspace(-math.pi / 2, math.pi / 2, 361).astype(np.float32)

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from hsoc.bench.experiments import run_episode
 from hsoc.controller import MAX_TURN, Controller, Observation, registry
 from hsoc.controller.dwa import (
     DWA,
@@ -19,7 +20,6 @@ from hsoc.controller.dwa import (
     window,
 )
 from hsoc.controller.dwa_kernel import arc_clearance_min, arc_contact_min
-from hsoc.experiments import run_episode
 
 DEG = math.pi / 180
 MAX_RANGE = 5.0

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from hsoc import experiments as ex
+from hsoc.bench import experiments as ex
 from hsoc.controller import Action, Observation
 from hsoc.controller.cm import CoordinationModule
 from hsoc.controller.occupancy import L_FREE, L_OCC, OccupancyGrid

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hsoc import experiments as ex
+from hsoc.bench import experiments as ex
 from hsoc.controller import Observation
 from hsoc.controller.cm import OWN_PARAMS, CoordinationModule
 from hsoc.controller.cm_flat import FLAT_DEFAULTS, from_flat, hint, to_flat

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from hsoc import experiments as ex
+from hsoc.bench import experiments as ex
 from hsoc.controller.base import Action, Observation
 from hsoc.controller.occupancy import OccupancyGrid
 from hsoc.controller.planned import Planned

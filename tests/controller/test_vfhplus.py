@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 
+from hsoc.bench.experiments import run_episode
 from hsoc.controller import MAX_TURN, Controller, Observation, registry
 from hsoc.controller.vfhplus import (
     CertaintyGrid,
@@ -22,7 +23,6 @@ from hsoc.controller.vfhplus import (
     valleys,
     window_constants,
 )
-from hsoc.experiments import run_episode
 
 DEG = math.pi / 180
 N = 72  # 5 deg sectors

@@ -129,7 +129,7 @@ def test_shared_world_refuses_loading_another_world(session: zenoh.Session) -> N
 def test_bench_scale_measures_a_real_loop_and_a_real_viewer() -> None:
     """A smoke run of ``hsoc bench scale``'s trial: 5 robots at 10 Hz for 1.5 s, with the viewer
     process receiving their SIPs (the figure is worthless if nothing left the process)."""
-    from hsoc.bench_scale import _Viewer, bench_cast, trial
+    from hsoc.bench.scale import _Viewer, bench_cast, trial
 
     port = free_port()
     ep = f"tcp/127.0.0.1:{port}"

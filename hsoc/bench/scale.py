@@ -81,7 +81,7 @@ def viewer_main(endpoint: str) -> None:
 class _Viewer:
     def __init__(self, endpoint: str) -> None:
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "hsoc.bench_scale", "viewer", endpoint],
+            [sys.executable, "-m", "hsoc.bench.scale", "viewer", endpoint],
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             text=True,
@@ -271,7 +271,7 @@ def _wait_port(port: int, timeout: float = 10.0) -> None:
 
 def bench_latency(steps: int) -> dict[str, Any]:
     """The lockstep OA loop, two processes: peer to peer, then through one router."""
-    from hsoc.bench import _loop
+    from hsoc.bench.perf import _loop
 
     lock = ("server", "sim", "--robot", "bench", "--world", "clutter30", "--clock", "lockstep")
     out: dict[str, Any] = {}
@@ -347,4 +347,4 @@ if __name__ == "__main__":
     if len(sys.argv) == 3 and sys.argv[1] == "viewer":
         viewer_main(sys.argv[2])
     else:
-        raise SystemExit("usage: python -m hsoc.bench_scale viewer ENDPOINT (hsoc bench scale)")
+        raise SystemExit("usage: python -m hsoc.bench.scale viewer ENDPOINT (hsoc bench scale)")

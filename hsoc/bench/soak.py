@@ -43,7 +43,7 @@ import time
 from pathlib import Path
 from typing import Any, TextIO
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 ROBOT = "r1"
 DAEMON = "soak"
 TOKEN = "soak:soak-bench-token"

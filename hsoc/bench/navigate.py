@@ -1,8 +1,8 @@
 """``hsoc bench navigate``: BARN's protocol on any corpus, for every controller and configuration.
 
-Each run is one episode of the in-process harness (:func:`hsoc.experiments.run_episode`, the
+Each run is one episode of the in-process harness (:func:`hsoc.bench.experiments.run_episode`, the
 client's sync loop without zenoh) from a fresh controller, in a world of the corpus
-(:mod:`hsoc.corpus`): it succeeds when the robot reaches every target (BARN: within 1 m of the
+(:mod:`hsoc.bench.corpus`): it succeeds when the robot reaches every target (BARN: within 1 m of the
 goal) with no collision within the budget (BARN: 100 s, 1000 cycles; a longer task gets a
 longer one, :func:`world_budget`); the first collision ends it.
 Per run it records:
@@ -44,9 +44,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from hsoc import experiments as ex
-from hsoc.bench_paper import CONFIG_LABELS, Progress, _write_json, rewrite_block
-from hsoc.corpus import SPLIT, CorpusError, WorldSpec, evenly, resolve
+from hsoc.bench import experiments as ex
+from hsoc.bench.corpus import SPLIT, CorpusError, WorldSpec, evenly, resolve
+from hsoc.bench.paper import CONFIG_LABELS, Progress, _write_json, rewrite_block
 
 #: The controllers a navigation bench compares, when they are registered.
 CONTROLLERS = ("cm", "cm-paper", "ramp", "priority", "vfh", "vfhplus", "dwa")
@@ -385,7 +385,7 @@ def run_cluster(
     """The same on a Dask cluster at ``address``: each world is loaded here once and sent to the
     workers (no shared file system needed), cells are spread over them, results come back in
     the plan's order. ``ConnectionError`` when the scheduler cannot be reached."""
-    from hsoc import cluster
+    from hsoc.bench import cluster
 
     wait = cluster.CONNECT_TIMEOUT_S if timeout is None else timeout
     with cluster.connect(address, wait) as client:
@@ -476,7 +476,7 @@ def code_version() -> dict[str, Any]:
         out: dict[str, Any] = {"package": version("hsoc")}
     except PackageNotFoundError:
         out = {"package": None}
-    root = Path(__file__).resolve().parent.parent
+    root = Path(__file__).resolve().parents[2]
     try:
         head = subprocess.run(
             ["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5
@@ -653,7 +653,7 @@ PAIRS = (("cm", "ramp"),)
 
 def _pair_rows(doc: Mapping[str, Any]) -> tuple[list[str], list[list[str]]]:
     """Per pair of :data:`PAIRS` in the bench and per configuration, the runs on the same world
-    and seed compared by :func:`hsoc.experiments.sign_test` (captures, collisions; BARN: a
+    and seed compared by :func:`hsoc.bench.experiments.sign_test` (captures, collisions; BARN: a
     success beats a failure, a timeout beats a collision)."""
     ctls = doc["meta"]["controllers"]
     by: dict[tuple[str, str, str, int], dict[str, tuple[int, int]]] = {}

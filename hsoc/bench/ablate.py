@@ -3,7 +3,7 @@
 A *part* is one named piece of the controller that can be switched off: one of the ``cm``'s
 optional parts (``controller.parts``, left out with ``"without"``), or ``learning``, which
 freezes the module untrained (:data:`PARTS`). The
-bench runs BARN's protocol (:mod:`hsoc.bench_navigate`, one episode per world, configuration
+bench runs BARN's protocol (:mod:`hsoc.bench.navigate`, one episode per world, configuration
 and cell, from a fresh controller) for
 
 - a **full factorial** over the ``--factors`` (default :data:`FACTORS`): every one of the
@@ -17,7 +17,7 @@ success and in collisions, with a 95 % confidence interval from resampling the w
 (a bootstrap over worlds, :data:`BOOTSTRAP` resamples, seeded: the figures are reproducible).
 A factor's effect is its main effect over the factorial; the factorial also gives every cell's
 own success. The default corpus is BARN's shipped test worlds (the declared split,
-:data:`hsoc.corpus.SPLIT`), with the laser in both models.
+:data:`hsoc.bench.corpus.SPLIT`), with the laser in both models.
 """
 
 from __future__ import annotations
@@ -32,11 +32,11 @@ import time
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from hsoc import bench_navigate as nav
-from hsoc import experiments as ex
-from hsoc.bench_paper import Progress, _write_json, rewrite_block
+from hsoc.bench import experiments as ex
+from hsoc.bench import navigate as nav
+from hsoc.bench.corpus import CorpusError
+from hsoc.bench.paper import Progress, _write_json, rewrite_block
 from hsoc.controller.parts import CATALOGUE, DEFAULT_PARTS, droppable
-from hsoc.corpus import CorpusError
 
 #: Each part that can be switched off, and what it is: today's ``cm``'s optional parts
 #: (``controller.parts``; the switch's "off" is the weighted output neuron), and learning.

@@ -32,7 +32,7 @@ import urllib.request
 from pathlib import Path
 from typing import Any, TextIO
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 CYCLE_S = 0.1
 
 

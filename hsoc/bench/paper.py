@@ -1,6 +1,6 @@
 """``hsoc bench paper``: the paper's Tables I-IV, ours beside theirs.
 
-``hsoc bench paper`` runs, with the in-process harness (:mod:`hsoc.experiments`, the client's
+``hsoc bench paper`` runs, with the in-process harness (:mod:`hsoc.bench.experiments`, the client's
 sync loop without zenoh), every table of the seed paper in the four configurations (ideal = RS,
 realistic = SS; laser = 361 beams, sonar = 7 Pioneer-1 sonars) over held-out seeds, with the
 same target sequences (the world files') for every controller:
@@ -23,16 +23,16 @@ same target sequences (the world files') for every controller:
   arbitration both sit at the floor (15 captures, no collision, on nearly every seed), where no
   controller can beat another; this is where "fewer collisions at equal or more captures" can
   be measured;
-- the CM decision benchmark (:func:`hsoc.experiments.bench_cm_decision`), after the runs.
+- the CM decision benchmark (:func:`hsoc.bench.experiments.bench_cm_decision`), after the runs.
 
 It prints each table with the paper's numbers in the first line (median [min-max] over seeds),
 the issue's targets as checks, and with ``--out DIR`` writes ``DIR/results.json`` (everything,
 every run) and ``DIR/curves_<config>.png`` (cumulative collisions against captures, median and
 range over seeds, per controller; needs matplotlib, the ``plots`` extra). ``--json`` prints the
 same document as ``results.json`` to stdout. Runs are spread over at most two worker processes
-(``hsoc.experiments.MAX_WORKERS``: the machine is shared).
+(``hsoc.bench.experiments.MAX_WORKERS``: the machine is shared).
 
-``hsoc bench ablate`` (:mod:`hsoc.bench_ablate`) measures what each part of the ``cm`` earns,
+``hsoc bench ablate`` (:mod:`hsoc.bench.ablate`) measures what each part of the ``cm`` earns,
 on worlds nobody tuned on.
 """
 
@@ -49,7 +49,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, replace
 from typing import IO, Any
 
-from hsoc import experiments as ex
+from hsoc.bench import experiments as ex
 
 #: The configurations as the paper names them: (ranger, model) -> label.
 CONFIG_LABELS: dict[tuple[str, str], str] = {
@@ -491,10 +491,10 @@ def paired(
     cm: Mapping[str, Mapping[str, Any]], base: Mapping[str, Mapping[str, Any]]
 ) -> dict[str, Any] | None:
     """The CM run against the baseline's run on the same configuration and seed (the same
-    world, start and targets), over a table's configurations: :func:`hsoc.experiments.sign_test`
-    as ``{"cm_better", "baseline_better", "neither", "p_sign"}``. Evidence only --
-    :func:`beats` decides on the medians and the sums. None when the summaries carry no runs
-    (an older result file)."""
+    world, start and targets), over a table's configurations:
+    :func:`hsoc.bench.experiments.sign_test` as ``{"cm_better", "baseline_better", "neither",
+    "p_sign"}``. Evidence only -- :func:`beats` decides on the medians and the sums. None when
+    the summaries carry no runs (an older result file)."""
     pairs = []
     for c in cm:
         if "per_run" not in cm[c] or "per_run" not in base.get(c, {}):
@@ -532,7 +532,7 @@ def document(
     decision: Mapping[str, Any],
 ) -> dict[str, Any]:
     """The result document: meta, the paper's numbers, the summaries, checks, every run."""
-    from hsoc.bench_navigate import code_version  # it imports this module
+    from hsoc.bench.navigate import code_version  # it imports this module
 
     summary = summarise(runs)
     return {

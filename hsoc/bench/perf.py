@@ -191,7 +191,7 @@ def bench_zenoh_floor(rounds: int) -> dict[str, float]:
 
     port = _free_port()
     echo = subprocess.Popen(
-        [sys.executable, "-m", "hsoc.bench_echo", str(port)],
+        [sys.executable, "-m", "hsoc.bench.echo", str(port)],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
@@ -280,7 +280,7 @@ class _Timed:
 
 def bench_planning(steps: int) -> dict[str, float]:
     """The planning layer's cost per cycle through BARN's world 250 (module docstring)."""
-    from hsoc import experiments as ex
+    from hsoc.bench import experiments as ex
     from hsoc.controller import registry
     from hsoc.controller.occupancy import OccupancyGrid
     from hsoc.controller.planned import Planned

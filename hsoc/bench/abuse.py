@@ -48,9 +48,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any, TextIO
 
-from hsoc.bench_soak import cpu_s, rss_kib
+from hsoc.bench.soak import cpu_s, rss_kib
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 ROBOT = "r1"
 HOLDER = "holder"
 CYCLE_MS = 100.0

@@ -1,6 +1,6 @@
 """The zenoh echo peer of ``hsoc bench perf``: the transport floor of the robot loop.
 
-Run as ``python -m hsoc.bench_echo PORT``: for every message on ``bench/ping`` it publishes a
+Run as ``python -m hsoc.bench.echo PORT``: for every message on ``bench/ping`` it publishes a
 scan-sized and a SIP-sized message on ``bench/pong/*`` -- what a server sends per cycle, with no
 simulation behind it. The loop's round trip minus this one is hsoc's own work.
 """

@@ -6,7 +6,7 @@ daemon's sync loop uses (``client/daemon.py``): build the observation from the S
 send DHEAD (or RVEL) and VEL (``client.actions``, the daemon's own mapping). So a result here
 is what the same controller does over zenoh in lockstep::
 
-    from hsoc.experiments import run_episode, run_grid, summarise
+    from hsoc.bench.experiments import run_episode, run_grid, summarise
     r = run_episode("table3", "laser", "ideal", "cm", seed=0)
     r["captures"], r["collisions"], r["collisions_first_half"], r["collisions_second_half"]
     rows = run_grid(["table3"], ["cm", "blend", "priority", "vfh"], seeds=range(10))
@@ -862,7 +862,7 @@ def paired_runs(
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m hsoc.experiments tables|transfer|ablation|other|grid|bench [--seeds ...]``.
+    """``hsoc bench experiments tables|transfer|ablation|other|grid|bench [--seeds ...]``.
 
     ``grid`` runs ``--worlds`` x the four configurations x ``--spec`` controllers (each
     ``NAME`` or ``NAME:{json parameters}``, repeatable) x the seeds, learning from scratch, and
@@ -871,7 +871,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     import argparse
     import json
 
-    p = argparse.ArgumentParser(prog="python -m hsoc.experiments", description=main.__doc__)
+    p = argparse.ArgumentParser(prog="hsoc bench experiments", description=main.__doc__)
     p.add_argument("what", choices=("tables", "transfer", "ablation", "other", "grid", "bench"))
     p.add_argument("--seeds", type=int, nargs=2, metavar=("FIRST", "STOP"), default=None)
     p.add_argument("--workers", type=int, default=MAX_WORKERS)

@@ -123,7 +123,7 @@ def barn_dir(explicit: str | None = None) -> Path:
         env = os.environ.get(BARN_DIR_ENV)
         if env:
             candidates.append(env)
-        candidates.append(str(Path(__file__).resolve().parents[2] / "shared" / "barn"))
+        candidates.append(str(Path(__file__).resolve().parents[3] / "shared" / "barn"))
     for c in candidates:
         if c and Path(c).is_dir():
             return Path(c)
