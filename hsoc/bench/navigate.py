@@ -127,7 +127,6 @@ def make_plan(
     """
     from hsoc.controller import registry
 
-    specs = resolve(corpus, barn_dir=barn_dir)
     known = set(registry.names())
     if controllers is None:
         chosen = tuple(c for c in CONTROLLERS if c in known)
@@ -135,6 +134,7 @@ def make_plan(
         for c in controllers:  # a name, or name:{json parameters}; ValueError says which
             ex.parse_spec(c)
         chosen = tuple(controllers)
+    specs = resolve(corpus, barn_dir=barn_dir)  # after the names: a typo is told at once
     cfgs = tuple(configs) if configs is not None else ex.CONFIGS
     if quick:
         specs = evenly(specs, QUICK_WORLDS)
