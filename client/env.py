@@ -117,6 +117,10 @@ class RobotEnv:
     def forget_info(self) -> None:
         self.robot.info = None
 
+    def adopt(self, info: RobotInfo) -> None:
+        """Go on with ``info`` (the server as the loop's ``on_resume`` set it up again)."""
+        self._info = info
+
     @property
     def lockstep(self) -> bool:
         return self._info.clock == "lockstep"

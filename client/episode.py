@@ -155,6 +155,16 @@ class _Loop:
         self.last_vel: float | None = None
         self.waiting_since: float | None = None
         self.ended = False
+        #: the ranger the controller decides on: the run's, else the robot's first
+        self.device: str | None = config.device
+
+    def follow(self, info: RobotInfo) -> None:
+        """Decide on ``info``'s first ranger unless the run names one."""
+        if self.cfg.device is None:
+            self.device = info.sensors[0].device if info.sensors else None
+
+    def spent(self) -> bool:
+        return bool(self.cfg.steps and self.result.steps >= self.cfg.steps)
 
     def _events(self, events: list[Event]) -> None:
         r, on_event = self.result, self.hooks.on_event
@@ -179,7 +189,7 @@ class _Loop:
         new_col, new_cap = self.counts.update(sip)
         r.collisions, r.captures = self.counts.collisions.total, self.counts.captures.total
         stop = self.hooks.on_state is not None and self.hooks.on_state(r, state, new_col, new_cap)
-        obs = observe(state, self.cfg.device, new_col, new_cap)
+        obs = observe(state, self.device, new_col, new_cap)
         if obs is not None:
             if new_col:
                 self.ctl.learn("collision", obs)
@@ -189,8 +199,7 @@ class _Loop:
             r.curve.append((r.steps, r.captures, r.collisions))
             if self.hooks.checkpoint is not None:
                 self.hooks.checkpoint()
-        budget = self.cfg.steps and r.steps >= self.cfg.steps
-        if stop or budget or (r.done and self.cfg.until_done) or self.hooks.should_stop():
+        if stop or self.spent() or (r.done and self.cfg.until_done) or self.hooks.should_stop():
             self.ended = True
             return
         if obs is None:
@@ -207,12 +216,12 @@ class _Loop:
 
     def lost(self, u: Lost) -> None:
         r = self.result
-        if self.cfg.steps and r.steps >= self.cfg.steps:
+        if self.hooks.on_event is not None:
+            self.hooks.on_event(r, u)
+        if self.spent():
             self.ended = True  # the budget is spent: the last state went with the server
             return
-        self.result.server_losses += 1
-        if self.hooks.on_event is not None:
-            self.hooks.on_event(self.result, u)
+        r.server_losses += 1
         self.waiting_since = time.monotonic()
         log.warning("robot %s: server lost; waiting for it to return", self.env.robot_id)
 
@@ -226,13 +235,21 @@ class _Loop:
             forget()
         info = self.env.describe()
         if self.hooks.on_resume is not None:
-            self.hooks.on_resume(info)
+            info = self.hooks.on_resume(info)
+            adopt = getattr(self.env, "adopt", None)
+            if adopt is not None:
+                adopt(info)  # the server as the hook set it up again
+        self.follow(info)
         self.last_vel = None
         self.last_seq = -1
         return self.env.begin(None)
 
     def silent(self) -> None:
-        """No state came: a server that is gone too long fails the run."""
+        """No state came: a server that is gone too long fails the run. With the budget spent,
+        the run ends (the last state may never come: a lockstep step refused, control lost)."""
+        if self.spent():
+            self.ended = True
+            return
         if self.waiting_since is None and self.env.alive:
             return
         if self.waiting_since is None:
@@ -251,6 +268,7 @@ def run(
     loop = _Loop(env, controller, config, hooks)
     r = loop.result
     info = env.describe()
+    loop.follow(info)
     started = time.monotonic()
     incomplete0 = env.incomplete
     controller.reset()

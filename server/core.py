@@ -538,20 +538,18 @@ class RobotServer:
         self._publish(self.backend.observe())  # the new state and its RESET/TARGET events
 
     def _estop_key(self, who: str) -> None:
-        """An E-stop on the robot's E-stop key: the holder's own stops the robot as its E_STOP
-        command does (it keeps control); anyone else's is :meth:`_emergency_stop`."""
+        """An E-stop on the robot's E-stop key, the holder's own too: :meth:`_emergency_stop`.
+        Read before anything queued, it ends control, so what the holder sent before it (steps,
+        an ENABLE) is refused after it instead of driving on."""
         try:
             keys.check_id(who, "client name")
         except ValueError:
             who = "?"  # a key chunk no client has, or more E-stoppers than remembered
-        c = Command(Cmd.E_STOP, None, client=who)
-        if who == self.holder:
-            self._handle_command(c)
-        else:
-            self._emergency_stop(c)
+        self._emergency_stop(Command(Cmd.E_STOP, None, client=who))
 
     def _emergency_stop(self, c: Command) -> None:
-        """E_STOP from a client that does not hold control: any client may stop the robot.
+        """E_STOP from a client that does not hold control (or on the E-stop key): any client
+        may stop the robot.
 
         An emergency stop that only the controlling client could send would not be one (the
         dashboard's E-stop must work whoever drives). The robot stops and the holder loses

@@ -140,7 +140,7 @@ class Inbox:
                     break  # ordered by arrival: the rest came later
                 out.append((key, alive))
                 del self._control[key]
-            if not self._senders and not self._control:
+            if not self._senders and not self._control and not self._estops:
                 self._ready.clear()
         return out
 

@@ -88,6 +88,7 @@ class ConnStats:
     header_timeout_s: float
     timed_out: int = 0  # closed: no complete request within the timeout
     refused: int = 0  # closed at once: max_connections were open
+    stalled: int = 0  # aborted: the peer read nothing of its answer within the timeout
     live: set[Any] = field(default_factory=set, repr=False)  # uvicorn's open connections
 
     def as_dict(self) -> dict[str, float]:
@@ -97,6 +98,7 @@ class ConnStats:
             "header_timeout_s": self.header_timeout_s,
             "timed_out": self.timed_out,
             "refused": self.refused,
+            "stalled": self.stalled,
         }
 
 
@@ -106,13 +108,15 @@ class DeadlineProtocol(H11Protocol):
     Use :func:`protocol_class` for one with its limits set. While the peer's side of the h11
     connection is ``IDLE`` (no complete head yet) or ``SEND_BODY``, a timer runs; a complete
     request, a WebSocket upgrade or the connection's end cancels it, and the end of a response
-    starts the next one.
+    starts the next one. A peer that stops reading its answers (the transport pauses writing)
+    has as long to read again, or the connection is aborted.
     """
 
     header_timeout: float = HEADER_TIMEOUT_S
     max_connections: int = MAX_CONNECTIONS
     stats: ConnStats = ConnStats(MAX_CONNECTIONS, HEADER_TIMEOUT_S)
     _timer: asyncio.TimerHandle | None = None
+    _stall: asyncio.TimerHandle | None = None
     refused = False  # answered 503 (max_connections were open), closing
 
     def connection_made(self, transport: asyncio.Transport) -> None:  # type: ignore[override]
@@ -155,7 +159,36 @@ class DeadlineProtocol(H11Protocol):
 
     def connection_lost(self, exc: Exception | None) -> None:
         self._cancel()
+        self._unstall()
         super().connection_lost(exc)
+
+    def pause_writing(self) -> None:
+        """The peer does not take what it is sent: it has ``header_timeout`` to start again
+        (a peer that never reads would hold the connection and the answer for ever)."""
+        super().pause_writing()
+        if self._stall is None:
+            self._stall = self.loop.call_later(self.header_timeout, self._stalled)
+
+    def resume_writing(self) -> None:
+        self._unstall()
+        super().resume_writing()
+
+    def _unstall(self) -> None:
+        if self._stall is not None:
+            self._stall.cancel()
+            self._stall = None
+
+    def _stalled(self) -> None:
+        self._stall = None
+        self.stats.stalled += 1
+        _SLOW_LOG(
+            "aborted a connection from %s: it read nothing of its answer in %g s "
+            "(--header-timeout); %d aborted so far",
+            self._peer(),
+            self.header_timeout,
+            self.stats.stalled,
+        )
+        self.transport.abort()  # close() would wait for the buffer to drain
 
     def _waiting(self) -> bool:
         """Whether a request (its head or its body) is still due from the peer."""
@@ -192,7 +225,10 @@ class DeadlineProtocol(H11Protocol):
         )
         if began and self.conn.their_state is h11.IDLE and self.conn.our_state is h11.IDLE:
             self.transport.write(_TIMED_OUT)  # a response of the app's is not under way
-        self.transport.close()
+        if self.transport.get_write_buffer_size():
+            self.transport.abort()  # an answer it has not read: close() would wait for it
+        else:
+            self.transport.close()
 
     def _peer(self) -> str:
         return f"{self.client[0]}:{self.client[1]}" if self.client else "?"

@@ -67,7 +67,11 @@ class Teleop:
         self.session = session
         #: teleop clients are ``<prefix>.<operator>``: the dashboard's zenoh user, whose router
         #: ACL lets it command as those names only (docs/SECURITY.md, *Roles*)
-        self.prefix = keys.check_id(prefix, "client name prefix")
+        try:
+            self.prefix = keys.check_id(prefix, "client name prefix")
+        except ValueError:
+            log.warning("zenoh user %r cannot prefix client names: teleop drives as web.*", prefix)
+            self.prefix = "web"
         self.directory = directory
         self.idle_s = idle_s
         self._controls: dict[tuple[str, str], _Control] = {}  # (rid, client) -> control

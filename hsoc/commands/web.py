@@ -57,8 +57,8 @@ def add_web_args(p: argparse.ArgumentParser, prefix: str = "") -> None:
         type=float,
         default=10.0,
         metavar="S",
-        help="seconds a connection has to send a complete request, head and body (default 10; "
-        "a slower one is closed: slowloris)",
+        help="seconds a connection has to send a complete request, head and body, and to start "
+        "reading an answer it stopped reading (default 10; a slower one is closed: slowloris)",
     )
     g.add_argument(
         "--max-connections",

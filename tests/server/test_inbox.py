@@ -7,6 +7,7 @@ import threading
 from hsoc.server.inbox import (
     MAX_COMMAND_BYTES,
     MAX_CONTROL_KEYS,
+    MAX_ESTOPS,
     MAX_QUEUED_BYTES,
     MAX_SENDERS,
     PER_SENDER,
@@ -137,3 +138,26 @@ def test_a_put_wakes_the_shared_event_of_a_multi_robot_loop() -> None:
     assert not box.wait(0)
     box.put("a", "cmd", 1)
     assert wake.is_set() and box.wait(0)
+
+
+def test_an_e_stop_noted_while_the_loop_works_keeps_it_awake() -> None:
+    """An E-stop that arrived while the loop handled a command was left waiting: the loop's
+    last take_control() cleared the ready flag, and its next wait() slept past the E-stop."""
+    box = Inbox()
+    box.put("a", "cmd", b"x", 1)
+    assert box.wait(0.0)
+    box.take()
+    box.put_estop("web.bob")  # while "a"'s command is handled
+    box.take_control()
+    assert box.wait(0.0), "the E-stop did not keep the loop awake"
+    assert box.take_estops() == ["web.bob"] and box.take_estops() == []
+
+
+def test_e_stops_are_kept_whoever_else_fills_the_inbox() -> None:
+    box = Inbox()
+    for i in range(MAX_SENDERS + 10):
+        box.put(f"s{i}", "cmd", b"x", 1)
+    for i in range(MAX_ESTOPS + 5):
+        box.put_estop(f"e{i}")
+    got = box.take_estops()
+    assert got[:MAX_ESTOPS] == [f"e{i}" for i in range(MAX_ESTOPS)] and got[MAX_ESTOPS:] == ["?"]

@@ -247,3 +247,24 @@ def test_connections_past_the_cap_are_answered_503_and_the_rest_cut() -> None:
     assert conns["refused"] == codes.count(b"503") and conns["timed_out"] >= codes.count(b"408")
     assert after == 200
     _check_log(err, "60 connections")
+
+
+def test_a_peer_that_never_reads_its_answers_is_aborted() -> None:
+    """Pipelined requests from a peer that reads nothing: the answers fill its socket and the
+    server's buffer, the transport pauses writing, and without the write deadline the
+    connection (and every answer queued for it) stayed for ever."""
+    proc, base = start_web(free_port(), "--header-timeout", "1")
+    host, port = base.removeprefix("http://").rsplit(":", 1)
+    try:
+        s = socket.socket()
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        s.connect((host, int(port)))
+        req = f"GET /static/app.js HTTP/1.1\r\nHost: {host}\r\n\r\n".encode()
+        s.sendall(req * 400)  # about 12 MB of answers, read by no one
+        time.sleep(1.0)  # the answers pile up
+        assert wait_for(lambda: _health(base)["connections"]["open"] <= 1, 30, "it to close")
+        assert _health(base)["connections"]["stalled"] >= 1
+        s.close()
+    finally:
+        _, err = stop(proc)
+    assert "Traceback" not in err, err[-3000:]
