@@ -195,37 +195,50 @@ def _run_client(args: argparse.Namespace, session: object, stop: threading.Event
         if not args.json and info is not None:
             print(f"hsoc: connected to {info.name} ({info.kind}, {info.clock}, world {info.world})")
         summary = runner.execute(stop.is_set)
-        if runner.record_error is not None:
-            print(
-                f"\nhsoc: run {summary.run_id}'s record could not be written to the history "
-                f"({runner.record_error})",
-                file=sys.stderr,
-            )
-        if summary.status == "failed":
-            print(f"\nhsoc: {summary.error}", file=sys.stderr)
-            return 3
-        result = runner.result
-        assert result is not None
-        progress.finish(result)
-        signum = shutdown.first_signal() if stop.is_set() else None
-        if signum is not None:
-            _say_interrupted(signum, summary.run_id, result.steps, runner, history, state)
-        if args.json:
-            out = result.summary()
-            out.update(
-                run_id=summary.run_id,
-                status=summary.status,
-                recorded=runner.record_error is None,
-                record_error=runner.record_error,
-            )
-            print(json.dumps(out), flush=True)
-        if runner.record_error is not None:
-            return EXIT_NOT_RECORDED
-        return 128 + signum if signum is not None else 0
+        return _report(args, runner, summary, progress, history, state, stop)
     finally:
         robot.close()
         pubs.undeclare()
         history.close()
+
+
+def _report(
+    args: argparse.Namespace,
+    runner: Any,
+    summary: Any,
+    progress: Progress,
+    history: Any,
+    state: str | None,
+    stop: threading.Event,
+) -> int:
+    """What a finished run says (its result, a lost record, a signal) and its exit status."""
+    if runner.record_error is not None:
+        print(
+            f"\nhsoc: run {summary.run_id}'s record could not be written to the history "
+            f"({runner.record_error})",
+            file=sys.stderr,
+        )
+    if summary.status == "failed":
+        print(f"\nhsoc: {summary.error}", file=sys.stderr)
+        return 3
+    result = runner.result
+    assert result is not None
+    progress.finish(result)
+    signum = shutdown.first_signal() if stop.is_set() else None
+    if signum is not None:
+        _say_interrupted(signum, summary.run_id, result.steps, runner, history, state)
+    if args.json:
+        out = result.summary()
+        out.update(
+            run_id=summary.run_id,
+            status=summary.status,
+            recorded=runner.record_error is None,
+            record_error=runner.record_error,
+        )
+        print(json.dumps(out), flush=True)
+    if runner.record_error is not None:
+        return EXIT_NOT_RECORDED
+    return 128 + signum if signum is not None else 0
 
 
 def _say_interrupted(

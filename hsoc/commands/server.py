@@ -70,6 +70,11 @@ def add_sim_args(p: argparse.ArgumentParser) -> None:
         help="a realtime holder silent this long loses control (default 120; 0: never)",
     )
     p.add_argument("--step-budget", type=int, default=None, help="steps before DONE")
+    _add_tcp_args(p)
+
+
+def _add_tcp_args(p: argparse.ArgumentParser) -> None:
+    """The simulator's MobileSim-compatible endpoint (ARIA's programs connect to it)."""
     tcp = p.add_argument_group("MobileSim-compatible TCP endpoint (docs/MOBILESIM.md)")
     tcp.add_argument(
         "--pioneer-tcp",

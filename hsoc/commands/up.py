@@ -28,9 +28,8 @@ def cmd_up(args: argparse.Namespace) -> int:
     import secrets
 
     from hsoc.client.history import HistoryError
-    from hsoc.client.service import RunFailed, RunService
-    from hsoc.controller import registry
-    from hsoc.protocol.runs import RunRequest, acting_name
+    from hsoc.client.service import RunService
+    from hsoc.protocol.runs import acting_name
 
     try:
         controller, planner = controller_and_planner(args)
@@ -88,56 +87,7 @@ def cmd_up(args: argparse.Namespace) -> int:
                 while not stop.wait(0.5):
                     pass
                 return 0
-            rc = 0
-            first = True
-            learned: str | None = None  # the last finished CM run: the next one goes on from it
-            while not stop.is_set():
-                req = RunRequest(
-                    robot=args.robot,
-                    controller=controller,
-                    planner=planner,
-                    seed=None if args.no_reset else args.seed,
-                    steps=args.steps,
-                    learning=not args.freeze,
-                    operator="hsoc up",
-                    until_done=not args.keep_going,
-                    initial_state=learned,
-                )
-                try:
-                    run_id = svc.start_run(req).run_id
-                except RunFailed as e:
-                    print(f"hsoc up: run not started: {e}", file=sys.stderr)
-                    if first or args.once:
-                        return 3
-                    # e.g. an operator drives the robot: the dashboard starts the next run
-                    while not stop.wait(0.5):
-                        pass
-                    break
-                first = False
-                status = _follow_run(svc, run_id, stop, as_json=args.json)
-                if status != "finished":
-                    rc = 0 if status == "stopped" else 3
-                    if not stop.is_set() and not args.once:
-                        # stopped (from the dashboard) or failed: the rest is the operators'
-                        print(
-                            f"hsoc up: run {status}; start the next one from the dashboard",
-                            flush=True,
-                        )
-                        while not stop.wait(0.5):
-                            pass
-                        rc = 0
-                    break
-                if args.once:
-                    break
-                args.seed += 1
-                if registry.learns(controller):
-                    learned = run_id
-                print(
-                    f"hsoc up: next run, seed {args.seed}"
-                    + (f", from the state learned in run {learned}" if learned else ""),
-                    flush=True,
-                )
-            return rc
+            return _run_after_run(args, svc, controller, planner, stop)
         finally:
             if web is not None:
                 web.stop()
@@ -147,6 +97,65 @@ def cmd_up(args: argparse.Namespace) -> int:
             t.join(timeout=5)
     finally:
         session.close()
+
+
+def _run_after_run(
+    args: argparse.Namespace, svc: Any, controller: str, planner: str, stop: threading.Event
+) -> int:
+    """The default runs, one after another (seed + 1; a learning controller from the last
+    one's state), until Ctrl-C, ``--once``, or a run that does not finish: the dashboard's
+    operators then start the next."""
+    from hsoc.client.service import RunFailed
+    from hsoc.controller import registry
+    from hsoc.protocol.runs import RunRequest
+
+    rc = 0
+    first = True
+    learned: str | None = None  # the last finished CM run: the next one goes on from it
+    while not stop.is_set():
+        req = RunRequest(
+            robot=args.robot,
+            controller=controller,
+            planner=planner,
+            seed=None if args.no_reset else args.seed,
+            steps=args.steps,
+            learning=not args.freeze,
+            operator="hsoc up",
+            until_done=not args.keep_going,
+            initial_state=learned,
+        )
+        try:
+            run_id = svc.start_run(req).run_id
+        except RunFailed as e:
+            print(f"hsoc up: run not started: {e}", file=sys.stderr)
+            if first or args.once:
+                return 3
+            # e.g. an operator drives the robot: the dashboard starts the next run
+            while not stop.wait(0.5):
+                pass
+            break
+        first = False
+        status = _follow_run(svc, run_id, stop, as_json=args.json)
+        if status != "finished":
+            rc = 0 if status == "stopped" else 3
+            if not stop.is_set() and not args.once:
+                # stopped (from the dashboard) or failed: the rest is the operators'
+                print(f"hsoc up: run {status}; start the next one from the dashboard", flush=True)
+                while not stop.wait(0.5):
+                    pass
+                rc = 0
+            break
+        if args.once:
+            break
+        args.seed += 1
+        if registry.learns(controller):
+            learned = run_id
+        print(
+            f"hsoc up: next run, seed {args.seed}"
+            + (f", from the state learned in run {learned}" if learned else ""),
+            flush=True,
+        )
+    return rc
 
 
 def _follow_run(svc: Any, run_id: str, stop: threading.Event, as_json: bool = False) -> str:
