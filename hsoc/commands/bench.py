@@ -4,11 +4,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import logging
 import sys
 from typing import Any
-
-log = logging.getLogger("hsoc")
 
 
 def cmd_bench_web(args: argparse.Namespace) -> int:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import logging
 import os
 import signal
 import sys
@@ -23,8 +22,6 @@ from hsoc.commands.common import (
     zenoh_user,
 )
 from hsoc.protocol.zconf import ZenohOptions, add_zenoh_args, open_session
-
-log = logging.getLogger("hsoc")
 
 
 def add_client_args(p: argparse.ArgumentParser, standalone: bool = True) -> None:

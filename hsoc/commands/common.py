@@ -11,8 +11,6 @@ import threading
 from hsoc import shutdown
 from hsoc.protocol.zconf import ZenohOptions
 
-log = logging.getLogger("hsoc")
-
 DEFAULT_ROBOT = "r1"
 DEFAULT_WORLD = "table1"
 #: ``hsoc client``'s exit status when the run went as asked but its record could not be

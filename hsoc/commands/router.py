@@ -3,15 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import logging
 import threading
 from typing import Any
 
 from hsoc.affinity import add_cpus_arg
 from hsoc.commands.common import stop_on_signals
 from hsoc.protocol.zconf import ZenohOptions
-
-log = logging.getLogger("hsoc")
 
 
 def cmd_router(args: argparse.Namespace) -> int:

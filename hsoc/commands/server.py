@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import logging
 import threading
 from typing import Any
 
@@ -11,8 +10,6 @@ from hsoc.affinity import add_cpus_arg
 from hsoc.commands.common import DEFAULT_ROBOT, DEFAULT_WORLD, LASER_TYPES, stop_on_signals
 from hsoc.protocol.zconf import ZenohOptions, add_zenoh_args, open_session
 from hsoc.worlds import comma_numbers
-
-log = logging.getLogger("hsoc")
 
 
 def add_sim_args(p: argparse.ArgumentParser) -> None:

@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
-import logging
 import sys
 import threading
 import time
@@ -17,8 +16,6 @@ from hsoc.commands.common import data_dir_arg, stop_on_signals
 from hsoc.commands.server import add_sim_args, make_sim_server
 from hsoc.commands.web import add_web_args, start_web
 from hsoc.protocol.zconf import DEFAULT_ENDPOINT, ZenohOptions, add_zenoh_args, open_session
-
-log = logging.getLogger("hsoc")
 
 
 def cmd_up(args: argparse.Namespace) -> int:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import logging
 import signal
 import threading
 import time
@@ -13,8 +12,6 @@ from typing import Any
 
 from hsoc.affinity import add_cpus_arg
 from hsoc.protocol.zconf import ZenohOptions, add_zenoh_args
-
-log = logging.getLogger("hsoc")
 
 
 def add_web_args(p: argparse.ArgumentParser, prefix: str = "") -> None:
