@@ -46,6 +46,10 @@ from hsoc.protocol import Cmd, Event, EventKind, ProtocolError, RobotInfo, keys
 from hsoc.protocol.names import unknown
 from hsoc.protocol.plan import MAX_CELLS, MAX_PATH, PlanMap, encode_plan, pack_cells, plan_map_dict
 from hsoc.protocol.runs import (
+    MAX_NAME,
+    MAX_PLOT_NAMES,
+    MAX_PLOTS,
+    MAX_VALUES,
     ActiveRun,
     ClientStatus,
     RunError,
@@ -105,22 +109,6 @@ QUERY_QUEUE = 256
 #: MCAP exports waiting (more are answered "unavailable": retry).
 EXPORT_QUEUE = 16
 
-#: CoordinationModule.introspect() names -> telemetry fields.
-_CM_TELEMETRY = {
-    "y_OD": "y_od",
-    "y_TA": "y_ta",
-    "y_TD": "y_td",
-    "w_OA": "w_oa",
-    "w_TS": "w_ts",
-    "n_OD": "neurons_od",
-    "n_TA": "neurons_ta",
-    "n_TD": "neurons_td",
-    "near_misses": "near_misses",
-}
-#: ... of which these are counts (the rest are numbers in [0, 1] or weights).
-_CM_COUNTS = ("neurons_od", "neurons_ta", "neurons_td", "near_misses")
-
-
 class RunFailed(Exception):
     """A run that cannot start: the error reply's message, code and field."""
 
@@ -148,14 +136,30 @@ def _learns(name: str) -> bool:
 
 
 def controller_with_state(
-    name: str, load_from: Path | None = None, learning: bool = True, planner: str = "none"
+    name: str,
+    load_from: Path | None = None,
+    learning: bool = True,
+    planner: str = "none",
+    options: dict[str, Any] | None = None,
 ) -> Any:
-    """The controller called ``name``, restored from ``load_from`` if given (ValueError naming
-    the file and the reason if it cannot be), frozen when ``learning`` is False, steered by
-    ``planner`` ("none" or one of ``controller.registry.PLANNERS``)."""
+    """The controller called ``name`` built with ``options`` (its settings), restored from
+    ``load_from`` if given (ValueError naming the file and the reason if it cannot be: a
+    learned state keeps its own settings, so it takes no options), frozen when ``learning`` is
+    False, steered by ``planner`` ("none" or one of ``controller.registry.PLANNERS``)."""
     from hsoc.controller import registry
 
-    controller: Any = registry.make(name)
+    prefix = "planner."
+    own = {k: v for k, v in (options or {}).items() if not k.startswith(prefix)}
+    steer = {k[len(prefix) :]: v for k, v in (options or {}).items() if k.startswith(prefix)}
+    if own and load_from is not None:
+        why = "a run from a learned state keeps its settings: give no options but planner.*"
+        raise RunFailed(why, field="options")
+    if steer and planner == "none":
+        raise RunFailed(f"{', '.join(prefix + k for k in steer)}: no planner", field="options")
+    try:
+        controller: Any = registry.make(name, **own)
+    except (TypeError, ValueError) as e:
+        raise RunFailed(f"controller {name!r} options: {e}", field="options") from None
     if load_from is not None:
         if not hasattr(controller, "load"):
             raise ValueError(f"controller {name!r} has no learned state to load")
@@ -165,7 +169,25 @@ def controller_with_state(
             raise ValueError(str(e)) from None
     if not learning and hasattr(controller, "learning"):
         controller.learning = False
-    return registry.with_planner(controller, planner)
+    try:
+        return registry.with_planner(controller, planner, steer)
+    except (TypeError, ValueError) as e:
+        raise RunFailed(f"planner {planner!r} options: {e}", field="options") from None
+
+
+def telemetry_layout(controller: Any) -> tuple[dict[str, list[str]], list[str]]:
+    """The controller's plots and counters (``registry.layout``) within the telemetry's bounds
+    (``protocol.runs.MAX_*``): what does not fit is left out, not an error."""
+    from hsoc.controller import registry
+
+    plots, counters = registry.layout(controller)
+    fits = [n for n in counters if len(n) <= MAX_NAME][:MAX_VALUES]
+    kept = {
+        t: [n for n in names if len(n) <= MAX_NAME][:MAX_PLOT_NAMES]
+        for t, names in list(plots.items())
+        if len(t) <= MAX_NAME
+    }
+    return dict(list(kept.items())[:MAX_PLOTS]), fits
 
 
 class StateCheckpoint:
@@ -252,6 +274,8 @@ class Runner:
         self._plan_maps = 0
         self.info: RobotInfo | None = None
         self.controller: Any = None
+        #: what the controller asks the dashboard to plot, and its counts (bounded)
+        self._layout: tuple[dict[str, list[str]], list[str]] = ({}, [])
         self.recorder: RunRecorder | None = None
         #: Why the run's last write to the history failed (the record then says less than the
         #: run did: "interrupted" if it never got its end); None when it went in.
@@ -302,10 +326,11 @@ class Runner:
         _learns(req.controller)  # an unknown controller: a bad request naming the close ones
         try:
             self.controller = controller_with_state(
-                req.controller, self._initial_state(), req.learning, req.planner
+                req.controller, self._initial_state(), req.learning, req.planner, req.options
             )
         except ValueError as e:
             raise RunFailed(str(e), field="initial_state") from None
+        self._layout = telemetry_layout(self.controller)
         if self.known_map is not None:
             if not hasattr(self.controller, "seed_map"):
                 raise RunFailed("a known map is for a planner: add --planner gradient", field="map")
@@ -504,6 +529,8 @@ class Runner:
         metrics: dict[str, Any] = {}
         if r is not None:
             metrics = {k: v for k, v in r.summary().items() if k not in ("robot", "controller")}
+        if self.req.options:
+            metrics["options"] = dict(self.req.options)
         if hasattr(self.controller, "introspect"):
             with contextlib.suppress(Exception):
                 metrics["controller"] = {
@@ -690,12 +717,13 @@ class Runner:
             targets_total=self._targets_total,
             server_losses=live.server_losses,
         )
-        if _learns(self.req.controller) and hasattr(self.controller, "introspect"):
-            intro = self.controller.introspect()
-            for src, dst in _CM_TELEMETRY.items():
-                v = intro.get(src)
-                if v is not None and math.isfinite(v):
-                    setattr(t, dst, int(v) if dst in _CM_COUNTS else float(v))
+        values = self.controller.introspect() if hasattr(self.controller, "introspect") else {}
+        t.values = {
+            k: float(v)
+            for k, v in list(values.items())[:MAX_VALUES]
+            if len(k) <= MAX_NAME and isinstance(v, int | float) and math.isfinite(v)
+        }
+        t.plots, t.counters = self._layout
         return t
 
     def _publish_telemetry(self) -> None:

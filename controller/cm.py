@@ -33,7 +33,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Iterable
-from typing import Any, cast
+from typing import Any, ClassVar, cast
 
 import numpy as np
 
@@ -156,6 +156,23 @@ class CoordinationModule:
     events do nothing). :meth:`from_flat` builds one from the flat parameters of state formats
     1-12 (``controller.cm_flat``).
     """
+
+    #: what the dashboard plots of :meth:`introspect` (title -> values), and its counts
+    telemetry_plots: ClassVar[dict[str, tuple[str, ...]]] = {
+        "Module outputs": ("y_OD", "y_TA", "y_TD"),
+        "Weights": ("w_OA", "w_TS"),
+        "Neurons": ("n_OD", "n_TA", "n_TD"),
+    }
+    telemetry_counters: ClassVar[tuple[str, ...]] = (
+        "n_OD",
+        "n_TA",
+        "n_TD",
+        "collisions_learned",
+        "captures_learned",
+        "monotonies",
+        "contacts",
+        "near_misses",
+    )
 
     name = "CM"
 

@@ -101,6 +101,17 @@ class Planned:
         recovery = Recovery() if on else None
         return cls(inner, planner=planner, recovery=recovery, **own)
 
+    @staticmethod
+    def defaults() -> dict[str, Any]:
+        """Every setting :meth:`from_settings` takes, with its default."""
+        g = GradientPlanner()
+        return {
+            "replan": REPLAN,
+            "near": NEAR,
+            "recovery": True,
+            **{k: getattr(g, k) for k in ("radius", "margin", "safe", "weight", "lookahead")},
+        }
+
     # the inner controller's learning switch, for make_controller and the client
     @property
     def learning(self) -> bool:

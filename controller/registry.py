@@ -14,7 +14,11 @@ from __future__ import annotations
 
 import importlib
 import importlib.metadata
+import inspect
+import json
+import math
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 from hsoc.protocol.names import unknown
@@ -99,8 +103,27 @@ def make(name: str, **params: Any) -> Controller:
     settings = {k[len(prefix) :]: v for k, v in params.items() if k.startswith(prefix)}
     if settings and planner is None:
         raise TypeError(f"{name!r} has no planner for {', '.join(prefix + k for k in settings)}")
-    inner = factory(base)(**{k: v for k, v in params.items() if not k.startswith(prefix)})
-    return with_planner(inner, planner, settings)
+    own = {k: v for k, v in params.items() if not k.startswith(prefix)}
+    cls = factory(base)
+    _check_kinds(cls, own)
+    return with_planner(cls(**own), planner, settings)
+
+
+def _check_kinds(cls: Callable[..., Any], params: dict[str, Any]) -> None:
+    """TypeError naming an option given a value of another kind than its default's (a number
+    for a number, true/false for a flag, text for text); options without a default in the
+    signature are the class's own to check."""
+    defaults = _defaults(cls)
+    for k, v in params.items():
+        d = defaults.get(k)
+        if d is None:
+            continue
+        for kind, what in ((bool, "true or false"), (int | float, "a number"), (str, "text")):
+            if isinstance(d, kind):
+                ok = isinstance(v, kind) and (kind is bool or not isinstance(v, bool))
+                if not ok:
+                    raise TypeError(f"option {k!r} must be {what} (default {d!r}), got {v!r}")
+                break
 
 
 def with_planner(
@@ -115,3 +138,119 @@ def with_planner(
     from .planned import Planned
 
     return Planned.from_settings(ctl, settings or {})
+
+
+def parse(spec: str) -> tuple[str, dict[str, Any]]:
+    """A controller as the command line and the benches write it: ``cm`` or
+    ``cm:{"monotony.steps": 100}`` (a name, then optionally a JSON object of its options) ->
+    ``(name, options)``. ValueError, quoting ``spec``, for an unknown name or bad JSON."""
+    name, sep, text = spec.partition(":")
+    try:
+        split(name)
+    except ValueError as e:
+        raise ValueError(f"{spec!r}: {e}, each optionally +{'|+'.join(PLANNERS)}") from None
+    if not sep:
+        return name, {}
+    try:
+        options = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{spec!r}: the options are not JSON ({e})") from e
+    if not isinstance(options, dict):
+        raise ValueError(f"{spec!r}: the options must be a JSON object")
+    return name, options
+
+
+@dataclass(slots=True)
+class Description:
+    """What a controller says of itself (``hsoc controllers show``, ``/api/controllers``).
+
+    ``options``: every setting it is built with and its default (what ``make(name, **options)``
+    takes; JSON-ready: a default that is not a JSON value is shown by its repr);
+    ``plots``: title -> the :meth:`~controller.base.Controller.introspect` values it asks to
+    plot together; ``counters``: the values that are counts.
+    """
+
+    name: str
+    summary: str
+    learns: bool
+    options: dict[str, Any] = field(default_factory=dict)
+    plots: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    counters: tuple[str, ...] = ()
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "summary": self.summary,
+            "learns": self.learns,
+            "options": self.options,
+            "plots": {k: list(v) for k, v in self.plots.items()},
+            "counters": list(self.counters),
+        }
+
+
+def describe(name: str) -> Description:
+    """``name``'s description, from a controller built with its defaults: its options are its
+    ``params()`` where it has that method (the coordination module's parts and their settings),
+    else its constructor's keyword defaults. ValueError for an unknown name."""
+    base, planner = split(name)
+    cls = factory(base)
+    ctl = make(name)
+    inner = make(base)
+    params = getattr(inner, "params", None)
+    options = dict(params()) if callable(params) else _defaults(cls)
+    if planner is not None:
+        from .planned import Planned
+
+        options.update({f"planner.{k}": v for k, v in Planned.defaults().items()})
+    plots, counters = layout(ctl)
+    return Description(
+        name=name,
+        summary=summary(base),
+        learns=learns(name),
+        options={k: _json_ready(v) for k, v in sorted(options.items())},
+        plots=plots,
+        counters=counters,
+    )
+
+
+def summary(name: str) -> str:
+    """The first paragraph of the controller class's docstring, on one line, without markup."""
+    doc = inspect.getdoc(factory(split(name)[0])) or ""
+    return doc.split("\n\n")[0].replace("\n", " ").replace("``", "")
+
+
+def layout(ctl: Controller) -> tuple[dict[str, tuple[str, ...]], tuple[str, ...]]:
+    """What ``ctl`` asks to plot (title -> introspect keys) and which of its values are
+    counts: its ``telemetry_plots`` and ``telemetry_counters`` (none: nothing plotted, no
+    counter; the dashboard still lists every value)."""
+    inner = getattr(ctl, "inner", None)  # a planning layer reports what it steers
+    if inner is not None and not hasattr(type(ctl), "telemetry_plots"):
+        return layout(inner)
+    plots = getattr(ctl, "telemetry_plots", None) or {}
+    counters = getattr(ctl, "telemetry_counters", None) or ()
+    return {str(k): tuple(map(str, v)) for k, v in plots.items()}, tuple(map(str, counters))
+
+
+def _defaults(cls: Callable[..., Any]) -> dict[str, Any]:
+    try:
+        sig = inspect.signature(cls)
+    except (TypeError, ValueError):
+        return {}
+    return {
+        p.name: p.default
+        for p in sig.parameters.values()
+        if p.default is not inspect.Parameter.empty
+        and p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)
+    }
+
+
+def _json_ready(v: Any) -> Any:
+    if v is None or isinstance(v, bool | int | str):
+        return v
+    if isinstance(v, float):
+        return v if math.isfinite(v) else repr(v)
+    if isinstance(v, list | tuple):
+        return [_json_ready(x) for x in v]
+    if isinstance(v, dict):
+        return {str(k): _json_ready(x) for k, x in v.items()}
+    return repr(v)

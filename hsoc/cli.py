@@ -20,7 +20,7 @@ import sys
 from collections.abc import Sequence
 
 from hsoc.affinity import pin
-from hsoc.commands import bench, client, router, server, up, web
+from hsoc.commands import bench, client, controllers, router, server, up, web
 from hsoc.commands.common import LASER_TYPES, log_level_everywhere, setup_logging
 
 __all__ = ["LASER_TYPES", "build_parser", "main"]
@@ -35,6 +35,7 @@ def build_parser() -> argparse.ArgumentParser:
     server.add_parser(sub)
     client.add_parser(sub)
     router.add_parser(sub)
+    controllers.add_parser(sub)
     from hsoc.acl import add_parser as add_acl_parser
 
     add_acl_parser(sub)

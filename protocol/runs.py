@@ -56,7 +56,9 @@ class RunRequest:
     ``steps`` 0 runs until the target sequence is done; ``seed`` None does not reset the
     simulator; ``initial_state`` is the id of an earlier run whose learned state the controller
     starts from (learning controllers only); ``planner`` "gradient" steers the controller along
-    a gradient plan over the map the client builds from the scans (issue 29).
+    a gradient plan over the map the client builds from the scans (issue 29). ``options``: the
+    controller's settings for a fresh controller (``controller.registry.describe`` lists them:
+    ``{"speed": 0.4}``), its defaults where empty.
     """
 
     robot: str
@@ -71,6 +73,13 @@ class RunRequest:
     initial_state: str | None = None
     operator: str = ""
     until_done: bool = True
+    options: dict[str, Any] = field(default_factory=dict)
+
+
+#: A run request's options: at most this many, names at most MAX_NAME characters, values JSON
+#: (numbers, text, true/false, nil, lists and maps of them) nested at most OPTION_DEPTH deep.
+MAX_OPTIONS = 64
+OPTION_DEPTH = 4
 
 
 @dataclass(slots=True)
@@ -192,8 +201,13 @@ class RunRecord:
 
 @dataclass(slots=True)
 class Telemetry:
-    """A run's live numbers (``telemetry``, at most 20 Hz per run). The ``y_*``, ``w_*`` and
-    ``neurons_*`` fields are the coordination module's (None for other controllers)."""
+    """A run's live numbers (``telemetry``, at most 20 Hz per run).
+
+    ``values``: what the controller reports now (its ``introspect()``, finite numbers only),
+    whatever controller it is; ``plots``: title -> the values it asks to see plotted together;
+    ``counters``: which values are counts. The dashboard renders these as they come, so a new
+    controller's numbers appear without a change to the page or the protocol.
+    """
 
     run_id: str
     robot: str
@@ -207,15 +221,16 @@ class Telemetry:
     pose: tuple[float, float, float] | None = None  # odometric, of the last SIP
     targets_total: int | None = None
     server_losses: int = 0
-    y_od: float | None = None
-    y_ta: float | None = None
-    y_td: float | None = None
-    w_oa: float | None = None
-    w_ts: float | None = None
-    neurons_od: int | None = None
-    neurons_ta: int | None = None
-    neurons_td: int | None = None
-    near_misses: int | None = None  # the CM's virtual-bumper learning events so far
+    values: dict[str, float] = field(default_factory=dict)
+    plots: dict[str, list[str]] = field(default_factory=dict)
+    counters: list[str] = field(default_factory=list)
+
+
+#: Bounds of a telemetry's controller numbers: values, plots, names in a plot, a name's length.
+MAX_VALUES = 64
+MAX_PLOTS = 8
+MAX_PLOT_NAMES = 8
+MAX_NAME = 40
 
 
 @dataclass(slots=True)
@@ -380,6 +395,7 @@ def _enc_request(p: RunRequest) -> dict[str, Any]:
         "initial_state": p.initial_state,
         "operator": p.operator,
         "until_done": p.until_done,
+        "options": p.options,
     }
 
 
@@ -400,7 +416,34 @@ def _dec_request(r: _Reader) -> RunRequest:
         initial_state=_ident(r, "initial_state", "run id", None),
         operator=_short_text(r, "operator", ""),
         until_done=r.flag("until_done", True),
+        options=_options(r, "options"),
     )
+
+
+def _options(r: _Reader, key: str) -> dict[str, Any]:
+    m = _map(r, key)
+    if len(m) > MAX_OPTIONS:
+        raise _fail(r, key, f"must hold at most {MAX_OPTIONS} options, got {len(m)}")
+    for k, v in m.items():
+        name = _name(r, key, k)
+        if not _json_value(v, OPTION_DEPTH):
+            why = f"must be JSON (numbers, text, true/false, null, lists, maps) {OPTION_DEPTH} deep"
+            raise _fail(r, f"{key}.{name}", why)
+    return m
+
+
+def _json_value(v: Any, depth: int) -> bool:
+    if v is None or isinstance(v, bool | int | str):
+        return True
+    if isinstance(v, float):
+        return math.isfinite(v)
+    if depth <= 0:
+        return False
+    if isinstance(v, list):
+        return all(_json_value(x, depth - 1) for x in v)
+    if isinstance(v, dict):
+        return all(isinstance(k, str) and _json_value(x, depth - 1) for k, x in v.items())
+    return False
 
 
 def _enc_started(p: RunStarted) -> dict[str, Any]:
@@ -585,12 +628,8 @@ def _dec_record(r: _Reader) -> RunRecord:
     )
 
 
-_CM_FIELDS = ("y_od", "y_ta", "y_td", "w_oa", "w_ts")
-_NEURON_FIELDS = ("neurons_od", "neurons_ta", "neurons_td", "near_misses")
-
-
 def _enc_telemetry(p: Telemetry) -> dict[str, Any]:
-    d: dict[str, Any] = {
+    return {
         "run_id": p.run_id,
         "robot": p.robot,
         "status": p.status,
@@ -603,10 +642,10 @@ def _enc_telemetry(p: Telemetry) -> dict[str, Any]:
         "pose": None if p.pose is None else list(p.pose),
         "targets_total": p.targets_total,
         "server_losses": p.server_losses,
+        "values": dict(p.values),
+        "plots": {k: list(v) for k, v in p.plots.items()},
+        "counters": list(p.counters),
     }
-    for k in (*_CM_FIELDS, *_NEURON_FIELDS):
-        d[k] = getattr(p, k)
-    return d
 
 
 def _dec_telemetry(r: _Reader) -> Telemetry:
@@ -623,16 +662,49 @@ def _dec_telemetry(r: _Reader) -> Telemetry:
         pose=_pose(r, "pose"),
         targets_total=_opt_int(r, "targets_total", lo=0),
         server_losses=r.integer("server_losses", 0, lo=0),
-        y_od=_opt_num(r, "y_od"),
-        y_ta=_opt_num(r, "y_ta"),
-        y_td=_opt_num(r, "y_td"),
-        w_oa=_opt_num(r, "w_oa"),
-        w_ts=_opt_num(r, "w_ts"),
-        neurons_od=_opt_int(r, "neurons_od", lo=0),
-        neurons_ta=_opt_int(r, "neurons_ta", lo=0),
-        neurons_td=_opt_int(r, "neurons_td", lo=0),
-        near_misses=_opt_int(r, "near_misses", lo=0),
+        values=_values(r, "values"),
+        plots=_plots(r, "plots"),
+        counters=_names(r, "counters", MAX_VALUES),
     )
+
+
+def _name(r: _Reader, key: str, v: Any) -> str:
+    if not isinstance(v, str) or not 0 < len(v) <= MAX_NAME or not v.isprintable():
+        raise _fail(r, key, f"must hold printable names of 1 to {MAX_NAME} characters")
+    return v
+
+
+def _values(r: _Reader, key: str) -> dict[str, float]:
+    m = _map(r, key)
+    if len(m) > MAX_VALUES:
+        raise _fail(r, key, f"must hold at most {MAX_VALUES} values, got {len(m)}")
+    out: dict[str, float] = {}
+    for k, v in m.items():
+        name = _name(r, key, k)
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            raise _fail(r, f"{key}.{name}", f"must be a finite number, got {_tname(v)}")
+        out[name] = float(v)
+    return out
+
+
+def _names(r: _Reader, key: str, most: int) -> list[str]:
+    v = r.raw(key, [])
+    if not isinstance(v, list | tuple) or len(v) > most:
+        raise _fail(r, key, f"must be a list of at most {most} names")
+    return [_name(r, key, x) for x in v]
+
+
+def _plots(r: _Reader, key: str) -> dict[str, list[str]]:
+    m = _map(r, key)
+    if len(m) > MAX_PLOTS:
+        raise _fail(r, key, f"must hold at most {MAX_PLOTS} plots, got {len(m)}")
+    out: dict[str, list[str]] = {}
+    for title, names in m.items():
+        t = _name(r, key, title)
+        if not isinstance(names, list | tuple) or len(names) > MAX_PLOT_NAMES:
+            raise _fail(r, f"{key}.{t}", f"must be a list of at most {MAX_PLOT_NAMES} names")
+        out[t] = [_name(r, f"{key}.{t}", x) for x in names]
+    return out
 
 
 def _enc_active(a: ActiveRun) -> dict[str, Any]:

@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
 from hsoc.controller import registry
 from hsoc.protocol.names import unknown
-from hsoc.protocol.runs import MAX_LIMIT, MAX_STEPS
+from hsoc.protocol.runs import MAX_LIMIT, MAX_OPTIONS, MAX_STEPS
 
 #: One zenoh key chunk (robot ids, run ids, world and daemon names): protocol.keys.check_id.
 ID_PATTERN = r"^[A-Za-z0-9_.\-]{1,64}$"
@@ -72,6 +72,8 @@ class RunBody(_Body):
     initial_state: Ident | None = None
     until_done: bool = True
     daemon: Ident | None = None
+    #: the controller's settings (``GET /api/controllers/{name}`` lists them with defaults)
+    options: Annotated[dict[str, Any], Field(max_length=MAX_OPTIONS)] = {}
 
 
 class StopBody(_Body):

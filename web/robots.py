@@ -257,10 +257,8 @@ class RobotState:
                 self.world.target_index = idx
 
     def on_telemetry(self, t: Telemetry) -> None:
-        for k in ("y_od", "y_ta", "y_td", "w_oa", "w_ts"):  # JSON has no NaN/infinity
-            v = getattr(t, k)
-            if v is not None and not math.isfinite(v):
-                setattr(t, k, None)
+        """A run's sample: its counters and the controller's values as they came (the page
+        renders whatever the controller reports); the values it plots join the plot series."""
         if t.run_id != self.run_id:
             self.run_id = t.run_id
             self.plot.clear()
@@ -275,23 +273,19 @@ class RobotState:
             "step": t.step,
             "captures": t.captures,
             "collisions": t.collisions,
-            "near_misses": t.near_misses,
             "targets_total": t.targets_total,
             "server_losses": t.server_losses,
+            "values": t.values,
+            "plots": t.plots,
+            "counters": t.counters,
         }
+        plotted = {k for names in t.plots.values() for k in names}
         self.plot.append(
             {
                 "step": t.step,
                 "captures": t.captures,
                 "collisions": t.collisions,
-                "y_od": t.y_od,
-                "y_ta": t.y_ta,
-                "y_td": t.y_td,
-                "w_oa": t.w_oa,
-                "w_ts": t.w_ts,
-                "n_od": t.neurons_od,
-                "n_ta": t.neurons_ta,
-                "n_td": t.neurons_td,
+                "v": {k: v for k, v in t.values.items() if k in plotted},
             }
         )
 

@@ -34,7 +34,7 @@ def add_client_args(p: argparse.ArgumentParser, standalone: bool = True) -> None
 
     def controller_name(text: str) -> str:
         try:
-            registry.split(text)
+            registry.parse(text)
         except ValueError as e:
             raise argparse.ArgumentTypeError(str(e)) from None
         return text
@@ -43,9 +43,10 @@ def add_client_args(p: argparse.ArgumentParser, standalone: bool = True) -> None
         "--controller",
         type=controller_name,
         default="blend",
-        metavar="NAME",
+        metavar="NAME[:OPTIONS]",
         help=f"one of {', '.join(registry.names())}; NAME+gradient is short for NAME "
-        "--planner gradient (default blend; cm for hsoc up)",
+        "--planner gradient; NAME:{JSON} sets its options (`hsoc controllers NAME` lists them) "
+        "(default blend; cm for hsoc up)",
     )
     p.add_argument(
         "--planner",
@@ -104,7 +105,7 @@ def controller_and_planner(args: argparse.Namespace) -> tuple[str, str]:
     ``cm`` with the gradient planner; ValueError when the two say different things."""
     from hsoc.controller import registry
 
-    base, suffix = registry.split(args.controller)
+    base, suffix = registry.split(registry.parse(args.controller)[0])
     planner = getattr(args, "planner", None)
     if suffix is not None and planner is not None and planner != suffix:
         raise ValueError(f"--controller {args.controller} and --planner {planner} disagree")
@@ -166,6 +167,7 @@ def _run_client(args: argparse.Namespace, session: object, stop: threading.Event
             learning=not getattr(args, "freeze", False),
             until_done=not args.keep_going,
             operator=os.environ.get("USER", ""),
+            options=registry.parse(args.controller)[1],
         )
         progress = Progress(enabled=not args.json)
         runner = Runner(
@@ -231,6 +233,8 @@ def _report(
             status=summary.status,
             recorded=runner.record_error is None,
             record_error=runner.record_error,
+            options=runner.req.options,
+            values=runner.telemetry().values,
         )
         print(json.dumps(out), flush=True)
     if runner.record_error is not None:

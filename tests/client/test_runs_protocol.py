@@ -97,10 +97,10 @@ def _summary() -> RunSummary:
             10,
             1,
             2,
-            y_od=0.5,
-            neurons_od=7,
             pose=(1.0, 2.0, 3.0),
-            near_misses=4,
+            values={"y_OD": 0.5, "n_OD": 7.0, "near_misses": 4.0},
+            plots={"outputs": ["y_OD"], "neurons": ["n_OD"]},
+            counters=["n_OD", "near_misses"],
         ),
         ClientStatus("ctl", ["r1", "r2"], [ActiveRun("x-1", "r1", "cm", 10, 1, 2)], "/d", 1, "e"),
         RunError("robot 'r9' is unknown", "unknown_robot", "robot"),
@@ -169,3 +169,31 @@ def test_the_planner_list_is_the_registrys_and_the_dashboards() -> None:
 def test_a_request_without_a_planner_has_none() -> None:
     """Requests of before the planner field decode as they did: no planner."""
     assert decode_run(_req(), RunRequest).planner == "none"
+
+
+def _tel(**fields: object) -> bytes:
+    base = {"v": 1, "type": "telemetry", "run_id": "x-1", "robot": "r1", "status": "running"}
+    return msgpack.packb({**base, "step": 1, "captures": 0, "collisions": 0, **fields})
+
+
+@pytest.mark.parametrize(
+    ("fields", "words"),
+    [
+        ({"values": {"y": float("nan")}}, "finite number"),
+        ({"values": {"y": "high"}}, "finite number"),
+        ({"values": {f"v{i}": 1.0 for i in range(65)}}, "at most 64 values"),
+        ({"values": {"x" * 41: 1.0}}, "1 to 40 characters"),
+        ({"values": [1.0]}, "must be a map"),
+        ({"plots": {"a": "y_OD"}}, "at most 8 names"),
+        ({"plots": {f"p{i}": [] for i in range(9)}}, "at most 8 plots"),
+        ({"counters": ["n", 3]}, "printable names"),
+    ],
+)
+def test_bad_telemetry_values_are_refused_by_name(fields: dict[str, object], words: str) -> None:
+    with pytest.raises(ProtocolError, match=words):
+        decode_run(_tel(**fields), Telemetry)
+
+
+def test_telemetry_from_a_sender_without_values_decodes_empty() -> None:
+    t = decode_run(_tel(), Telemetry)
+    assert (t.values, t.plots, t.counters) == ({}, {}, [])

@@ -182,13 +182,14 @@ def test_a_cm_run_from_start_to_stop_with_telemetry_history_and_state(
             got = tel.samples(run_id)
             if not got:
                 return False
-            return got[-1].captures >= 1 and (got[-1].neurons_ta or 0) >= 1  # TA learned
+            return got[-1].captures >= 1 and got[-1].values.get("n_TA", 0) >= 1  # TA learned
 
         assert wait_until(learning, 60, interval=0.1), f"no learning: {tel.samples(run_id)[-1:]}"
         live = tel.samples(run_id)[-1]
         assert live.status == "running" and live.controller == "cm" and live.step > 0
-        assert live.neurons_od is not None and live.neurons_ta and live.w_oa is not None
-        assert live.near_misses is not None and live.near_misses >= 0
+        assert live.values["n_OD"] >= 0 and live.values["n_TA"] >= 1 and "w_OA" in live.values
+        assert live.values["near_misses"] >= 0 and "near_misses" in live.counters
+        assert live.plots["Weights"] == ["w_OA", "w_TS"]  # as the cm declares them
         status = _ok(s, keys.client_status(NAME), ClientStatus)
         assert [a.run_id for a in status.running] == [run_id]
 

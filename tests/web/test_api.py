@@ -381,7 +381,27 @@ def test_run_refusals_from_the_daemon_are_clear_4xx(client: TestClient) -> None:
     assert client.post("/api/runs/stop", json={}, headers=AUTH).status_code == 400
     gone = client.get("/api/runs/20200101T000000-00000000")
     assert gone.status_code == 404 and gone.json()["code"] == "not_found"
+    for options, words in [
+        ({"sped": 0.2}, "sped"),  # not one of the controller's options
+        ({"speed": "fast"}, "speed"),
+        ({"planner.safe": 0.5}, "no planner"),
+        ({"x": {"a": {"b": {"c": {"d": [1]}}}}}, "options.x"),  # too deep for the wire
+    ]:
+        bad = client.post(
+            "/api/runs", json={"robot": "r1", "controller": "ts", "options": options}, headers=AUTH
+        )
+        assert bad.status_code == 400 and bad.json()["field"].startswith("options"), bad.text
+        assert words in bad.json()["message"], bad.text
     wait_for(lambda: _robot(client)["holder"] is None, 10, "r1 free")
+
+
+def test_a_controller_describes_itself(client: TestClient) -> None:
+    ts = client.get("/api/controllers/ts").json()
+    assert ts["options"] == {"n_direction": 50, "speed": 0.3} and not ts["learns"], ts
+    cm = client.get("/api/controllers/cm+gradient").json()
+    assert cm["learns"] and "planner.safe" in cm["options"] and "Weights" in cm["plots"]
+    assert client.get("/api/controllers/cmx").status_code == 404
+    assert "cmx" in client.get("/api/controllers/cmx").json()["detail"]
 
 
 @pytest.mark.parametrize(

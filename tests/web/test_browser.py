@@ -160,16 +160,22 @@ def test_dashboard_end_to_end(up: dict[str, Any], browser: Any) -> None:
     moved = ((pose1[0] - pose0[0]) ** 2 + (pose1[1] - pose0[1]) ** 2) ** 0.5
     assert moved > 0.3, f"the robot moved only {moved:.2f} m"
     assert page.evaluate("app.view.trail.length") > trail0
-    wait_for(lambda: int(page.get_attribute("#plot-y", "data-points") or 0) > 10, 20, "y plots")
-    assert int(page.get_attribute("#plot-n", "data-points") or 0) > 0
+    # the controller's own plots, as the cm declares them (telemetry_plots), drawn as they come
+    outputs = '#controller-plots canvas[data-plot="Module outputs"]'
+    wait_for(lambda: int(page.get_attribute(outputs, "data-points") or 0) > 10, 20, "y plots")
+    neurons = '#controller-plots canvas[data-plot="Neurons"]'
+    assert int(page.get_attribute(neurons, "data-points") or 0) > 0
+    assert page.locator("#controller-plots canvas").count() == 3
     # ... and a learning event (a collision or a capture) comes, so the run has a learning curve
     wait_for(
         lambda: _num(page, "#counter-collisions") + _num(page, "#counter-captures") >= 1,
         120,
         "a collision or a capture",
     )
-    # the CM's near misses (its virtual bumper) are counted live beside the collisions
-    wait_for(lambda: (page.text_content("#counter-near-misses") or "").isdigit(), 20, "near misses")
+    # the CM's counters (its near misses: the virtual bumper) as it reports them, live
+    near = '#controller-values dd[data-key="near_misses"]'
+    wait_for(lambda: (page.text_content(near) or "").isdigit(), 20, "near misses")
+    assert page.text_content("#controller-name") == "cm"
     fps = float(page.text_content("#counter-fps") or 0)
     assert 3 <= fps <= 15, f"live view at {fps} frames/s"
     shot = os.environ.get("HSOC_WEB_SCREENSHOT")

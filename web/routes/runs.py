@@ -4,6 +4,7 @@ a record as JSON or MCAP, a learned state."""
 from __future__ import annotations
 
 import asyncio
+import functools
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Query, Request
@@ -40,6 +41,21 @@ async def options() -> dict[str, Any]:
     }
 
 
+@router.get("/api/controllers/{name}", tags=["runs"])
+def controller(name: Annotated[str, PathParam(pattern=r"^[A-Za-z0-9_.+\-]{1,64}$")]) -> Any:
+    """What a controller says of itself: its summary, whether it learns, its options with
+    their defaults (a run's ``options``), what it plots (``controller.registry.describe``)."""
+    try:
+        return _described(name)
+    except ValueError as e:
+        raise ApiError(404, str(e)) from None
+
+
+@functools.lru_cache(maxsize=64)
+def _described(name: str) -> dict[str, Any]:
+    return registry.describe(name).as_dict()
+
+
 @router.get("/api/worlds/{name}", tags=["runs"])
 async def shipped_world(name: Annotated[str, PathParam(pattern=ID_PATTERN)]) -> dict[str, Any]:
     """A shipped world's geometry (the history draws a run's trajectory in it)."""
@@ -72,6 +88,7 @@ async def start_run(
         initial_state=body.initial_state,
         operator=f"web:{op.name}",
         until_done=body.until_done,
+        options=body.options,
     )
     return await _runs(request).start_run(req, daemon=body.daemon)
 

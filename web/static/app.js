@@ -199,7 +199,7 @@ function updateCounters() {
   $("#counter-w").textContent = s ? fmt(s.w) : "–";
   $("#counter-holder").textContent = s ? (s.controller || "free") : "–";
   const run = v && v.live && v.live.run;
-  $("#counter-near-misses").textContent = run && run.near_misses != null ? run.near_misses : "–";
+  renderValues(run);
   $("#counter-run").textContent = run ? `${run.controller} ${run.status} (${run.run_id})` : "none";
   const n = app.frames.length;
   $("#counter-fps").textContent = n > 1 ? fmt((n - 1) / ((app.frames[n - 1] - app.frames[0]) / 1000), 1) : "–";
@@ -390,24 +390,47 @@ const map = {
 };
 
 let plotsDirty = true;
+const PALETTE = ["#dc2626", "#2563eb", "#16a34a", "#d97706", "#7c3aed", "#0891b2", "#db2777", "#4b5563"];
+
+// what the run's controller reports, as it reports it: counts as integers, the rest rounded
+function renderValues(run) {
+  const dl = $("#controller-values");
+  $("#controller-name").textContent = run ? run.controller : "no run";
+  const values = (run && run.values) || {};
+  const counts = new Set((run && run.counters) || []);
+  const names = Object.keys(values).sort();
+  if (dl.dataset.names !== names.join(",")) {
+    dl.replaceChildren(...names.flatMap((n) => [el("dt", { text: n }), el("dd", { "data-key": n })]));
+    dl.dataset.names = names.join(",");
+  }
+  for (const dd of dl.querySelectorAll("dd")) {
+    const x = values[dd.dataset.key];
+    dd.textContent = counts.has(dd.dataset.key) ? String(Math.round(x)) : fmt(x, 3);
+  }
+}
 function drawPlots() {
   const v = app.view;
   const p = v ? v.plot : [];
   const col = (k) => p.map((q) => [q.step, q[k]]);
-  Plot.draw($("#plot-y"), [
-    { name: "y_OD", color: "#dc2626", points: col("y_od") },
-    { name: "y_TA", color: "#2563eb", points: col("y_ta") },
-    { name: "y_TD", color: "#16a34a", points: col("y_td") },
-  ], { empty: "no learning run on this robot", xlabel: "step" });
-  Plot.draw($("#plot-w"), [
-    { name: "w_OA", color: "#d97706", points: col("w_oa") },
-    { name: "w_TS", color: "#7c3aed", points: col("w_ts") },
-  ], { empty: "no learning run on this robot", xlabel: "step" });
-  Plot.draw($("#plot-n"), [
-    { name: "OD", color: "#dc2626", points: col("n_od"), step: true },
-    { name: "TA", color: "#2563eb", points: col("n_ta"), step: true },
-    { name: "TD", color: "#16a34a", points: col("n_td"), step: true },
-  ], { empty: "no learning run on this robot", xlabel: "step", ymin: 0, integer: true });
+  const run = v && v.live && v.live.run;
+  const plots = (run && run.plots) || {};
+  const counts = new Set((run && run.counters) || []);
+  const box = $("#controller-plots");
+  const titles = Object.keys(plots);
+  if (box.dataset.titles !== JSON.stringify(titles)) {  // another controller: its own cards
+    box.replaceChildren(...titles.map((t) => el("div", { class: "card" },
+      el("h2", { text: t + " " }, el("span", { class: "muted small", text: plots[t].join(" ") })),
+      el("canvas", { width: "420", height: "180", "data-plot": t }))));
+    box.dataset.titles = JSON.stringify(titles);
+  }
+  for (const c of box.querySelectorAll("canvas")) {
+    const names = plots[c.dataset.plot] || [];
+    const integer = names.length > 0 && names.every((n) => counts.has(n));
+    Plot.draw(c, names.map((n, i) => ({
+      name: n, color: PALETTE[i % PALETTE.length], step: integer,
+      points: p.map((q) => [q.step, q.v ? q.v[n] : null]),
+    })), integer ? { xlabel: "step", ymin: 0, integer: true } : { xlabel: "step" });
+  }
   // cumulative collisions at each capture, and where the robot is now
   const curve = v ? v.curve.map(([c, k]) => [c, k]) : [];
   const s = v && v.live && v.live.sip;
@@ -432,6 +455,8 @@ async function loadOptions() {
     const sc = $("#run-controller"), fc = $("#f-controller"), sw = $("#run-world");
     for (const c of o.controllers) { sc.append(el("option", { value: c, text: c })); fc.append(el("option", { value: c, text: c })); }
     sc.value = "cm";
+    sc.addEventListener("change", describeController);
+    describeController();
     const sp = $("#run-planner");
     for (const p of o.planners || []) if (p !== "none") sp.append(el("option", { value: p, text: p }));
     const files = $("#run-world-files");  // shipped worlds first, then the daemons' files
@@ -449,6 +474,17 @@ async function loadInitialStates() {
   } catch (e) { /* no daemon */ }
 }
 
+// the chosen controller's options and defaults, as the hint of the options field
+async function describeController() {
+  const name = $("#run-controller").value, input = $("#run-options");
+  try {
+    const d = await api("GET", `/api/controllers/${encodeURIComponent(name)}`);
+    const names = Object.keys(d.options);
+    input.title = `${d.summary}\n\noptions (defaults): ` + names.map((k) => `${k}=${JSON.stringify(d.options[k])}`).join(", ");
+    input.dataset.options = names.join(",");
+  } catch (e) { input.title = "the controller's settings as a JSON object"; }
+}
+
 async function startRun(ev) {
   ev.preventDefault();
   if (!app.selected) return toast("select a robot first", true);
@@ -462,6 +498,10 @@ async function startRun(ev) {
   };
   for (const [k, id] of [["world", "#run-world"], ["model", "#run-model"], ["ranger", "#run-ranger"], ["initial_state", "#run-initial"]]) {
     if ($(id).value) body[k] = $(id).value;
+  }
+  const options = $("#run-options").value.trim();
+  if (options) {
+    try { body.options = JSON.parse(options); } catch (e) { return toast(`options are not JSON: ${e.message}`, true); }
   }
   try {
     const r = await api("POST", "/api/runs", body);
