@@ -109,6 +109,7 @@ QUERY_QUEUE = 256
 #: MCAP exports waiting (more are answered "unavailable": retry).
 EXPORT_QUEUE = 16
 
+
 class RunFailed(Exception):
     """A run that cannot start: the error reply's message, code and field."""
 
