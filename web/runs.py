@@ -43,7 +43,8 @@ log = logging.getLogger(__name__)
 R = TypeVar("R", bound=RunPacket)
 
 #: run/start prepares the run (robot info, control, the simulator's world) before it answers, and
-#: run/stop waits for the run's thread: longer than a read (client/service.py: 5 s and 10 s).
+#: run/stop waits for the run's thread: longer than a read (the daemon's own START_TIMEOUT_S,
+#: 5 s, in client/runner.py and STOP_TIMEOUT_S, 10 s, in client/service.py).
 START_TIMEOUT_S = 12.0
 STOP_TIMEOUT_S = 15.0
 

@@ -134,7 +134,8 @@ def _run_client(args: argparse.Namespace, session: object, stop: threading.Event
 
     from hsoc.client.history import History, HistoryError
     from hsoc.client.robot import RobotClient
-    from hsoc.client.service import RunFailed, Runner, declare_run_publishers
+    from hsoc.client.run_controller import RunFailed
+    from hsoc.client.runner import Runner, declare_run_publishers
     from hsoc.controller import registry
     from hsoc.protocol.runs import RunRequest
 

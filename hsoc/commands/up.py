@@ -102,7 +102,7 @@ def _run_after_run(
     """The default runs, one after another (seed + 1; a learning controller from the last
     one's state), until Ctrl-C, ``--once``, or a run that does not finish: the dashboard's
     operators then start the next."""
-    from hsoc.client.service import RunFailed
+    from hsoc.client.run_controller import RunFailed
     from hsoc.controller import registry
     from hsoc.protocol.runs import RunRequest
 
