@@ -24,7 +24,8 @@ from typing import TYPE_CHECKING, Any
 import zenoh
 
 from hsoc.client.daemon import RunConfig, RunResult, run_controller
-from hsoc.client.history import History, HistoryError, RunRecorder
+from hsoc.client.history import History, HistoryError
+from hsoc.client.recorder import RunRecorder
 from hsoc.client.robot import Back, ClientError, ControlRefused, Lost, NoServerError, RobotClient
 from hsoc.protocol import Event, EventKind, RobotInfo, keys
 from hsoc.protocol.runs import (

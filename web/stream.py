@@ -39,7 +39,8 @@ from typing import Any
 
 from fastapi import WebSocket, WebSocketDisconnect
 
-from hsoc.web.robots import Directory, RobotState
+from hsoc.web.robot_state import RobotState
+from hsoc.web.robots import Directory
 
 log = logging.getLogger(__name__)
 

@@ -21,7 +21,8 @@ from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
 from zenoh_helpers import wait_until
 
-from hsoc.client.mcap_export import CHANNELS, CYCLE_S, record_to_mcap, shipped_world, write_mcap
+from hsoc.client.mcap_export import record_to_mcap, shipped_world, write_mcap
+from hsoc.client.mcap_schemas import CHANNELS, CYCLE_S
 from hsoc.client.service import RunService
 from hsoc.protocol import ProtocolError, keys
 from hsoc.protocol.runs import RunError, RunRecord, RunRequest, decode_run, record_dict

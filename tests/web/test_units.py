@@ -11,7 +11,7 @@ from starlette.requests import Request
 
 from hsoc.protocol import RangeScan, Sip
 from hsoc.web.auth import Auth
-from hsoc.web.robots import RobotState, Series
+from hsoc.web.robot_state import RobotState, Series
 from hsoc.web.runs import finite
 from hsoc.web.settings import SettingsError, parse_tokens
 

@@ -19,7 +19,7 @@ from zenoh_helpers import free_port, start_server, stop
 from hsoc.protocol import WorldDescription
 from hsoc.server.sim import load_world
 from hsoc.web.app import create_app
-from hsoc.web.robots import same_world
+from hsoc.web.robot_state import same_world
 
 pytestmark = pytest.mark.timeout(180)
 

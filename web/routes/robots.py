@@ -10,7 +10,7 @@ from fastapi import APIRouter, Request
 
 from hsoc.protocol import ProtocolError, WorldDescription, decode, keys
 from hsoc.web.errors import ApiError
-from hsoc.web.robots import world_dict
+from hsoc.web.robot_state import world_dict
 from hsoc.web.routes.common import RobotId, get_dir, robot_or_404
 from hsoc.web.values import json_safe
 
