@@ -11,7 +11,7 @@ same way in all of them::
 A heading change (DHEAD) is the paper's command and every innate controller's; a controller that
 chooses velocities (DWA) sets ``Action.rvel`` and RVEL goes in its place. The robot switches
 back by itself: a DHEAD after an RVEL replaces the rotation with a heading setpoint (as a
-Pioneer's firmware does; ``server/sim/simulator.py`` too).
+Pioneer's firmware does; ``server/sim/commands.py`` too).
 """
 
 from __future__ import annotations

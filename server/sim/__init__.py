@@ -9,7 +9,8 @@ Gymnasium-style and pure Python + numpy; the zenoh server wraps it::
     out.sip, out.scans, out.events, out.done
 """
 
-from .simulator import SimCommandError, Simulator, StepOutput
+from .commands import SimCommandError
+from .simulator import Simulator, StepOutput
 from .world import World, WorldError, load_world, world_names
 
 __all__ = [
