@@ -27,7 +27,7 @@ from zenoh_helpers import (
 
 from hsoc.client.robot import ControlRefused, RobotClient, Update
 from hsoc.protocol import Cmd, Command, Event, EventKind, Sip, decode, encode, keys
-from hsoc.server.core import BAD_EVENTS_PER_S
+from hsoc.server.control import BAD_EVENTS_PER_S
 
 
 def oa_client(port: int, steps: int, *args: str) -> subprocess.Popen[str]:
