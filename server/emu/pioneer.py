@@ -26,6 +26,10 @@ Sonar readings come from whatever ranger the simulator has: each sonar reports t
 reading of the simulator's scan within its cone (the simulated sonars when ``ranger="sonar"``,
 else the laser or ideal beams), clipped at the sonar range; a sonar no beam looks along is not
 reported. Malformed input is counted by the stream parser and skipped; nothing raises.
+
+The tables of what comes in are in ``server/emu/pioneer_in.py``; what goes out, built from the
+simulator's state (sonar readings, MobileSim's laser packets, CONFIGpac), in
+``server/emu/pioneer_out.py``.
 """
 
 from __future__ import annotations
@@ -38,8 +42,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Protocol
 
-import numpy as np
-
 from hsoc.protocol import Cmd, Command, RangeScan, Sip
 from hsoc.protocol.pioneer import Command as PCommand
 from hsoc.protocol.pioneer import (
@@ -50,7 +52,6 @@ from hsoc.protocol.pioneer import (
     PioneerStream,
     RobotIdentity,
     ServerHandshake,
-    SimLaserPacket,
     command_to_si,
     units_for,
     validate_command,
@@ -58,82 +59,21 @@ from hsoc.protocol.pioneer import (
 from hsoc.protocol.pioneer import Sip as PSip
 from hsoc.server.sim.geometry import Pose, compose, inverse, wrap
 
+from .pioneer_in import DIRECT, SIM_LRF_ENABLE, SIM_LRF_OTHER, lenient_int, pose_si
+from .pioneer_out import (
+    DEFAULT_WATCHDOG_S,
+    SONAR_ANGLES_DEG,
+    config_packet,
+    sim_laser_packets,
+    sonar_readings,
+)
+
 log = logging.getLogger(__name__)
 
-#: Sonar directions (deg, CCW from forward) by sonar number: a Pioneer 1's seven (two sides,
-#: five front) and the eight front sonars of a P2/P3 (the rear ring sees nothing in a 2D
-#: simulator whose rangers look forward). The same tables as the bridge's.
-SONAR_ANGLES_DEG: dict[str, tuple[float, ...]] = {
-    "p1": (90.0, 30.0, 15.0, 0.0, -15.0, -30.0, -90.0),
-    "p2": (90.0, 50.0, 30.0, 10.0, -10.0, -30.0, -50.0, -90.0),
-}
-#: Main lobe of a Polaroid transducer: a sonar reports the nearest beam within half of it.
-SONAR_CONE_DEG = 25.0
-#: Polaroid range (m): nearer readings are clipped here, as the sonar reports no echo.
-SONAR_MAX_M = 5.0
-#: Preference when the simulator publishes more than one scan.
-_SONAR_SOURCES = ("sonar", "laser", "ideal")
 #: P2OS ignores command packets whose byte count exceeds 200 (reference 1).
 MAX_COMMAND_COUNT = 200
-#: AMRISim's watchdog default (ms): reported in CONFIGpac.
-DEFAULT_WATCHDOG_S = 2.0
 #: FLAGS bit 1: the first sonar array is on.
 FLAG_SONAR = 0x0002
-#: Readings per simulated-laser packet (0x60): 11 header bytes + 2 per reading stay under 200.
-SIM_LASER_CHUNK = 90
-#: MobileSim's laser commands ARIA's ArSimulatedLaser sends; only ENABLE is honoured.
-SIM_LRF_ENABLE = 230
-SIM_LRF_OTHER = frozenset({231, 232, 233})
-
-#: Pioneer commands whose SI form the simulator takes as it is (through ``command_to_si``).
-_DIRECT: dict[int, Cmd] = {
-    PioneerCmd.SETA: Cmd.SETA,
-    PioneerCmd.SETV: Cmd.SETV,
-    PioneerCmd.SETRV: Cmd.SETRV,
-    PioneerCmd.SETRA: Cmd.SETRA,
-    PioneerCmd.VEL: Cmd.VEL,
-    PioneerCmd.RVEL: Cmd.RVEL,
-    PioneerCmd.ROTATE: Cmd.ROTATE,
-    PioneerCmd.DHEAD: Cmd.DHEAD,
-    PioneerCmd.DCHEAD: Cmd.DCHEAD,
-}
-#: Accepted and ignored: nothing in the simulator they could act on.
-_IGNORED = frozenset(
-    {
-        PioneerCmd.MOVE,
-        PioneerCmd.SAY,
-        PioneerCmd.JOYINFO,
-        PioneerCmd.ENCODER,
-        PioneerCmd.SETRVDIR,
-        PioneerCmd.DIGOUT,
-        PioneerCmd.GRIPPER,
-        PioneerCmd.ADSEL,
-        PioneerCmd.GRIPPERVAL,
-        PioneerCmd.GRIPREQUEST,
-        PioneerCmd.IOREQUEST,
-        PioneerCmd.PTUPOS,
-        PioneerCmd.TTY2,
-        PioneerCmd.GETAUX,
-        PioneerCmd.BUMPSTALL,
-        PioneerCmd.TCM2,
-        PioneerCmd.JOYDRIVE,
-        PioneerCmd.SONARCYCLE,
-        PioneerCmd.HOSTBAUD,
-        PioneerCmd.AUX1BAUD,
-        PioneerCmd.AUX2BAUD,
-        PioneerCmd.AUX3BAUD,
-        PioneerCmd.E_STALL,
-        PioneerCmd.GYRO,
-        PioneerCmd.BATTERYINFO,
-        PioneerCmd.STEP,
-        PioneerCmd.ROTKP,
-        PioneerCmd.ROTKV,
-        PioneerCmd.ROTKI,
-        PioneerCmd.TRANSKP,
-        PioneerCmd.TRANSKV,
-        PioneerCmd.TRANSKI,
-    }
-)
 
 
 class StepLike(Protocol):
@@ -347,7 +287,7 @@ class PioneerFirmware:
         """One command after OPEN (PioneerError for a bad argument)."""
         n = cmd.number
         if n == SIM_LRF_ENABLE:
-            self._sim_laser = max(0, min(2, _lenient_int(cmd)))
+            self._sim_laser = max(0, min(2, lenient_int(cmd)))
             return
         if n in SIM_LRF_OTHER:
             self.stats.ignored += 1
@@ -360,8 +300,8 @@ class PioneerFirmware:
         validate_command(cmd)
         if pc == PioneerCmd.PULSE:
             self._send(Command(Cmd.PULSE))
-        elif pc in _DIRECT:
-            self._motion(Command(_DIRECT[pc], command_to_si(cmd, self.units)))
+        elif pc in DIRECT:
+            self._motion(Command(DIRECT[pc], command_to_si(cmd, self.units)))
             self._note_limits(pc, cmd.int_arg())
         elif pc == PioneerCmd.HEAD:
             origin_th = self._origin[2] if self._origin else 0.0
@@ -379,7 +319,7 @@ class PioneerFirmware:
             self._send(Command(Cmd.STOP if pc == PioneerCmd.STOP else Cmd.E_STOP))
         elif pc == PioneerCmd.SETO:
             p = cmd.pose()
-            self._rebase((0.0, 0.0, 0.0) if p is None else _pose_si(p))
+            self._rebase((0.0, 0.0, 0.0) if p is None else pose_si(p))
         elif pc == PioneerCmd.SONAR:
             self._sonar_on = bool(cmd.int_arg())
         elif pc == PioneerCmd.POLLING:
@@ -387,7 +327,7 @@ class PioneerFirmware:
         elif pc == PioneerCmd.SIM_SET_POSE:
             p = cmd.pose()
             assert p is not None
-            self._send(Command(Cmd.SIM_SET_POSE, _pose_si(p)))
+            self._send(Command(Cmd.SIM_SET_POSE, pose_si(p)))
             self._sp_vel, self._sp_rot = None, None
         elif pc == PioneerCmd.SIM_RESET:
             self._send(Command(Cmd.SIM_RESET))  # odometry 0 once it shows (on_step)
@@ -515,90 +455,24 @@ class PioneerFirmware:
 
     def _sonar(self, scans: Sequence[RangeScan]) -> dict[int, float]:
         """Sonar number -> metres from the best scan the simulator has (module docstring)."""
-        by_device = {sc.device: sc for sc in scans}
-        scan = next((by_device[d] for d in _SONAR_SOURCES if d in by_device), None)
-        if scan is None and scans:
-            scan = scans[0]
-        if scan is None or len(scan.ranges) == 0:
-            return {}
-        angles = np.asarray(scan.angles, dtype=np.float64)
-        ranges = np.asarray(scan.ranges, dtype=np.float64)
-        half = math.radians(SONAR_CONE_DEG) / 2.0
-        out: dict[int, float] = {}
-        for num, deg in enumerate(self.sonar_angles):
-            if num not in self._polled:
-                continue
-            near = np.abs(angles - math.radians(deg)) <= half + 1e-9
-            if near.any():
-                out[num] = float(min(ranges[near].min(), SONAR_MAX_M))
-        return out
+        return sonar_readings(scans, self.sonar_angles, self._polled)
 
     def _sim_laser_packets(self, out: StepLike) -> bytes:
         """MobileSim's 0x60/0x61 laser packets (after SIM_LRF_ENABLE), in chunks under 200 B."""
         scan = next((sc for sc in out.scans if sc.device == "laser"), None)
         if scan is None:
             return b""
-        x, y, th = self.pose()
-        mm = np.clip(np.rint(np.asarray(scan.ranges, dtype=np.float64) * 1000.0), 0, 0xFFFF)
-        vals = [int(v) for v in mm]
-        head = (
-            _clip16(round(x * 1000.0)),
-            _clip16(round(y * 1000.0)),
-            _clip16(round(math.degrees(th))),
-        )
-        frames = bytearray()
-        for first in range(0, len(vals), SIM_LASER_CHUNK):
-            chunk = tuple(vals[first : first + SIM_LASER_CHUNK])
-            ext = (0,) * len(chunk) if self._sim_laser == 2 else None
-            pkt = SimLaserPacket(*head, total=len(vals), first=first, ranges=chunk, reflectance=ext)
-            frames += pkt.encode()
-        return bytes(frames)
+        return sim_laser_packets(scan, self.pose(), extended=self._sim_laser == 2)
 
     def _config(self) -> ConfigPacket:
         """CONFIGpac (ARIA's field order) with this robot's settings."""
-        return ConfigPacket(
-            robot_type=self.identity.robot_class,
-            subtype=self.identity.subclass,
-            serial_number="hsoc-emu",
-            rot_vel_top=_u16(math.degrees(self.max_rvel)),
-            trans_vel_top=_u16(self.max_vel * 1000.0),
-            rot_acc_top=_u16(self._accel[2]),
-            trans_acc_top=_u16(self._accel[0]),
-            pwm_max=1000,
-            name=self.identity.name,
-            sip_cycle=max(1, min(255, round(self.cycle * 1000.0))),
-            host_baud=0,  # 9600; irrelevant on TCP
-            front_sonar=1,
-            watchdog=_u16(1000.0 * (self.watchdog_report or DEFAULT_WATCHDOG_S)),
-            rot_vel_max=_u16(self._rot_max),
-            trans_vel_max=_u16(self._trans_max),
-            rot_accel=self._accel[2],
-            rot_decel=self._accel[3],
-            trans_accel=self._accel[0],
-            trans_decel=self._accel[1],
-            reset_baud=0,  # cannot autobaud: ARIA then sends no HOSTBAUD
-            firmware_version="hsoc-emu 1.0",
-            high_temp_shutdown=-128,
+        return config_packet(
+            self.identity,
+            max_vel=self.max_vel,
+            max_rvel=self.max_rvel,
+            cycle=self.cycle,
+            watchdog_report=self.watchdog_report,
+            trans_max=self._trans_max,
+            rot_max=self._rot_max,
+            accel=self._accel,
         )
-
-
-def _pose_si(p: tuple[int, int, int]) -> tuple[float, float, float]:
-    """(x mm, y mm, th deg) -> (m, m, rad)."""
-    return (p[0] / 1000.0, p[1] / 1000.0, wrap(math.radians(p[2])))
-
-
-def _lenient_int(cmd: PCommand) -> int:
-    """An arg-type byte and a little-endian int16 (AMRISim's reading), extra bytes ignored."""
-    d = cmd.data
-    if len(d) < 3:
-        return 0
-    mag = d[1] | (d[2] << 8)
-    return -mag if d[0] == 0x1B else mag
-
-
-def _u16(x: float) -> int:
-    return max(0, min(0xFFFF, round(x)))
-
-
-def _clip16(x: int) -> int:
-    return max(-0x8000, min(0x7FFF, x))
