@@ -2,12 +2,14 @@
 
 Pure numpy, no I/O: a controller maps an :class:`Observation` to an :class:`Action` once per SIP
 cycle (``controller.base``). ``controller.fields`` encodes what the robot senses as the paper's
-sensor fields; ``controller.innate`` holds the innate modules (OA, TS), which *propose*, and the
-output neuron (:func:`resolve`), which *resolves*; ``controller.cm`` is the learning coordination
-module (its networks in ``controller.networks``, its persistence in ``controller.state``) that
-*weighs* them (``controller.cm_paper``: the same with every hsoc addition off, the paper's method
-alone); ``controller.baselines`` has priority arbitration and VFH, ``controller.ramp`` OA and TS
-by a fixed switch and blend with no learning; ``controller.registry`` builds any of them by name.
+sensor fields; ``controller.oa`` and ``controller.ts`` are the innate modules (OA, TS), which
+*propose*, and ``controller.proposal`` holds the output neuron (:func:`resolve`), which
+*resolves* (``controller.innate`` gathers them, with the fixed blend); ``controller.cm`` is the
+learning coordination module (its networks in ``controller.networks``, its persistence in
+``controller.state``) that *weighs* them (``controller.cm_paper``: the same with every hsoc
+addition off, the paper's method alone); ``controller.baselines`` has priority arbitration and
+VFH, ``controller.ramp`` OA and TS by a fixed switch and blend with no learning;
+``controller.registry`` builds any of them by name.
 
 The names below load on first use (PEP 562), so a process that only needs
 ``controller.registry``'s names -- the simulator, the router, the dashboard, every ``hsoc``
@@ -20,7 +22,7 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from .base import MAX_TURN, Action, Controller, Observation, observation_from
+    from .base import DEFAULT_SPEED, MAX_TURN, Action, Controller, Observation, observation_from
     from .baselines import VFH, PriorityArbitration
     from .cm import CoordinationModule
     from .cm_paper import PaperCM
@@ -38,17 +40,13 @@ if TYPE_CHECKING:
         target_distance_field,
         wrap_angle,
     )
-    from .innate import (
-        DEFAULT_SPEED,
-        FixedBlend,
-        ObstacleAvoidance,
-        Proposal,
-        TargetSeeking,
-        resolve,
-    )
+    from .innate import FixedBlend
     from .networks import FuzzyNetwork
+    from .oa import ObstacleAvoidance
+    from .proposal import Proposal, resolve
     from .ramp import Ramp
     from .state import StateError, load_controller
+    from .ts import TargetSeeking
     from .vfhplus import VFHPlus
 
 #: Each public name and the submodule it comes from.
@@ -58,6 +56,7 @@ _LAZY: dict[str, str] = {
     "Controller": "base",
     "Observation": "base",
     "observation_from": "base",
+    "DEFAULT_SPEED": "base",
     "VFH": "baselines",
     "PriorityArbitration": "baselines",
     "CoordinationModule": "cm",
@@ -74,16 +73,15 @@ _LAZY: dict[str, str] = {
     "target_direction_field": "fields",
     "target_distance_field": "fields",
     "wrap_angle": "fields",
-    "DEFAULT_SPEED": "innate",
     "FixedBlend": "innate",
-    "ObstacleAvoidance": "innate",
-    "Proposal": "innate",
-    "TargetSeeking": "innate",
-    "resolve": "innate",
     "FuzzyNetwork": "networks",
+    "ObstacleAvoidance": "oa",
+    "Proposal": "proposal",
+    "resolve": "proposal",
     "Ramp": "ramp",
     "StateError": "state",
     "load_controller": "state",
+    "TargetSeeking": "ts",
     "VFHPlus": "vfhplus",
 }
 

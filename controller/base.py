@@ -16,6 +16,15 @@ import numpy as np
 #: The paper's steering limit: each step the heading changes by at most 15 degrees.
 MAX_TURN = math.radians(15.0)
 
+#: The one constant speed every controller commands (m/s): the paper's robot "moves one constant
+#: distance unit" per step. 0.3 m/s is 3 cm per 0.1 s cycle: half a Pioneer 1's top speed, and
+#: slow enough that its tightest turn (radius 0.11 m at the ideal 15 deg a cycle, about 0.3 m
+#: through a Pioneer's heading loop) fits in a room of rectangles a metre apart.
+DEFAULT_SPEED = 0.3
+
+#: Pioneer 1 body radius (m), as in protocol.RobotInfo.
+DEFAULT_ROBOT_RADIUS = 0.25
+
 
 @dataclass(slots=True)
 class Observation:

@@ -35,16 +35,11 @@ import math
 
 import numpy as np
 
-from .base import MAX_TURN, Action, Observation, SameAngles
-from .innate import (
-    ARC_SHORT_DEG,
-    DEFAULT_SPEED,
-    MEMORY_CYCLES,
-    ObstacleAvoidance,
-    TargetSeeking,
-    innate_oa,
-)
+from .base import DEFAULT_SPEED, MAX_TURN, Action, Observation, SameAngles
+from .oa import ARC_SHORT_DEG, ObstacleAvoidance, innate_oa
 from .polar import valleys
+from .scanmemory import MEMORY_CYCLES
+from .ts import TargetSeeking
 
 #: Priority arbitration's switch distance (m): OA takes over when a reading in front is nearer.
 #: Measured in docs/notes/controller-history.md §6.2: 0.75 m collided least at equal captures.
@@ -67,7 +62,7 @@ VFH_ROBOT_RADIUS = 0.35
 VFH_MU = (5.0, 2.0, 2.0)
 
 #: A beam covers the directions half-way to its neighbours, at most this (rad) on each side: a
-#: Pioneer sonar's cone is about 25 deg wide (as ``controller.innate.MAX_SECTOR_HALF``).
+#: Pioneer sonar's cone is about 25 deg wide (as ``controller.oa_geometry.MAX_SECTOR_HALF``).
 _MAX_BEAM_HALF = math.radians(12.5)
 
 

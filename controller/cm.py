@@ -9,12 +9,12 @@ balance them" and "learns, adopting a reinforcement strategy" (section VII).
 
 The code keeps ARIA's three stages visibly apart (STYLE.md):
 
-1. *propose*: the innate OA and TS (``controller.innate``) each propose a heading change with a
-   strength (OA's is 0 with nothing within reach);
+1. *propose*: the innate OA and TS (``controller.oa``, ``controller.ts``) each propose a heading
+   change with a strength (OA's is 0 with nothing within reach);
 2. *weigh*: the networks map the current fields to ``y_OD`` (collision risk), ``y_TA`` and
    ``y_TD`` (how much seeking has paid off for such a target) and the output neuron's weights
    ``w_OA``, ``w_TS`` (:meth:`CoordinationModule.weigh`, forms in OUTPUTS);
-3. *resolve*: :func:`controller.innate.resolve` mixes the proposals with those weights.
+3. *resolve*: :func:`controller.proposal.resolve` mixes the proposals with those weights.
 
 Learning (``controller.networks`` has one network's rule) happens only at events -- in
 :meth:`CoordinationModule.learn`, at the module's own "monotony" event, and while the robot is
@@ -38,23 +38,16 @@ from typing import Any, cast
 import numpy as np
 
 from . import kernels
-from .base import Action, Observation, SameAngles
+from .base import DEFAULT_SPEED, Action, Observation, SameAngles
 from .fields import (
     DEFAULT_REACH,
     obstacle_field,
     target_direction_field,
     target_distance_field,
 )
-from .innate import (
-    DEFAULT_SPEED,
-    FRONT_LIMIT,
-    MAX_SECTOR_HALF,
-    ObstacleAvoidance,
-    Proposal,
-    TargetSeeking,
-    resolve,
-)
 from .networks import FuzzyNetwork
+from .oa import ObstacleAvoidance
+from .oa_geometry import FRONT_LIMIT, MAX_SECTOR_HALF
 from .parts import (
     Credit,
     Fields,
@@ -75,6 +68,8 @@ from .parts import (
     flat,
 )
 from .parts.base import _count
+from .proposal import Proposal, resolve
+from .ts import TargetSeeking
 
 #: The events every module learns at; its parts add theirs ("monotony", "near_miss").
 BASE_EVENTS = ("collision", "capture")

@@ -17,12 +17,15 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
+from .base import DEFAULT_SPEED
 from .cm import OWN_PARAMS
 from .fields import DEFAULT_D_MAX, DEFAULT_REACH, N_SENSORS
 from .gap import DEFAULT_LOOKAHEAD, DEFAULT_MARGIN, DEFAULT_STEP
-from .innate import ARC_SHORT_DEG, DEFAULT_SPEED, MEMORY_CYCLES, NO_BEHIND_YIELD, TIE_BREAKS
 from .limiter import DEFAULT_SLOW_DISTANCE, DEFAULT_SLOW_SPEED, DEFAULT_STOP_DISTANCE
+from .oa import ARC_SHORT_DEG
 from .parts import FORMS, MONOTONY_EXTINCTIONS, Neurons
+from .proposal import NO_BEHIND_YIELD, TIE_BREAKS
+from .scanmemory import MEMORY_CYCLES
 
 #: The flat parameters of format 12 and their defaults there, in that format's order.
 FLAT_DEFAULTS: dict[str, Any] = {

@@ -19,12 +19,12 @@ What it is, in the paper's terms (section, figure; *brief* = ../shared/design/CO
   7 for the sonars (``od_sensors=0``: no resampling to 50 sectors), ``o = 1 - min(d, R)/R``;
   50 target-direction and 50 target-distance sensors (``controller.fields``);
 - OA (sec. III.A): innate, the obstacle sensors to a heading change -- hsoc's
-  :class:`~controller.innate.ObstacleAvoidance` as first built (the corridor, the turn ramping
+  :class:`~controller.oa.ObstacleAvoidance` as first built (the corridor, the turn ramping
   up as the path closes, the freer side by the turning disks, the side kept while blocked),
   without any rule added since (the list below); "with nothing within reach it has no opinion"
   (strength 0), the brief's ``w_OA = 0`` with nothing in range;
 - TS (sec. III.A): innate, the target direction sensors to a heading change
-  (:class:`~controller.innate.TargetSeeking`, unchanged: it has no additions);
+  (:class:`~controller.ts.TargetSeeking`, unchanged: it has no additions);
 - OD, TA, TD (sec. III.B, Fig. 3): one :class:`~controller.networks.FuzzyNetwork` each, a
   constructive first layer (a learning event adds a neuron when no neuron matches at least
   ``vigilance``) and one output neuron over it; the neuron model is the CM's reconstruction
@@ -38,7 +38,7 @@ What it is, in the paper's terms (section, figure; *brief* = ../shared/design/CO
   just before the event (``history = capture_history = 1``);
 - the output neuron (sec. III, Fig. 2; the brief's additive form): ``w_OA = b + y_OD``,
   ``w_TS = b + y_TA y_TD``, ``dhead = (w_OA s_OA dhead_OA + w_TS s_TS dhead_TS) / (w_OA s_OA +
-  w_TS s_TS)`` with the proposals' strengths ``s`` (:func:`~controller.innate.resolve`), no
+  w_TS s_TS)`` with the proposals' strengths ``s`` (:func:`~controller.proposal.resolve`), no
   exponent (``contrast = 1``): equal weights untrained, the robot that "cannot balance" the
   two behaviours (sec. VII). ``b`` is the CM's 0.05: the paper gives none.
 
@@ -56,10 +56,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from .base import Observation
+from .base import DEFAULT_SPEED, Observation
 from .cm import CoordinationModule
 from .fields import DEFAULT_D_MAX, DEFAULT_REACH, N_SENSORS
-from .innate import DEFAULT_SPEED
 from .parts import CATALOGUE, Credit, Fields, Neurons, Weighted
 
 #: The paper's learning events: a collision (OD) and a capture (TA, TD).

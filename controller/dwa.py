@@ -36,7 +36,7 @@ Robot limits are constructor parameters; ``profile`` gives their defaults: ``"pi
 realistic model's Pioneer 1 (``server/sim/motion.py``: accel/decel 0.3 m/s^2, |w| <= 100 deg/s,
 rot accel 200 deg/s^2), ``"ideal"`` the ideal model's robot (no acceleration limit, |w| <= 15
 deg a cycle). Both drive at most ``v_max = 0.3`` m/s, the speed every other controller drives
-at (``controller.innate.DEFAULT_SPEED``; the Pioneer could do 0.6), so that a comparison is
+at (``controller.base.DEFAULT_SPEED``; the Pioneer could do 0.6), so that a comparison is
 about steering. Typical use::
 
     act = DWA().step(obs)                 # Action(dhead=..., vel=..., rvel=...)
@@ -51,10 +51,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base import MAX_TURN, Action, Observation
+from .base import DEFAULT_ROBOT_RADIUS, DEFAULT_SPEED, MAX_TURN, Action, Observation
 from .dwa_kernel import V_STAND, W_STRAIGHT, arc_clearance_min, arc_contact_min
 from .gridplanner import GP_LOOKAHEAD, GP_RESETS, GridPlanner
-from .innate import DEFAULT_ROBOT_RADIUS, DEFAULT_SPEED
 from .scanpoints import PointMemory, median_ranges, scan_points
 
 #: The control interval (s): one decision per SIP, the simulator's and a Pioneer's 10 Hz cycle.

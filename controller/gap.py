@@ -1,6 +1,6 @@
 """Gap seeking: TS's turn toward the open heading nearest the target, not the raw bearing.
 
-TS (:class:`controller.innate.TargetSeeking`) turns toward the target whatever lies between: in
+TS (:class:`controller.ts.TargetSeeking`) turns toward the target whatever lies between: in
 a field of posts or before a row of boxes it turns the robot back into what OA has just turned
 it from, and the two trade the heading to and fro along the row (BARN's worlds, docs/RESULTS.md).
 :class:`GapSeeking` proposes instead the heading nearest the target's bearing along which the
@@ -26,8 +26,8 @@ import math
 import numpy as np
 
 from . import kernels
-from .base import MAX_TURN, Action, Observation, SameAngles
-from .innate import DEFAULT_ROBOT_RADIUS, DEFAULT_SPEED, Proposal
+from .base import DEFAULT_ROBOT_RADIUS, DEFAULT_SPEED, MAX_TURN, Action, Observation, SameAngles
+from .proposal import Proposal
 from .scanpoints import DENSE_GAP, scan_points
 
 #: How far (m) a heading's corridor must be free to count as open: OA's reach.

@@ -34,7 +34,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .innate import DEFAULT_ROBOT_RADIUS
+from .base import DEFAULT_ROBOT_RADIUS
 from .occupancy import OccupancyGrid
 
 #: Added to the robot's radius for the lethal distance (m): the cells the body cannot enter.

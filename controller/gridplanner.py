@@ -36,10 +36,9 @@ import math
 
 import numpy as np
 
-from .base import Observation
+from .base import DEFAULT_ROBOT_RADIUS, Observation
 from .certainty import HIMM_HIT, CertaintyGrid
 from .grid_kernels import astar, inflated_cost
-from .innate import DEFAULT_ROBOT_RADIUS
 
 #: The costmap's size (m a side) and cell (m): 16 m around the robot (a goal farther away is
 #: planned to the nearest point of the grid's edge, re-planned as the robot comes nearer); 5 cm

@@ -128,7 +128,7 @@ def arc_clearance(
     values: np.ndarray,
     limit: float,
 ) -> tuple[float, float]:
-    """The arc table's lookup (``_ArcTable.clearance``): for each reading nearer than ``cap``,
+    """The arc table's lookup (``ArcTable.clearance``): for each reading nearer than ``cap``,
     the value after ``query[i, side] + d[i]`` in ``keys``, the smallest per side; ``limit``
     for both when no reading is that near."""
     left = _INF

@@ -1,14 +1,14 @@
 """``ramp``: today's innate parts combined by a fixed rule, with no learning at all.
 
 The honest baseline for learning (issue 27): the same innate parts the ``cm`` uses, with their
-current defaults (:class:`~controller.innate.ObstacleAvoidance` with its arc test, reversal
+current defaults (:class:`~controller.oa.ObstacleAvoidance` with its arc test, reversal
 test, scan memory and contact turn; the seeking behaviour, by default
 :class:`~controller.gap.GapSeeking`; the speed limiter), and instead of the coordination
 module one fixed switch. Each decision:
 
 1. OA and the seeking behaviour propose (``oa.perceive`` first, as every controller built on
    OA does); ``seek`` is ``"gap"`` (the open heading nearest the target) or ``"target"``
-   (:class:`~controller.innate.TargetSeeking`, the target's bearing);
+   (:class:`~controller.ts.TargetSeeking`, the target's bearing);
 2. the *path distance* ``f`` (m, from the robot's centre; 0 in contact, the SIP's stall), by
    ``path``:
 
@@ -22,7 +22,7 @@ module one fixed switch. Each decision:
 3. ``f < switch_distance`` (and OA has an opinion): OA alone steers, ``dhead = dhead_OA``;
 4. otherwise the output neuron with constant weights ``w_OA = 1 - seek_weight``, ``w_TS =
    seek_weight``: ``dhead = (w_OA s_OA dhead_OA + w_TS s_TS dhead_TS) / (w_OA s_OA + w_TS
-   s_TS)`` (:func:`~controller.innate.resolve`, ``s`` the proposals' strengths); at the
+   s_TS)`` (:func:`~controller.proposal.resolve`, ``s`` the proposals' strengths); at the
    default seek weight of 1 the seeking behaviour alone;
 5. ``limiter``: the speed capped by OA's free distance (:class:`~controller.limiter.SpeedLimiter`).
 
@@ -42,19 +42,14 @@ import math
 
 import numpy as np
 
-from .base import MAX_TURN, Action, Observation
+from .base import DEFAULT_SPEED, MAX_TURN, Action, Observation
 from .gap import GapSeeking
-from .innate import (
-    ARC_SHORT_DEG,
-    DEFAULT_SPEED,
-    FRONT_LIMIT,
-    MEMORY_CYCLES,
-    ObstacleAvoidance,
-    TargetSeeking,
-    innate_oa,
-    resolve,
-)
 from .limiter import SpeedLimiter
+from .oa import ARC_SHORT_DEG, ObstacleAvoidance, innate_oa
+from .oa_geometry import FRONT_LIMIT
+from .proposal import resolve
+from .scanmemory import MEMORY_CYCLES
+from .ts import TargetSeeking
 
 #: OA alone steers when the path ahead closes nearer than this (m): chosen with gap seeking on
 #: 40 BARN train worlds against 0.35 m and 0.7 m (0.7 m before, with TS on the bearing).

@@ -24,8 +24,8 @@ if TYPE_CHECKING:
 
 #: name -> (submodule of ``controller``, class).
 FACTORIES: dict[str, tuple[str, str]] = {
-    "oa": ("innate", "ObstacleAvoidance"),
-    "ts": ("innate", "TargetSeeking"),
+    "oa": ("oa", "ObstacleAvoidance"),
+    "ts": ("ts", "TargetSeeking"),
     "blend": ("innate", "FixedBlend"),
     "cm": ("cm", "CoordinationModule"),
     "cm-paper": ("cm_paper", "PaperCM"),

@@ -30,7 +30,8 @@ MAX_POINTS_PER_BEAM = 45
 #: :func:`median_ranges` may filter: neighbours then look at the same surface.
 DENSE_GAP = math.radians(1.0)
 #: A pose that moves more than this from one cycle to the next (m, rad) is a new odometry frame
-#: (a SETO, a reconnected robot), not motion: the memory starts again (as ``innate.ScanMemory``).
+#: (a SETO, a reconnected robot), not motion: the memory starts again (as
+#: ``scanmemory.ScanMemory``).
 MEMORY_JUMP = (0.5, math.radians(45.0))
 
 

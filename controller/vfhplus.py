@@ -50,9 +50,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base import MAX_TURN, Action, Observation
+from .base import DEFAULT_ROBOT_RADIUS, DEFAULT_SPEED, MAX_TURN, Action, Observation
 from .certainty import HIMM_HIT, HIMM_MAX, HIMM_MISS, CertaintyGrid
-from .innate import DEFAULT_ROBOT_RADIUS, DEFAULT_SPEED
 from .polar import valleys
 from .scanpoints import DENSE_GAP
 

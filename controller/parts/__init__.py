@@ -12,7 +12,7 @@ and the fuzzy neurons' form (:class:`Neurons`).
 The stages of one decision (``CoordinationModule.step``), with the parts that act there:
 
 1. **OA is built** with ``arc``, ``reversal``, ``memory`` and ``contact-turn`` (each an option of
-   :class:`~controller.innate.ObstacleAvoidance`);
+   :class:`~controller.oa.ObstacleAvoidance`);
 2. **propose**: OA and the seeking behaviour (TS on the target's bearing, or ``gap``'s open
    heading); ``hold`` stands OA's last turn in while OA proposes none, ``yield`` turns TS
    OA's way with the target behind;

@@ -7,7 +7,9 @@ from typing import TYPE_CHECKING, Any
 
 from ..base import Observation
 from ..gap import DEFAULT_LOOKAHEAD, DEFAULT_MARGIN, DEFAULT_STEP, GapSeeking
-from ..innate import ARC_SHORT_DEG, MEMORY_CYCLES, NO_BEHIND_YIELD, Proposal, ts_yield_behind
+from ..oa import ARC_SHORT_DEG
+from ..proposal import NO_BEHIND_YIELD, Proposal, ts_yield_behind
+from ..scanmemory import MEMORY_CYCLES
 from .base import Part, _check, _count
 
 if TYPE_CHECKING:
@@ -18,7 +20,7 @@ if TYPE_CHECKING:
 
 
 class OAOption(Part):
-    """An option of the innate OA (:class:`~controller.innate.ObstacleAvoidance`)."""
+    """An option of the innate OA (:class:`~controller.oa.ObstacleAvoidance`)."""
 
     def oa_options(self) -> dict[str, Any]:
         """The ObstacleAvoidance keyword arguments this part sets."""

@@ -8,8 +8,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..base import Observation
-from ..innate import FRONT_LIMIT, TIE_BREAKS, Proposal, oa_on_tie
 from ..limiter import DEFAULT_SLOW_DISTANCE, DEFAULT_SLOW_SPEED, DEFAULT_STOP_DISTANCE, SpeedLimiter
+from ..oa_geometry import FRONT_LIMIT
+from ..proposal import TIE_BREAKS, Proposal, oa_on_tie
 from .base import Part, _check, _count
 
 if TYPE_CHECKING:

@@ -87,7 +87,7 @@ def _loop(session: Any, robot: str, steps: int) -> tuple[float, dict[str, Any]]:
     """Run OA for ``steps`` lockstep cycles; return steps/s and the server's stats."""
     from hsoc.client.daemon import RunConfig, run_controller
     from hsoc.client.robot import RobotClient
-    from hsoc.controller.innate import ObstacleAvoidance
+    from hsoc.controller.oa import ObstacleAvoidance
 
     rc = RobotClient(session, robot, name="bench")
     try:

@@ -10,8 +10,8 @@ import pytest
 from hsoc.controller import MAX_TURN, Controller, FixedBlend, Observation, registry
 from hsoc.controller.cm import CoordinationModule, SectorPool
 from hsoc.controller.fields import decode_bearing
-from hsoc.controller.innate import Proposal, ts_yield_behind
 from hsoc.controller.parts import FORMS, REFLEX_SILENT, Reflex, Switch
+from hsoc.controller.proposal import Proposal, ts_yield_behind
 
 MAX_RANGE = 5.0
 LASER = np.linspace(-math.pi / 2, math.pi / 2, 361).astype(np.float32)

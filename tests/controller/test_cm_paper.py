@@ -16,7 +16,8 @@ from hsoc.bench.experiments import run_episode
 from hsoc.controller import MAX_TURN, Action, Observation, registry
 from hsoc.controller.cm import CoordinationModule
 from hsoc.controller.cm_paper import ADDITIONS_OFF, PAPER_EVENTS, PAPER_PARAM_NAMES, PaperCM
-from hsoc.controller.innate import ObstacleAvoidance, Proposal, resolve
+from hsoc.controller.oa import ObstacleAvoidance
+from hsoc.controller.proposal import Proposal, resolve
 from hsoc.controller.state import StateError, load_controller
 
 MAX_RANGE = 5.0

@@ -9,9 +9,9 @@ import pytest
 
 from hsoc.controller.base import MAX_TURN, Observation
 from hsoc.controller.gap import GapSeeking
-from hsoc.controller.innate import TargetSeeking
 from hsoc.controller.limiter import SpeedLimiter
 from hsoc.controller.ramp import Ramp
+from hsoc.controller.ts import TargetSeeking
 
 LASER = np.radians(np.linspace(-90.0, 90.0, 361))
 

@@ -25,13 +25,8 @@ from hsoc.controller.base import SameAngles
 from hsoc.controller.baselines import PriorityArbitration
 from hsoc.controller.cm import CoordinationModule
 from hsoc.controller.fields import target_direction_field
-from hsoc.controller.innate import (
-    ARC_LIMIT,
-    TURN_MARGIN,
-    arc_points,
-    arc_touches,
-    reversal_path,
-)
+from hsoc.controller.oa import TURN_MARGIN
+from hsoc.controller.oa_geometry import ARC_LIMIT, arc_points, arc_touches, reversal_path
 
 MAX_RANGE = 5.0
 LASER = np.linspace(-math.pi / 2, math.pi / 2, 361).astype(np.float32)

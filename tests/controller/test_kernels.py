@@ -14,14 +14,9 @@ import pytest
 
 from hsoc.controller import kernels
 from hsoc.controller.cm import SectorPool
-from hsoc.controller.innate import (
-    _FAR,
-    ARC_LIMIT,
-    ObstacleAvoidance,
-    _arc_table,
-    _BeamGeometry,
-)
 from hsoc.controller.networks import FuzzyNetwork
+from hsoc.controller.oa import ObstacleAvoidance
+from hsoc.controller.oa_geometry import ARC_LIMIT, FAR, BeamGeometry, arc_table
 
 RNG_SEEDS = range(40)
 LASER = np.radians(np.linspace(-90.0, 90.0, 361)).astype(np.float32)
@@ -49,15 +44,15 @@ def scan(rng: np.random.Generator, n: int, dtype: type = np.float32) -> np.ndarr
 @pytest.mark.parametrize("angles", [LASER, SONAR, RING], ids=["laser", "sonar", "ring"])
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
 def test_front_readings(angles: np.ndarray, dtype: type) -> None:
-    g = _BeamGeometry(angles)
+    g = BeamGeometry(angles)
     for seed in RNG_SEEDS:
         rng = np.random.default_rng(seed)
         r = scan(rng, angles.size, dtype)
         for max_range in (8.0, 8.1, 50.0):
             d = r if g.all_front else r[g.front]
-            want = np.where(d < max_range, d, _FAR).astype(np.float64, copy=False)
+            want = np.where(d < max_range, d, FAR).astype(np.float64, copy=False)
             top = np.float32(max_range) if r.dtype == np.float32 else max_range
-            got = kernels.front_readings(r, g.front, g.all_front, top, _FAR)
+            got = kernels.front_readings(r, g.front, g.all_front, top, FAR)
             assert got.dtype == np.float64
             assert same(got, want)
 
@@ -65,14 +60,14 @@ def test_front_readings(angles: np.ndarray, dtype: type) -> None:
 @pytest.mark.parametrize("angles", [LASER, SONAR, RING], ids=["laser", "sonar", "ring"])
 def test_corridor_and_rooms(angles: np.ndarray) -> None:
     oa = ObstacleAvoidance()
-    g = _BeamGeometry(angles)
+    g = BeamGeometry(angles)
     sides = np.stack((g.left, g.right)).astype(np.float64)
     sin_sides = np.stack((g.sin_left, g.sin_right))
     hw, bw, band, reach = oa._half_width, oa._body_width, oa._band, oa.reach
     for seed in RNG_SEEDS:
         rng = np.random.default_rng(seed)
         r = np.abs(scan(rng, angles.size, np.float64)) * rng.uniform(0.0, 0.4)
-        d = np.where(r < 5.0, r, _FAR)[g.front]
+        d = np.where(r < 5.0, r, FAR)[g.front]
         lateral, forward = d * g.lat, d * g.fwd
         blocking = lateral < bw
         free = float(np.minimum.reduce(forward, where=blocking, initial=math.inf))
@@ -87,24 +82,24 @@ def test_corridor_and_rooms(angles: np.ndarray) -> None:
 
 
 def test_corridor_with_nothing_near() -> None:
-    g = _BeamGeometry(LASER)
-    d = np.full(LASER.size, _FAR)
+    g = BeamGeometry(LASER)
+    d = np.full(LASER.size, FAR)
     got = kernels.corridor(d, g.lat, g.fwd, g.left, g.right, 0.3, 0.5, 0.2, 2.0)
-    assert got == (_FAR, _FAR, 0.0, 0.0)
+    assert got == (FAR, FAR, 0.0, 0.0)
 
 
 @pytest.mark.parametrize("angles", [LASER, SONAR], ids=["laser", "sonar"])
 def test_arc_clearance_is_the_searchsorted_lookup(angles: np.ndarray) -> None:
     oa = ObstacleAvoidance()
-    g = _BeamGeometry(angles)
-    table = _arc_table(g, oa.turn_radius, oa._arc_touch)
+    g = BeamGeometry(angles)
+    table = arc_table(g, oa.turn_radius, oa._arc_touch)
     hits = 0
     for seed in RNG_SEEDS:
         rng = np.random.default_rng(seed)
         d = rng.uniform(0.0, 1.2 * table.cap, angles.size)
-        d[rng.uniform(size=d.size) < 0.5] = _FAR
+        d[rng.uniform(size=d.size) < 0.5] = FAR
         if seed == 0:
-            d[:] = _FAR  # nothing near: the whole half turn on both sides
+            d[:] = FAR  # nothing near: the whole half turn on both sides
         near = d < table.cap
         if near.any():
             keys = table._query[near] + d[near][:, None]

@@ -29,7 +29,8 @@ from zenoh_helpers import (
 
 from hsoc.client.daemon import RunConfig, run_controller
 from hsoc.client.robot import RobotClient
-from hsoc.controller.innate import ObstacleAvoidance, TargetSeeking
+from hsoc.controller.oa import ObstacleAvoidance
+from hsoc.controller.ts import TargetSeeking
 from hsoc.protocol.zconf import ZenohOptions, open_session
 from hsoc.server.core import RobotServer
 from hsoc.server.sim import Simulator, load_world

@@ -130,7 +130,7 @@ def test_a_client_releases_control_by_close_not_by_vanishing(clock: str) -> None
     their STOP and CLOSE refused, and 2 of 5 `hsoc client` runs against a realtime server
     (measured 2026-12-20)."""
     from hsoc.client.daemon import RunConfig, run_controller
-    from hsoc.controller.innate import ObstacleAvoidance
+    from hsoc.controller.oa import ObstacleAvoidance
 
     port = free_port()
     extra = ("--speedup", "5") if clock == "realtime" else ()
