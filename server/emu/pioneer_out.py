@@ -31,7 +31,7 @@ SONAR_CONE_DEG = 25.0
 SONAR_MAX_M = 5.0
 #: Preference when the simulator publishes more than one scan.
 _SONAR_SOURCES = ("sonar", "laser", "ideal")
-#: AMRISim's watchdog default (ms): reported in CONFIGpac.
+#: AMRISim's watchdog default (s): reported in CONFIGpac in ms.
 DEFAULT_WATCHDOG_S = 2.0
 #: Readings per simulated-laser packet (0x60): 11 header bytes + 2 per reading stay under 200.
 SIM_LASER_CHUNK = 90
