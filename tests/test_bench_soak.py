@@ -16,7 +16,9 @@ from typing import Any
 
 import pytest
 
+from hsoc.bench import procs
 from hsoc.bench import soak as bench_soak
+from hsoc.bench.soak_listener import Listener
 
 ROOT = Path(__file__).resolve().parent.parent
 VIEWERS = 2
@@ -102,13 +104,13 @@ def test_bad_arguments_are_refused_with_a_message() -> None:
 
 
 def test_rss_and_cpu_of_a_process() -> None:
-    kib = bench_soak.rss_kib(os.getpid())
+    kib = procs.rss_kib(os.getpid())
     assert kib is not None and kib > 1000
-    cpu = bench_soak.cpu_s(os.getpid())
+    cpu = procs.cpu_s(os.getpid())
     assert cpu is not None and cpu > 0
     gone = subprocess.Popen([sys.executable, "-c", "pass"])
     gone.wait()
-    assert bench_soak.rss_kib(gone.pid) is None and bench_soak.cpu_s(gone.pid) is None
+    assert procs.rss_kib(gone.pid) is None and procs.cpu_s(gone.pid) is None
 
 
 def test_the_listener_counts_commands_and_sees_a_missing_one() -> None:
@@ -120,7 +122,7 @@ def test_the_listener_counts_commands_and_sees_a_missing_one() -> None:
 
     s = open_session(ZenohOptions(listen=[], connect=[]))
     try:
-        lis = bench_soak._Listener(s, "rx", "soak.")
+        lis = Listener(s, "rx", "soak.")
         pub = s.declare_publisher(keys.cmd("rx", "soak.a1"))
         web = s.declare_publisher(keys.cmd("rx", "web-alice"))
         pub.put(encode(Command(cmd=Cmd.OPEN, client="soak.a1", n=1)))

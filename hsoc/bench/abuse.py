@@ -48,7 +48,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any, TextIO
 
-from hsoc.bench.soak import cpu_s, rss_kib
+from hsoc.bench.procs import cpu_s, rss_kib
 
 ROOT = Path(__file__).resolve().parents[2]
 ROBOT = "r1"

@@ -16,7 +16,7 @@ import pytest
 import zenoh
 from zenoh_helpers import free_port, session_to, start_server, stderr_of, stop, wait_until
 
-from hsoc.bench.soak import rss_kib
+from hsoc.bench.procs import rss_kib
 from hsoc.client.robot import RobotClient
 from hsoc.protocol import Cmd, Command, Event, EventKind, Sip, decode, encode, keys
 from hsoc.server.core import BAD_EVENTS_PER_S

@@ -17,7 +17,7 @@ import websockets
 from web_helpers import start_web
 from zenoh_helpers import free_port, stop
 
-from hsoc.bench.soak import rss_kib
+from hsoc.bench.procs import rss_kib
 
 pytestmark = pytest.mark.timeout(120)
 
