@@ -17,9 +17,10 @@ from typing import Any
 import pytest
 
 from hsoc.bench import abuse as bench_abuse
+from hsoc.bench.abuse_attacks import ATTACKS, parse_attacks
 
 ROOT = Path(__file__).resolve().parent.parent
-PHASES = ["quiet", *(a.name for a in bench_abuse.ATTACKS), "quiet again"]
+PHASES = ["quiet", *(a.name for a in ATTACKS), "quiet again"]
 
 
 @pytest.fixture(scope="module")
@@ -77,7 +78,7 @@ def test_every_attack_is_counted_where_it_belongs(abuse: dict[str, Any]) -> None
     for name in ("quiet", "quiet again"):
         assert by[name]["attack"] is None
         assert all(v == 0 for v in by[name]["server_counted"].values()), by[name]
-    for a in bench_abuse.ATTACKS:
+    for a in ATTACKS:
         att = by[a.name]["attack"]
         assert att["sent"] > 0 and att["senders"] == a.senders and att["cpu_pct"] >= 0
         # every hostile message was dropped or refused (a batch is refused once a command)
@@ -95,9 +96,9 @@ def test_every_attack_is_counted_where_it_belongs(abuse: dict[str, Any]) -> None
 
 def test_unknown_attacks_and_bad_durations_are_refused() -> None:
     with pytest.raises(ValueError, match="unknown attack"):
-        bench_abuse.parse_attacks("oversize,nope")
-    assert [a.name for a in bench_abuse.parse_attacks("fuzz,oversize")] == ["fuzz", "oversize"]
-    assert bench_abuse.parse_attacks(None) == list(bench_abuse.ATTACKS)
+        parse_attacks("oversize,nope")
+    assert [a.name for a in parse_attacks("fuzz,oversize")] == ["fuzz", "oversize"]
+    assert parse_attacks(None) == list(ATTACKS)
     assert bench_abuse.main_abuse(0, None, True) == 2
     assert bench_abuse.main_abuse(1, "nope", True) == 2
 
