@@ -11,7 +11,7 @@ from typing import Any
 import pytest
 
 from hsoc.bench import ablate as ba
-from hsoc.bench import experiments as ex
+from hsoc.bench.specs import make_controller, parse_spec
 
 BARN = Path(__file__).resolve().parent / "data" / "barn"
 
@@ -28,7 +28,7 @@ def test_the_cells_are_the_factorial_and_one_left_out_at_a_time() -> None:
     assert offs["cm"] == frozenset()
     frozen = next(spec for spec, off in offs.items() if off == {"learning"})
     assert frozen == 'cm:{"learning": false}'
-    ctl = ex.make_controller(ex.parse_spec(frozen))
+    ctl = make_controller(parse_spec(frozen))
     assert ctl.learning is False  # the spec freezes it
     both = next(spec for spec, off in offs.items() if off == {"gap", "learning"})
     assert json.loads(both.partition(":")[2]) == {"learning": False, "without": ["gap"]}

@@ -17,8 +17,9 @@ from typing import Any
 
 import pytest
 
-from hsoc.bench import experiments as ex
 from hsoc.bench import paper as bp
+from hsoc.bench.grid import MAX_WORKERS
+from hsoc.bench.summary import learning_curve
 
 ROOT = Path(__file__).resolve().parent.parent
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -52,7 +53,7 @@ def test_the_json_document_has_every_table_and_the_checks(
     doc, _, _ = quick
     assert doc["bench"] == "paper"
     assert doc["meta"]["plan"]["seeds"] == list(bp.QUICK.seeds)
-    assert doc["meta"]["workers"] <= ex.MAX_WORKERS
+    assert doc["meta"]["workers"] <= MAX_WORKERS
     assert doc["paper"]["III"]["RS/laser"] == {"captures": 15, "collisions": 9}
     configs = set(bp.CONFIG_LABELS.values())
     for table, rows in bp.TABLE_ROWS.items():
@@ -215,9 +216,9 @@ def test_json_mode_keeps_stdout_clean(quick: tuple[dict[str, Any], Path, str]) -
 
 def test_learning_curve_of_one_run() -> None:
     run = {"curve": [(10, 0, 1), (20, 1, 1), (30, 1, 2), (40, 2, 3)], "collisions": 4}
-    assert ex.learning_curve(run) == [1, 3, 4]  # at the 1st capture, the 2nd, the end
-    assert ex.learning_curve({"curve": [], "collisions": 0}) == [0]
-    assert ex.learning_curve({"curve": [(5, 0, 1)], "collisions": 1}) == [1]
+    assert learning_curve(run) == [1, 3, 4]  # at the 1st capture, the 2nd, the end
+    assert learning_curve({"curve": [], "collisions": 0}) == [0]
+    assert learning_curve({"curve": [(5, 0, 1)], "collisions": 1}) == [1]
 
 
 def test_the_pareto_verdict() -> None:

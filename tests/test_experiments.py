@@ -7,11 +7,17 @@ from pathlib import Path
 import pytest
 
 from hsoc.bench import experiments as ex
+from hsoc.bench.configs import CONFIGS
+from hsoc.bench.decision import bench_cm_decision
+from hsoc.bench.episode import STEP_BUDGET, run_episode
+from hsoc.bench.grid import MAX_WORKERS, run_grid
+from hsoc.bench.specs import make_controller, parse_spec, spec_label
+from hsoc.bench.summary import ablation_table, format_table, sign_test, summarise
 from hsoc.controller.cm import CoordinationModule
 
 
 def test_a_run_reports_what_the_tables_need() -> None:
-    r = ex.run_episode("table3", "laser", "ideal", "blend", 0, steps_budget=300)
+    r = run_episode("table3", "laser", "ideal", "blend", 0, steps_budget=300)
     for key in (
         "captures",
         "collisions",
@@ -34,55 +40,55 @@ def test_a_run_reports_what_the_tables_need() -> None:
 
 
 def test_runs_are_deterministic_and_seeds_jitter_the_start() -> None:
-    a = ex.run_episode("open", "sonar", "realistic", "ts", 3, steps_budget=400, trace=True)
-    b = ex.run_episode("open", "sonar", "realistic", "ts", 3, steps_budget=400, trace=True)
-    c = ex.run_episode("open", "sonar", "realistic", "ts", 0, steps_budget=400, trace=True)
+    a = run_episode("open", "sonar", "realistic", "ts", 3, steps_budget=400, trace=True)
+    b = run_episode("open", "sonar", "realistic", "ts", 3, steps_budget=400, trace=True)
+    c = run_episode("open", "sonar", "realistic", "ts", 0, steps_budget=400, trace=True)
     assert a["trajectory"] == b["trajectory"]
     assert a["trajectory"][0] != c["trajectory"][0]
-    plain = ex.run_episode("open", "laser", "ideal", "ts", 5, steps_budget=5, start_jitter=None)
+    plain = run_episode("open", "laser", "ideal", "ts", 5, steps_budget=5, start_jitter=None)
     assert plain["path_length"] == pytest.approx(5 * 0.03)
 
 
 def test_a_learning_controller_instance_carries_its_experience(tmp_path: Path) -> None:
     cm = CoordinationModule()
-    first = ex.run_episode("table2", "laser", "ideal", cm, 0, steps_budget=600)
+    first = run_episode("table2", "laser", "ideal", cm, 0, steps_budget=600)
     # it learned on the way: captures (TA, TD)
     assert first["captures"] >= 1 and first["learning"] is True
     learned = (cm.captures, cm.ta.size, cm.td.size)
     assert cm.ta.size >= 1
-    ex.run_episode("table2", "laser", "ideal", cm, 0, steps_budget=200, learning=False)
+    run_episode("table2", "laser", "ideal", cm, 0, steps_budget=200, learning=False)
     assert (cm.captures, cm.ta.size, cm.td.size) == learned and cm.learning is False
     path = tmp_path / "s.state"
     cm.learning = True
-    ex.run_episode("table2", "laser", "ideal", cm, 0, steps_budget=50, save_state=path)
-    again = ex.run_episode("table2", "laser", "ideal", "cm", 0, steps_budget=50, state=path)
+    run_episode("table2", "laser", "ideal", cm, 0, steps_budget=50, save_state=path)
+    again = run_episode("table2", "laser", "ideal", "cm", 0, steps_budget=50, state=path)
     assert again["neurons"]["TA"] >= 1
     with pytest.raises(TypeError, match="no learned state"):
-        ex.run_episode("open", "laser", "ideal", "ts", 0, steps_budget=5, save_state=path)
+        run_episode("open", "laser", "ideal", "ts", 0, steps_budget=5, save_state=path)
 
 
 def test_specs_with_overrides_are_labelled() -> None:
     spec = ("cm", {"vigilance": 0.8, "credit.history": 3})
-    assert ex.spec_label(spec) == "cm[credit.history=3,vigilance=0.8]"
-    assert ex.spec_label(("cm", {"without": ["hold", "yield"]})) == "cm[without=hold+yield]"
-    ctl = ex.make_controller(spec)
+    assert spec_label(spec) == "cm[credit.history=3,vigilance=0.8]"
+    assert spec_label(("cm", {"without": ["hold", "yield"]})) == "cm[without=hold+yield]"
+    ctl = make_controller(spec)
     assert isinstance(ctl, CoordinationModule) and ctl.vigilance == 0.8
-    r = ex.run_episode("open", "laser", "ideal", spec, 0, steps_budget=10)
+    r = run_episode("open", "laser", "ideal", spec, 0, steps_budget=10)
     assert r["controller"] == "cm[credit.history=3,vigilance=0.8]"
 
 
 def test_a_grid_in_two_spawned_workers_matches_the_serial_one() -> None:
     kw = {"configs": [("laser", "ideal"), ("sonar", "realistic")], "steps_budget": 150}
-    serial = ex.run_grid(["table2"], ["ts", "oa"], [0], workers=1, **kw)  # type: ignore[arg-type]
-    parallel = ex.run_grid(["table2"], ["ts", "oa"], [0], workers=2, **kw)  # type: ignore[arg-type]
+    serial = run_grid(["table2"], ["ts", "oa"], [0], workers=1, **kw)  # type: ignore[arg-type]
+    parallel = run_grid(["table2"], ["ts", "oa"], [0], workers=2, **kw)  # type: ignore[arg-type]
     strip = [{k: v for k, v in r.items() if k != "elapsed_s"} for r in serial]
     assert strip == [{k: v for k, v in r.items() if k != "elapsed_s"} for r in parallel]
     assert [r["controller"] for r in serial] == ["ts", "oa", "ts", "oa"]
-    summary = ex.summarise(serial)
+    summary = summarise(serial)
     assert len(summary) == 4 and summary[0]["captures"]["median"] == 0.0
-    table = ex.format_table(summary)
+    table = format_table(summary)
     assert "table2" in table and "ideal/laser" in table
-    lines = ex.ablation_table(serial)
+    lines = ablation_table(serial)
     assert {line["setting"] for line in lines} == {"ts", "oa"}
 
 
@@ -92,31 +98,31 @@ def test_the_grid_table_keeps_a_median_between_two_counts() -> None:
     runs = [
         {**r, "collisions": c, "collisions_first_half": c}
         for r, c in zip(
-            ex.run_grid(["open"], ["ts"], [0, 1], configs=[("laser", "ideal")], steps_budget=5),
+            run_grid(["open"], ["ts"], [0, 1], configs=[("laser", "ideal")], steps_budget=5),
             (0, 1),
             strict=True,
         )
     ]
-    (row,) = ex.format_table(ex.summarise(runs)).splitlines()[2:]
+    (row,) = format_table(summarise(runs)).splitlines()[2:]
     assert "0.5 [0-1]" in row and "0 [0-0]" in row
 
 
 def test_the_step_budget_and_configurations_are_named_constants() -> None:
-    assert 6000 <= ex.STEP_BUDGET <= 10000
-    assert set(ex.CONFIGS) == {(g, m) for g in ("laser", "sonar") for m in ("ideal", "realistic")}
-    assert ex.MAX_WORKERS == 2
+    assert 6000 <= STEP_BUDGET <= 10000
+    assert set(CONFIGS) == {(g, m) for g in ("laser", "sonar") for m in ("ideal", "realistic")}
+    assert MAX_WORKERS == 2
 
 
 def test_decision_timing_helper_reports_microseconds() -> None:
-    b = ex.bench_cm_decision(neurons=20, decisions=50)
+    b = bench_cm_decision(neurons=20, decisions=50)
     assert b["neurons"] == 20.0 and b["beams"] == 361.0
     assert 0.0 < b["decision_us_median"] <= b["decision_us_p90"]
     assert b["learn_us_median"] > 0.0
     # the CM's parameters reach the module timed: the arc test off, and a bad value refused
-    arc = ex.bench_cm_decision(neurons=5, decisions=20, rounds=1, params={"without": ["arc"]})
+    arc = bench_cm_decision(neurons=5, decisions=20, rounds=1, params={"without": ["arc"]})
     assert arc["decision_us_median"] > 0.0
     with pytest.raises(ValueError, match="vigilance"):
-        ex.bench_cm_decision(neurons=5, decisions=20, rounds=1, params={"vigilance": 2.0})
+        bench_cm_decision(neurons=5, decisions=20, rounds=1, params={"vigilance": 2.0})
 
 
 def test_the_harness_is_the_client_over_zenoh_number_for_number() -> None:
@@ -136,7 +142,7 @@ def test_the_harness_is_the_client_over_zenoh_number_for_number() -> None:
         b = run_client(port, "--controller", "cm", "--steps", str(steps), "--seed", "1")
     finally:
         _, err = stop(proc)
-    a = ex.run_episode(world, ranger, model, "cm", 1, steps_budget=steps, start_jitter=None)
+    a = run_episode(world, ranger, model, "cm", 1, steps_budget=steps, start_jitter=None)
     keys = ("captures", "collisions", "steps", "targets_total")
     # the whole client record and the server's log, should they ever differ
     assert {k: a[k] for k in keys} == {k: b[k] for k in keys}, (b, err[-3000:])
@@ -150,10 +156,10 @@ def test_the_sign_test_pairs_runs_by_pareto() -> None:
     """A pair is A's if A has as many captures and fewer collisions (or more and no more), B's
     the reverse, else neither; p is P(at least A's wins) of a fair coin over the decided pairs."""
     pairs = [((15, 0), (15, 2)), ((15, 1), (15, 1)), ((14, 0), (15, 3)), ((15, 0), (14, 0))]
-    assert ex.sign_test(pairs) == (2, 0, 2, 0.25)  # 2 of 2: 1/4
-    assert ex.sign_test([((15, 3), (15, 0))] * 3) == (0, 3, 0, 1.0)
-    assert ex.sign_test([((15, 0), (15, 1))] * 10) == (10, 0, 0, 0.00098)  # 2**-10
-    assert ex.sign_test([]) == (0, 0, 0, 1.0)  # nothing decided: no evidence
+    assert sign_test(pairs) == (2, 0, 2, 0.25)  # 2 of 2: 1/4
+    assert sign_test([((15, 3), (15, 0))] * 3) == (0, 3, 0, 1.0)
+    assert sign_test([((15, 0), (15, 1))] * 10) == (10, 0, 0, 0.00098)  # 2**-10
+    assert sign_test([]) == (0, 0, 0, 1.0)  # nothing decided: no evidence
 
 
 def test_the_grid_command_runs_specs_from_the_command_line(
@@ -171,14 +177,14 @@ def test_the_grid_command_runs_specs_from_the_command_line(
         "table2 ts vs oa[reach=1.2], run against run: ts better 0, oa[reach=1.2] better 4, "
         "neither 0; sign test p = 1" in out
     )
-    assert ex.parse_spec('cm:{"monotony.steps": 100}') == ("cm", {"monotony.steps": 100})
+    assert parse_spec('cm:{"monotony.steps": 100}') == ("cm", {"monotony.steps": 100})
     for bad, why in (
         ("nosuch", "unknown controller"),
         ("cm:{oops", "not JSON"),
         ("cm:[1]", "JSON object"),
     ):
         with pytest.raises(ValueError, match=why):
-            ex.parse_spec(bad)
+            parse_spec(bad)
     with pytest.raises(SystemExit):
         ex.main(["grid", "--worlds", "atlantis"])
     assert "atlantis: no such world" in capsys.readouterr().err

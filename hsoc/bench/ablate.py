@@ -32,9 +32,9 @@ import time
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from hsoc.bench import experiments as ex
 from hsoc.bench import navigate as nav
 from hsoc.bench.corpus import CorpusError
+from hsoc.bench.grid import MAX_WORKERS
 from hsoc.bench.paper import Progress, _write_json, rewrite_block
 from hsoc.controller.parts import CATALOGUE, DEFAULT_PARTS, droppable
 
@@ -266,7 +266,7 @@ def main(
     as_json: bool = False,
     markdown: bool = False,
     out_dir: str | None = None,
-    workers: int = ex.MAX_WORKERS,
+    workers: int = MAX_WORKERS,
     barn_dir: str | None = None,
     doc_file: str | None = None,
 ) -> int:

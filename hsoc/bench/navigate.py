@@ -44,9 +44,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from hsoc.bench import experiments as ex
+from hsoc.bench.configs import CONFIGS
 from hsoc.bench.corpus import SPLIT, CorpusError, WorldSpec, evenly, resolve
+from hsoc.bench.episode import run_episode
+from hsoc.bench.grid import MAX_WORKERS, map_cells
 from hsoc.bench.paper import CONFIG_LABELS, Progress, _write_json, rewrite_block
+from hsoc.bench.specs import make_controller, parse_spec
+from hsoc.bench.summary import sign_test
 
 #: The controllers a navigation bench compares, when they are registered.
 CONTROLLERS = ("cm", "cm-paper", "ramp", "priority", "vfh", "vfhplus", "dwa")
@@ -132,10 +136,10 @@ def make_plan(
         chosen = tuple(c for c in CONTROLLERS if c in known)
     else:
         for c in controllers:  # a name, or name:{json parameters}; ValueError says which
-            ex.parse_spec(c)
+            parse_spec(c)
         chosen = tuple(controllers)
     specs = resolve(corpus, barn_dir=barn_dir)  # after the names: a typo is told at once
-    cfgs = tuple(configs) if configs is not None else ex.CONFIGS
+    cfgs = tuple(configs) if configs is not None else CONFIGS
     if quick:
         specs = evenly(specs, QUICK_WORLDS)
         cfgs = tuple(c for c in cfgs if c in QUICK_CONFIGS) or cfgs[:1]
@@ -149,7 +153,7 @@ def make_plan(
     both = sorted({w.name for w in specs} & {w.name for w in train_specs})
     if both:
         raise ValueError(f"train and test worlds overlap: {', '.join(both[:5])}")
-    learners = [c for c in chosen if hasattr(ex.make_controller(ex.parse_spec(c)), "save")]
+    learners = [c for c in chosen if hasattr(make_controller(parse_spec(c)), "save")]
     if not learners:
         raise ValueError("--train needs a learning controller (cm, cm-paper)")
     trained = tuple((f"{c}@{train}", c) for c in learners)
@@ -241,11 +245,11 @@ def episode(world: Any, cell: tuple[Any, ...]) -> dict[str, Any]:
     controller it is (``spec``) and the state file it starts from."""
     name, ctl, ranger, model, seed, budget, shortest, reference = cell[:8]
     spec, state = cell[8:] if len(cell) > 8 else (ctl, None)
-    r = ex.run_episode(
+    r = run_episode(
         world,
         ranger,
         model,
-        ex.parse_spec(spec),
+        parse_spec(spec),
         seed,
         steps_budget=budget,
         start_jitter=None,
@@ -281,12 +285,12 @@ def train_one(job: tuple[str, str, str, tuple[WorldSpec, ...], int, str]) -> dic
     order (seed = its index, no start jitter, learning on, going on after a collision), then
     saves its state to ``path``; what it met on the way."""
     spec, ranger, model, train_worlds, budget, path = job
-    ctl = ex.make_controller(ex.parse_spec(spec))
+    ctl = make_controller(parse_spec(spec))
     captures = collisions = 0
     for i, ws in enumerate(train_worlds):
         world = _world(ws)
         steps = budget if ws.barn_index is not None else world_budget(budget, ws.reference_m)
-        r = ex.run_episode(world, ranger, model, ctl, i, steps_budget=steps, start_jitter=None)
+        r = run_episode(world, ranger, model, ctl, i, steps_budget=steps, start_jitter=None)
         captures += r["captures"]
         collisions += r["collisions"]
     ctl.save(path)  # type: ignore[attr-defined]
@@ -303,7 +307,7 @@ def train_one(job: tuple[str, str, str, tuple[WorldSpec, ...], int, str]) -> dic
 def train_all(
     plan: Plan,
     folder: str,
-    workers: int = ex.MAX_WORKERS,
+    workers: int = MAX_WORKERS,
     progress: Callable[[int, int], None] | None = None,
 ) -> tuple[dict[tuple[str, str, str], str], list[dict[str, Any]]]:
     """Every trained arm's state per configuration, learned in ``folder``: (label, ranger,
@@ -316,7 +320,7 @@ def train_all(
             path = os.path.join(folder, f"{safe}.state")
             jobs.append((spec, ranger, model, plan.train_worlds, plan.budget, path))
             where[(label, ranger, model)] = path
-    met = ex.map_cells(train_one, jobs, workers=workers, progress=progress)
+    met = map_cells(train_one, jobs, workers=workers, progress=progress)
     return where, met
 
 
@@ -363,16 +367,16 @@ def _cells(
 
 def run_local(
     plan: Plan,
-    workers: int = ex.MAX_WORKERS,
+    workers: int = MAX_WORKERS,
     progress: Callable[[int, int], None] | None = None,
     states: Mapping[tuple[str, str, str], str] | None = None,
 ) -> tuple[dict[str, dict[str, Any]], list[dict[str, Any]]]:
     """Analyse every world, then run every cell in up to ``workers`` local processes
     (``states``: the trained arms' state files, :func:`train_all`)."""
-    infos = ex.map_cells(analyse, list(plan.worlds), workers=workers)
+    infos = map_cells(analyse, list(plan.worlds), workers=workers)
     worlds = {i["name"]: i for i in infos}
     cells = _cells(plan, worlds, states)
-    runs = ex.map_cells(_local_cell, cells, workers=workers, progress=progress)
+    runs = map_cells(_local_cell, cells, workers=workers, progress=progress)
     return worlds, runs
 
 
@@ -670,7 +674,7 @@ def _pair_rows(doc: Mapping[str, Any]) -> tuple[list[str], list[list[str]]]:
         for ranger, model in sorted({(k[1], k[2]) for k in by}):
             pairs = [(v[a], v[b]) for k, v in by.items() if k[1:3] == (ranger, model)]
             pairs = [(x, y) for x, y in pairs if x is not None and y is not None]
-            better, worse, neither, p = ex.sign_test(pairs)
+            better, worse, neither, p = sign_test(pairs)
             rows.append(
                 [
                     f"{a} vs {b}",
@@ -813,7 +817,7 @@ def main(
     as_json: bool = False,
     markdown: bool = False,
     out_dir: str | None = None,
-    workers: int = ex.MAX_WORKERS,
+    workers: int = MAX_WORKERS,
     cluster: str | None = None,
     cluster_timeout: float | None = None,
     barn_dir: str | None = None,
@@ -866,7 +870,7 @@ def main(
                         plan, out_dir or folder, workers, Progress("bench navigate: train")
                     )
                 worlds, runs = run_local(plan, workers, progress, states)
-            engine = f"{min(workers, ex.MAX_WORKERS)} local processes"
+            engine = f"{min(workers, MAX_WORKERS)} local processes"
     except (ConnectionError, ImportError, OSError) as e:
         print(f"hsoc bench navigate: {e}", file=sys.stderr)
         return 2

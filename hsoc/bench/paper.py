@@ -50,6 +50,11 @@ from dataclasses import asdict, dataclass, replace
 from typing import IO, Any
 
 from hsoc.bench import experiments as ex
+from hsoc.bench.configs import CONFIGS
+from hsoc.bench.decision import bench_cm_decision
+from hsoc.bench.episode import STEP_BUDGET, STUCK_STEPS, run_episode
+from hsoc.bench.grid import MAX_WORKERS, map_cells
+from hsoc.bench.summary import learning_curve, sign_test
 
 #: The configurations as the paper names them: (ranger, model) -> label.
 CONFIG_LABELS: dict[tuple[str, str], str] = {
@@ -135,13 +140,13 @@ class Plan:
     transfer_steps: int
     bench_decisions: int
     bench_rounds: int
-    stuck_steps: int = ex.STUCK_STEPS
+    stuck_steps: int = STUCK_STEPS
 
 
 #: The full run: held-out seeds 10..19 (the defaults were tuned on 0..4), Table I for 5000 steps
 #: (150 m of exploring, as tests/integration), Table II for 3000, the 15-target runs for
 #: ``STEP_BUDGET``.
-FULL = Plan(ex.REPORT_SEEDS, 5000, 3000, ex.STEP_BUDGET, ex.STEP_BUDGET, 2000, 5)
+FULL = Plan(ex.REPORT_SEEDS, 5000, 3000, STEP_BUDGET, STEP_BUDGET, 2000, 5)
 #: ``--quick``: two seeds and short budgets, a smoke run of the whole pipeline.
 QUICK = Plan((10, 11), 600, 500, 900, 900, 300, 2)
 
@@ -197,7 +202,7 @@ def _episode_cell(args: tuple[Any, ...]) -> list[dict[str, Any]]:
     table, world, ranger, model, spec, seed, budget, stuck = args
     # Table I is exploration: the whole budget, after the room's targets too (--keep-going)
     keep = table == "I"
-    r = ex.run_episode(world, ranger, model, spec, seed, budget, stuck_steps=stuck, keep_going=keep)
+    r = run_episode(world, ranger, model, spec, seed, budget, stuck_steps=stuck, keep_going=keep)
     r["table"] = table
     return [r]
 
@@ -226,7 +231,7 @@ def _cells(plan: Plan) -> list[tuple[Callable[[Any], list[dict[str, Any]]], tupl
     long: list[tuple[Callable[[Any], list[dict[str, Any]]], tuple[Any, ...]]] = []
     short: list[tuple[Callable[[Any], list[dict[str, Any]]], tuple[Any, ...]]] = []
     stuck = plan.stuck_steps
-    for ranger, model in ex.CONFIGS:
+    for ranger, model in CONFIGS:
         for seed in plan.seeds:
             chain.append(
                 (
@@ -262,16 +267,16 @@ def _run_cell(job: tuple[Callable[[Any], list[dict[str, Any]]], tuple[Any, ...]]
 
 def run_paper(
     plan: Plan = FULL,
-    workers: int = ex.MAX_WORKERS,
+    workers: int = MAX_WORKERS,
     progress: Callable[[int, int], None] | None = None,
 ) -> dict[str, Any]:
     """Run the whole bench; the result document (see :func:`document`)."""
     t0 = time.perf_counter()
     cells = _cells(plan)
-    results = ex.map_cells(_run_cell, cells, workers=workers, progress=progress)
+    results = map_cells(_run_cell, cells, workers=workers, progress=progress)
     runs = [r for rs in results for r in rs]
     runs_wall = time.perf_counter() - t0
-    decision = ex.bench_cm_decision(decisions=plan.bench_decisions, rounds=plan.bench_rounds)
+    decision = bench_cm_decision(decisions=plan.bench_decisions, rounds=plan.bench_rounds)
     return document(runs, plan, workers, runs_wall, time.perf_counter() - t0, decision)
 
 
@@ -325,7 +330,7 @@ def summarise(runs: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, dict[str
             s["near_misses"] = _stat([float(r["near_misses"]) for r in rs])
             s["near_misses_first_half_sum"] = sum(r["near_misses_first_half"] for r in rs)
             s["near_misses_second_half_sum"] = sum(r["near_misses_second_half"] for r in rs)
-        curves = [ex.learning_curve(r) for r in rs]
+        curves = [learning_curve(r) for r in rs]
         s["curve"] = _curve_stats(curves)
         neurons = [r["neurons"] for r in rs if r.get("neurons")]
         if neurons:
@@ -503,7 +508,7 @@ def paired(
         pairs += [
             ((cap, col), theirs[seed]) for seed, cap, col in cm[c]["per_run"] if seed in theirs
         ]
-    better, worse, neither, p = ex.sign_test(pairs)
+    better, worse, neither, p = sign_test(pairs)
     return {"cm_better": better, "baseline_better": worse, "neither": neither, "p_sign": p}
 
 
@@ -915,7 +920,7 @@ def main_paper(
     quick: bool = False,
     as_json: bool = False,
     out_dir: str | None = None,
-    workers: int = ex.MAX_WORKERS,
+    workers: int = MAX_WORKERS,
     seeds: int | None = None,
     markdown: bool = False,
     from_file: str | None = None,

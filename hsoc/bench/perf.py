@@ -280,7 +280,7 @@ class _Timed:
 
 def bench_planning(steps: int) -> dict[str, float]:
     """The planning layer's cost per cycle through BARN's world 250 (module docstring)."""
-    from hsoc.bench import experiments as ex
+    from hsoc.bench.episode import run_episode
     from hsoc.controller import registry
     from hsoc.controller.occupancy import OccupancyGrid
     from hsoc.controller.planned import Planned
@@ -289,10 +289,8 @@ def bench_planning(steps: int) -> dict[str, float]:
     planned = Planned(registry.make("cm"), grid=OccupancyGrid(size=PLANNING_GRID_M))
     ctl = _Timed(planned)
     warm = Planned(registry.make("cm"))  # compiles / loads the kernels outside the timing
-    ex.run_episode(barn_world(), "laser", "ideal", warm, 0, steps_budget=20, start_jitter=None)
-    r = ex.run_episode(
-        barn_world(), "laser", "ideal", ctl, 0, steps_budget=steps, start_jitter=None
-    )
+    run_episode(barn_world(), "laser", "ideal", warm, 0, steps_budget=20, start_jitter=None)
+    r = run_episode(barn_world(), "laser", "ideal", ctl, 0, steps_budget=steps, start_jitter=None)
     layer = np.asarray(ctl.map_ms)
     replans = layer[np.asarray(ctl.replanned)]
     p99 = float(np.percentile(layer, 99))

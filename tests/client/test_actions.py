@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from hsoc.bench.experiments import run_episode
+from hsoc.bench.episode import run_episode
 from hsoc.client.actions import action_commands
 from hsoc.controller.base import Action, Observation, observation_from
 from hsoc.protocol import Cmd, Command

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from hsoc.bench.experiments import run_episode
+from hsoc.bench.episode import run_episode
 from hsoc.controller.cm import CoordinationModule
 
 #: The weighted output neuron and what worked with it (cm's defaults of versions 4-11): TS on

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hsoc.bench.experiments import run_episode
+from hsoc.bench.episode import run_episode
 from hsoc.controller import MAX_TURN, Action, Observation, registry
 from hsoc.controller.cm import CoordinationModule
 from hsoc.controller.cm_paper import ADDITIONS_OFF, PAPER_EVENTS, PAPER_PARAM_NAMES, PaperCM

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from hsoc.bench.experiments import run_episode
+from hsoc.bench.episode import run_episode
 from hsoc.controller import MAX_TURN, Controller, Observation, registry
 from hsoc.controller.dwa import (
     DWA,

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from hsoc.bench import experiments as ex
+from hsoc.bench.episode import run_episode
 from hsoc.controller import Action, Observation
 from hsoc.controller.cm import CoordinationModule
 from hsoc.controller.occupancy import L_FREE, L_OCC, OccupancyGrid
@@ -74,7 +74,7 @@ def test_a_grid_built_from_the_simulators_scans_matches_the_worlds_geometry(
     occupied is the world's geometry, within one cell (measured: IoU 0.85 ideal, 0.83
     realistic, whose odometry drifts; precision 1.0 and 0.96)."""
     rec = Recorder()
-    ex.run_episode("cluttered", "laser", model, rec, 0, steps_budget=600, start_jitter=None)
+    run_episode("cluttered", "laser", model, rec, 0, steps_budget=600, start_jitter=None)
     grid = OccupancyGrid()
     for o in rec.seen:
         assert o.pose is not None

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hsoc.bench import experiments as ex
+from hsoc.bench.specs import make_controller, parse_spec, spec_label
 from hsoc.controller import Observation
 from hsoc.controller.cm import OWN_PARAMS, CoordinationModule
 from hsoc.controller.cm_flat import FLAT_DEFAULTS, from_flat, hint, to_flat
@@ -211,13 +211,13 @@ def test_a_state_file_records_the_parts_and_restores_the_module(tmp_path: Path) 
 
 
 def test_a_spec_configures_the_parts() -> None:
-    spec = ex.parse_spec('cm:{"without": ["hold"], "plus": ["reflex"], "switch.distance": 0.6}')
-    ctl = ex.make_controller(spec)
+    spec = parse_spec('cm:{"without": ["hold"], "plus": ["reflex"], "switch.distance": 0.6}')
+    ctl = make_controller(spec)
     assert isinstance(ctl, CoordinationModule)
     names = {p.name for p in ctl.parts}
     assert "hold" not in names and "reflex" in names
     assert ctl.part("switch") == Switch(distance=0.6)
-    assert ex.spec_label(spec) == "cm[plus=reflex,switch.distance=0.6,without=hold]"
+    assert spec_label(spec) == "cm[plus=reflex,switch.distance=0.6,without=hold]"
 
 
 def test_a_part_object_is_copied_so_two_modules_never_share_its_state() -> None:

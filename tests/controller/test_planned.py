@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from hsoc.bench import experiments as ex
+from hsoc.bench.episode import run_episode
+from hsoc.bench.specs import make_controller, parse_spec
 from hsoc.controller import Action, Observation, registry
 from hsoc.controller.cm import CoordinationModule
 from hsoc.controller.planned import Planned
@@ -97,9 +98,9 @@ def test_the_barrier_room_is_solved_with_the_planner_where_the_cm_circles(
     none in 8000 steps (measured in all four configurations); steered along the gradient
     plan over the map it builds, it captures all five with at most 2 collisions (measured:
     all five in all four configurations, 0-1 collisions, in about 1,500 steps)."""
-    alone = ex.run_episode("trap", ranger, model, CoordinationModule(), 0, steps_budget=3000)
+    alone = run_episode("trap", ranger, model, CoordinationModule(), 0, steps_budget=3000)
     assert alone["captures"] == 0
-    r = ex.run_episode("trap", ranger, model, "cm+gradient", 0, steps_budget=3000)
+    r = run_episode("trap", ranger, model, "cm+gradient", 0, steps_budget=3000)
     assert r["captures"] == r["targets_total"] == 5 and r["collisions"] <= 2, r
 
 
@@ -107,18 +108,18 @@ def test_a_planner_is_named_after_the_controller() -> None:
     ctl = registry.make("cm+gradient")
     assert isinstance(ctl, Planned) and isinstance(ctl.inner, CoordinationModule)
     assert ctl.name == "CM+gradient"
-    assert ex.parse_spec('ramp+gradient:{"switch_distance": 0.5}') == (
+    assert parse_spec('ramp+gradient:{"switch_distance": 0.5}') == (
         "ramp+gradient",
         {"switch_distance": 0.5},
     )
-    built = ex.make_controller(ex.parse_spec('cm+gradient:{"learning": false}'))
+    built = make_controller(parse_spec('cm+gradient:{"learning": false}'))
     assert isinstance(built, Planned) and built.learning is False
     with pytest.raises(ValueError, match="does not learn"):
-        ex.make_controller(ex.parse_spec('ramp+gradient:{"learning": false}'))
+        make_controller(parse_spec('ramp+gradient:{"learning": false}'))
     with pytest.raises(ValueError, match="unknown planner 'astar'"):
         registry.make("cm+astar")
     with pytest.raises(ValueError, match="unknown controller"):
-        ex.parse_spec("nosuch+gradient")
+        parse_spec("nosuch+gradient")
 
 
 def test_the_client_takes_a_planned_controller_by_name() -> None:
@@ -131,8 +132,8 @@ def test_the_client_takes_a_planned_controller_by_name() -> None:
 
 
 def test_the_planning_layer_takes_its_settings_from_a_spec() -> None:
-    ctl = ex.make_controller(
-        ex.parse_spec('cm+gradient:{"planner.safe": 0.5, "planner.recovery": false}')
+    ctl = make_controller(
+        parse_spec('cm+gradient:{"planner.safe": 0.5, "planner.recovery": false}')
     )
     assert isinstance(ctl, Planned) and ctl.planner.safe == 0.5 and ctl.recovery is None
     assert registry.make("cm+gradient").recovery is not None  # type: ignore[attr-defined]
@@ -205,10 +206,10 @@ def test_a_saved_module_loads_under_a_planned_spec(tmp_path: object) -> None:
     saved module, steered by the spec's planner and its settings."""
     path = f"{tmp_path}/cm.state"
     registry.make("cm+gradient").save(path)  # type: ignore[attr-defined]
-    spec = ex.parse_spec('cm+gradient:{"planner.recovery": false}')
-    ctl = ex.make_controller(spec, state=path)
+    spec = parse_spec('cm+gradient:{"planner.recovery": false}')
+    ctl = make_controller(spec, state=path)
     assert isinstance(ctl, Planned) and isinstance(ctl.inner, CoordinationModule)
     assert ctl.recovery is None
-    assert isinstance(ex.make_controller("cm", state=path), CoordinationModule)
+    assert isinstance(make_controller("cm", state=path), CoordinationModule)
     with pytest.raises(TypeError, match="true or false"):
         registry.make("cm+gradient", **{"planner.recovery": "no"})

@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from hsoc.bench import experiments as ex
+from hsoc.bench.episode import run_episode
+from hsoc.bench.specs import make_controller
 from hsoc.controller.base import Action, Observation
 from hsoc.controller.occupancy import OccupancyGrid
 from hsoc.controller.planned import Planned
@@ -69,10 +70,10 @@ def test_recovery_frees_a_wedged_robot(world: World, ranger: str, model: str) ->
     cycles); with it, it backs out, turns and gets the target with 1 collision. At the end
     of a dead-end corridor 0.8 m wide (ideal sonars) it sits facing the wall (0 captures);
     recovery turns it and drives it out (captured, no collision)."""
-    stuck = ex.run_episode(world, ranger, model, WITHOUT, 0, steps_budget=600, start_jitter=None)
+    stuck = run_episode(world, ranger, model, WITHOUT, 0, steps_budget=600, start_jitter=None)
     assert stuck["captures"] == 0, stuck
-    ctl = Planned.from_settings(ex.make_controller("cm"), {})
-    freed = ex.run_episode(world, ranger, model, ctl, 0, steps_budget=600, start_jitter=None)
+    ctl = Planned.from_settings(make_controller("cm"), {})
+    freed = run_episode(world, ranger, model, ctl, 0, steps_budget=600, start_jitter=None)
     assert freed["captures"] == 1 and freed["collisions"] <= 2, freed
     assert ctl.recovery is not None and ctl.recovery.count >= 1
 
