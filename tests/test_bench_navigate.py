@@ -11,6 +11,7 @@ from typing import Any
 import pytest
 
 from hsoc.bench import navigate as bn
+from hsoc.bench import provenance
 
 ROOT = Path(__file__).resolve().parent.parent
 BARN = ROOT / "tests" / "data" / "barn"
@@ -308,10 +309,12 @@ def test_a_run_whose_code_changed_under_it_says_so(monkeypatch: pytest.MonkeyPat
     end (a checkout, a stash, an edit to a module the workers had yet to import), the record
     says so and its header calls it not a result."""
     start = {"package": "0.1.0", "commit": "a" * 40, "dirty": False}
-    monkeypatch.setattr(bn, "code_version", lambda: dict(start))
-    assert "changed_during_run" not in bn.code_at_start_and_end(start)
-    monkeypatch.setattr(bn, "code_version", lambda: {**start, "dirty": True, "diff_sha256": "x"})
-    marked = bn.code_at_start_and_end(start)
+    monkeypatch.setattr(provenance, "code_version", lambda: dict(start))
+    assert "changed_during_run" not in provenance.code_at_start_and_end(start)
+    monkeypatch.setattr(
+        provenance, "code_version", lambda: {**start, "dirty": True, "diff_sha256": "x"}
+    )
+    marked = provenance.code_at_start_and_end(start)
     assert marked["changed_during_run"] is True and marked["commit"] == start["commit"]
     doc = {
         "meta": {

@@ -36,6 +36,7 @@ from hsoc.bench import navigate as nav
 from hsoc.bench.corpus import CorpusError
 from hsoc.bench.grid import MAX_WORKERS
 from hsoc.bench.paper import Progress, _write_json, rewrite_block
+from hsoc.bench.provenance import code_at_start_and_end, code_version
 from hsoc.controller.parts import CATALOGUE, DEFAULT_PARTS, droppable
 
 #: Each part that can be switched off, and what it is: today's ``cm``'s optional parts
@@ -290,13 +291,11 @@ def main(
             plan.budget,
             True,
         )
-    code = nav.code_version()
+    code = code_version()
     t0 = time.monotonic()
     worlds, runs = nav.run_local(plan, workers, Progress("bench ablate", quiet=as_json))
     wall = time.monotonic() - t0
-    doc = document(
-        plan, worlds, runs, offs, fs, tuple(others), wall, nav.code_at_start_and_end(code)
-    )
+    doc = document(plan, worlds, runs, offs, fs, tuple(others), wall, code_at_start_and_end(code))
     notes = []
     if out_dir is not None:
         os.makedirs(out_dir, exist_ok=True)

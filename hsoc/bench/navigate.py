@@ -35,13 +35,11 @@ import platform
 import re
 import shutil
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 from hsoc.bench.configs import CONFIGS
@@ -49,6 +47,7 @@ from hsoc.bench.corpus import SPLIT, CorpusError, WorldSpec, evenly, resolve
 from hsoc.bench.episode import run_episode
 from hsoc.bench.grid import MAX_WORKERS, map_cells
 from hsoc.bench.paper import CONFIG_LABELS, Progress, _write_json, rewrite_block
+from hsoc.bench.provenance import code_at_start_and_end, code_version
 from hsoc.bench.specs import make_controller, parse_spec
 from hsoc.bench.summary import sign_test
 
@@ -463,53 +462,6 @@ def summarise(
         for (ctl, cfg, order, label), rs in sorted(bands.items(), key=lambda kv: kv[0][2])
     ]
     return {"table": table, "bands": band_rows}
-
-
-#: The folders whose code a bench runs: a change anywhere else (docs, tests) is not a change to
-#: what was measured.
-CODE_DIRS = ("controller", "server", "client", "protocol", "web", "hsoc")
-
-
-def code_version() -> dict[str, Any]:
-    """The package version and, in a git checkout, the commit, whether the code it runs
-    (:data:`CODE_DIRS`) differs from it (``dirty``) and a digest of that difference."""
-    import hashlib
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        out: dict[str, Any] = {"package": version("hsoc")}
-    except PackageNotFoundError:
-        out = {"package": None}
-    root = Path(__file__).resolve().parents[2]
-    try:
-        head = subprocess.run(
-            ["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5
-        )
-        if head.returncode == 0:
-            out["commit"] = head.stdout.strip()
-            diff = subprocess.run(
-                ["git", "-C", str(root), "diff", "HEAD", "--", *CODE_DIRS],
-                capture_output=True,
-                timeout=10,
-            )
-            out["dirty"] = bool(diff.stdout.strip())
-            if out["dirty"]:
-                out["diff_sha256"] = hashlib.sha256(diff.stdout).hexdigest()[:16]
-    except (OSError, subprocess.SubprocessError):
-        pass
-    return out
-
-
-def code_at_start_and_end(start: Mapping[str, Any]) -> dict[str, Any]:
-    """The code version taken when a bench started, marked ``changed_during_run`` when the
-    checkout's commit or changes differ at its end (a run that mixed code is not a result)."""
-    end = code_version()
-    out = dict(start)
-    if {k: start.get(k) for k in ("commit", "dirty")} != {
-        k: end.get(k) for k in ("commit", "dirty")
-    }:
-        out["changed_during_run"] = True
-    return out
 
 
 def document(

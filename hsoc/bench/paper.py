@@ -54,6 +54,7 @@ from hsoc.bench.configs import CONFIGS
 from hsoc.bench.decision import bench_cm_decision
 from hsoc.bench.episode import STEP_BUDGET, STUCK_STEPS, run_episode
 from hsoc.bench.grid import MAX_WORKERS, map_cells
+from hsoc.bench.provenance import code_version
 from hsoc.bench.summary import learning_curve, sign_test
 
 #: The configurations as the paper names them: (ranger, model) -> label.
@@ -537,8 +538,6 @@ def document(
     decision: Mapping[str, Any],
 ) -> dict[str, Any]:
     """The result document: meta, the paper's numbers, the summaries, checks, every run."""
-    from hsoc.bench.navigate import code_version  # it imports this module
-
     summary = summarise(runs)
     return {
         "bench": "paper",
