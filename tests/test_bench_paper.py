@@ -18,7 +18,13 @@ from typing import Any
 import pytest
 
 from hsoc.bench import paper as bp
+from hsoc.bench.configs import CONFIG_LABELS
 from hsoc.bench.grid import MAX_WORKERS
+from hsoc.bench.paper_checks import checks
+from hsoc.bench.paper_layout import CM_AFTER, CM_FROZEN, CM_PAPER, TABLE_ROWS, WORLDS
+from hsoc.bench.paper_summary import beats, compare
+from hsoc.bench.paper_text import format_markdown, format_tables
+from hsoc.bench.progress import Progress
 from hsoc.bench.summary import learning_curve
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -55,8 +61,8 @@ def test_the_json_document_has_every_table_and_the_checks(
     assert doc["meta"]["plan"]["seeds"] == list(bp.QUICK.seeds)
     assert doc["meta"]["workers"] <= MAX_WORKERS
     assert doc["paper"]["III"]["RS/laser"] == {"captures": 15, "collisions": 9}
-    configs = set(bp.CONFIG_LABELS.values())
-    for table, rows in bp.TABLE_ROWS.items():
+    configs = set(CONFIG_LABELS.values())
+    for table, rows in TABLE_ROWS.items():
         for ctl in rows:
             cells = doc["summary"][table][ctl]
             assert set(cells) == configs, (table, ctl)
@@ -88,8 +94,8 @@ def test_the_json_document_has_every_table_and_the_checks(
         assert 0.0 < r["p_sign"] <= 1.0
         if "_cm_vs_" in c["name"]:  # beats, level at the floor, or behind, and met unless behind
             assert (c["value"]["verdict"] != "behind or mixed") == c["met"]
-    assert "Run against run (same seed)" in bp.format_tables(doc)
-    assert {r["world"] for r in doc["runs"] if r["table"] == "clutter"} == {bp.WORLDS["clutter"]}
+    assert "Run against run (same seed)" in format_tables(doc)
+    assert {r["world"] for r in doc["runs"] if r["table"] == "clutter"} == {WORLDS["clutter"]}
 
 
 def test_a_result_file_from_before_the_clutter_table_still_reads(
@@ -99,12 +105,12 @@ def test_a_result_file_from_before_the_clutter_table_still_reads(
     without the clutter ones, and the text and Markdown print the tables it has."""
     doc, _, _ = quick
     old = {**doc, "summary": {k: v for k, v in doc["summary"].items() if k != "clutter"}}
-    names = {c["name"] for c in bp.checks(old["summary"], old["decision_bench"])}
+    names = {c["name"] for c in checks(old["summary"], old["decision_bench"])}
     assert "tableIII_cm_vs_priority" in names and not any(n.startswith("clutter") for n in names)
-    text, md = bp.format_tables(old), bp.format_markdown(old)
+    text, md = format_tables(old), format_markdown(old)
     assert "Table IV" in text and "Clutter" not in text
     assert "**Table IV**" in md and "Clutter" not in md
-    assert "Clutter" in bp.format_tables(doc) and "**Clutter**" in bp.format_markdown(doc)
+    assert "Clutter" in format_tables(doc) and "**Clutter**" in format_markdown(doc)
 
 
 def test_cm_paper_stands_under_the_papers_line_in_text_and_markdown(
@@ -114,7 +120,7 @@ def test_cm_paper_stands_under_the_papers_line_in_text_and_markdown(
     and ramp are is said under the tables; cm-paper learns (it is a CM) and never fires a
     near miss, ramp never learns."""
     doc, _, _ = quick
-    text, md = bp.format_tables(doc).splitlines(), bp.format_markdown(doc).splitlines()
+    text, md = format_tables(doc).splitlines(), format_markdown(doc).splitlines()
     for table in ("III", "IV"):
         start = next(i for i, line in enumerate(text) if line.startswith(f"Table {table} "))
         assert text[start + 2].startswith("paper (CM)") and text[start + 3].startswith("cm-paper")
@@ -124,7 +130,7 @@ def test_cm_paper_stands_under_the_papers_line_in_text_and_markdown(
     assert any(line.startswith("cm-paper: the paper's method alone") for line in text)
     assert any(line.startswith("- *ramp*: today's OA and TS with no learning") for line in md)
     for r in doc["runs"]:
-        if r["controller"] == bp.CM_PAPER:
+        if r["controller"] == CM_PAPER:
             assert (
                 r["learning"] and r["near_misses"] == 0 and set(r["neurons"]) == {"OD", "TA", "TD"}
             )
@@ -139,14 +145,14 @@ def test_a_result_file_from_before_cm_paper_and_ramp_still_reads(
     the ramp ones, and the text and Markdown print the rows it has."""
     doc, _, _ = quick
     summary = {
-        t: {c: v for c, v in rows.items() if c not in (bp.CM_PAPER, "ramp")}
+        t: {c: v for c, v in rows.items() if c not in (CM_PAPER, "ramp")}
         for t, rows in doc["summary"].items()
     }
-    checks = bp.checks(summary, doc["decision_bench"])
-    old = {**doc, "summary": summary, "checks": checks}
-    names = {c["name"] for c in checks}
+    recomputed = checks(summary, doc["decision_bench"])
+    old = {**doc, "summary": summary, "checks": recomputed}
+    names = {c["name"] for c in recomputed}
     assert "tableIII_cm_vs_priority" in names and not any("ramp" in n for n in names)
-    text, md = bp.format_tables(old), bp.format_markdown(old)
+    text, md = format_tables(old), format_markdown(old)
     assert "cm-paper" not in text and "ramp" not in text and "vs priority" in text
     assert "| cm-paper |" not in md and "**Table III**" in md
 
@@ -156,7 +162,7 @@ def test_same_targets_for_every_controller_and_the_innate_modules_behave(
 ) -> None:
     doc, _, _ = quick
     s = doc["summary"]
-    for cfg in bp.CONFIG_LABELS.values():
+    for cfg in CONFIG_LABELS.values():
         assert s["I"]["oa"][cfg]["collisions"]["max"] == 0  # Table I: OA alone never collides
         assert s["II"]["ts"][cfg]["captures"]["max"] == 0  # Table II: TS alone never captures
         assert s["II"]["ts"][cfg]["collisions"]["min"] >= 1  # ... and hits the wall
@@ -177,12 +183,12 @@ def test_same_targets_for_every_controller_and_the_innate_modules_behave(
 
 def test_the_frozen_transfer_run_does_not_learn(quick: tuple[dict[str, Any], Path, str]) -> None:
     doc, _, _ = quick
-    frozen = [r for r in doc["runs"] if r["controller"] == bp.CM_FROZEN]
+    frozen = [r for r in doc["runs"] if r["controller"] == CM_FROZEN]
     assert len(frozen) == 4 * len(bp.QUICK.seeds)
     for r in frozen:
         assert r["world"] == "transfer" and r["learning"] is False
         assert [t["world"] for t in r["training"]] == ["table3", "table4"]
-    after = [r for r in doc["runs"] if r["controller"] == bp.CM_AFTER]
+    after = [r for r in doc["runs"] if r["controller"] == CM_AFTER]
     assert all(r["world"] == "table4" and r["learning"] for r in after)
 
 
@@ -197,7 +203,7 @@ def test_results_json_and_the_learning_curves_are_written(
         assert pngs == [] and "matplotlib" in doc["plots"]["note"]
         return
     assert [p.name for p in pngs] == sorted(
-        f"curves_{c.replace('/', '_')}.png" for c in bp.CONFIG_LABELS.values()
+        f"curves_{c.replace('/', '_')}.png" for c in CONFIG_LABELS.values()
     )
     assert sorted(doc["plots"]["written"]) == [p.name for p in pngs]
     for p in pngs:
@@ -225,24 +231,24 @@ def test_the_pareto_verdict() -> None:
     def s(caps: float, cols: float) -> dict[str, Any]:
         return {"captures": {"median": caps}, "collisions": {"median": cols}}
 
-    assert bp.compare(s(15, 2), s(15, 3)) == "cm better"
-    assert bp.compare(s(15, 2), s(6, 2)) == "cm better"
-    assert bp.compare(s(15, 2), s(15, 0)) == "baseline better"
-    assert bp.compare(s(15, 2), s(0, 1)) == "mixed"
-    assert bp.compare(s(15, 2), s(15, 2)) == "equal"
+    assert compare(s(15, 2), s(15, 3)) == "cm better"
+    assert compare(s(15, 2), s(6, 2)) == "cm better"
+    assert compare(s(15, 2), s(15, 0)) == "baseline better"
+    assert compare(s(15, 2), s(0, 1)) == "mixed"
+    assert compare(s(15, 2), s(15, 2)) == "equal"
 
 
 def test_progress_bar_is_plain_text(tmp_path: Path) -> None:
     path = tmp_path / "err.txt"
     with path.open("w") as f:
-        bar = bp.Progress("bench", stream=f)
+        bar = Progress("bench", stream=f)
         for i in range(0, 21):
             bar(i, 20)
     lines = path.read_text().splitlines()
     assert 2 <= len(lines) <= 12  # not a tty: one line per tenth, not one per cell
     assert lines[-1].startswith("bench [" + "#" * 30 + "] 20/20")
     with path.open("w") as f:
-        quiet = bp.Progress("bench", stream=f, quiet=True)
+        quiet = Progress("bench", stream=f, quiet=True)
         quiet(1, 2)
     assert path.read_text() == ""
 
@@ -263,15 +269,15 @@ def test_runs_are_paired_by_seed_with_a_sign_test() -> None:
     base = {
         "a": {**_cell(15, 1, 60, 5), "per_run": [[4, 15, 2], [3, 15, 0], [2, 15, 3], [1, 15, 0]]}
     }
-    value, _ = bp.beats(cm, base)
+    value, _ = beats(cm, base)
     # seed 1 tie, seed 2 CM (0 vs 3), seed 3 baseline (1 vs 0), seed 4 neither (fewer captures,
     # fewer collisions)
     assert value["runs"] == {"cm_better": 1, "baseline_better": 1, "neither": 2, "p_sign": 0.75}
     five = {"a": {**_cell(15, 0, 75, 0), "per_run": [[s, 15, 0] for s in range(5)]}}
     worse = {"a": {**_cell(15, 1, 75, 5), "per_run": [[s, 15, 1] for s in range(5)]}}
-    assert bp.beats(five, worse)[0]["runs"]["p_sign"] == 0.031  # 5 of 5: 2**-5 (2 digits)
-    assert bp.beats(worse, five)[0]["runs"]["p_sign"] == 1.0  # 0 of 5
-    assert "runs" not in bp.beats({"a": _cell(15, 0, 15, 0)}, {"a": _cell(15, 0, 15, 0)})[0]
+    assert beats(five, worse)[0]["runs"]["p_sign"] == 0.031  # 5 of 5: 2**-5 (2 digits)
+    assert beats(worse, five)[0]["runs"]["p_sign"] == 1.0  # 0 of 5
+    assert "runs" not in beats({"a": _cell(15, 0, 15, 0)}, {"a": _cell(15, 0, 15, 0)})[0]
 
 
 def test_beating_a_baseline_needs_no_worse_cell_and_fewer_collisions_in_sum() -> None:
@@ -280,22 +286,22 @@ def test_beating_a_baseline_needs_no_worse_cell_and_fewer_collisions_in_sum() ->
     whatever the sums say."""
     floor = _cell(15, 0, 150, 1)
     cm = {"a": floor, "b": _cell(15, 0, 150, 2)}
-    value, met = bp.beats(cm, {"a": floor, "b": _cell(15, 2, 150, 25)})
+    value, met = beats(cm, {"a": floor, "b": _cell(15, 2, 150, 25)})
     assert met and value["cells"] == {"a": "equal", "b": "cm better"}
     assert value["sums"] == {"cm": [300, 3], "baseline": [300, 26]}
     # equal everywhere, but the baseline collided less in sum: not beaten
-    value, met = bp.beats(cm, {"a": _cell(15, 0, 150, 0), "b": _cell(15, 0, 150, 0)})
+    value, met = beats(cm, {"a": _cell(15, 0, 150, 0), "b": _cell(15, 0, 150, 0)})
     assert not met and set(value["cells"].values()) == {"equal"}
     # fewer collisions in sum, but one configuration's medians favour the baseline
-    _, met = bp.beats(cm, {"a": _cell(15, 0, 150, 9), "b": _cell(15, 0, 150, 0)})
+    _, met = beats(cm, {"a": _cell(15, 0, 150, 9), "b": _cell(15, 0, 150, 0)})
     assert met
-    _, met = bp.beats(
+    _, met = beats(
         {"a": floor, "b": _cell(15, 1, 150, 8)},
         {"a": _cell(15, 0, 150, 30), "b": _cell(15, 0, 150, 0)},
     )
     assert not met
     # fewer collisions, but fewer captures too
-    _, met = bp.beats(cm, {"a": _cell(15, 0, 151, 9), "b": _cell(15, 0, 150, 9)})
+    _, met = beats(cm, {"a": _cell(15, 0, 151, 9), "b": _cell(15, 0, 150, 9)})
     assert not met
 
 
@@ -303,14 +309,14 @@ def test_not_worse_passes_at_the_floor_where_beating_cannot() -> None:
     """``strict=False``: no worse cell and no more collisions at equal or more captures. Both
     at the floor everywhere is level, not beaten; one collision more in sum is behind."""
     floor = {"a": _cell(15, 0, 150, 0), "b": _cell(15, 0, 150, 0)}
-    assert not bp.beats(floor, floor)[1]
-    assert bp.beats(floor, floor, strict=False)[1]
+    assert not beats(floor, floor)[1]
+    assert beats(floor, floor, strict=False)[1]
     one = {"a": _cell(15, 0, 150, 1), "b": _cell(15, 0, 150, 0)}
-    assert not bp.beats(one, floor, strict=False)[1]
-    assert bp.beats(floor, one, strict=False)[1] and bp.beats(floor, one)[1]
+    assert not beats(one, floor, strict=False)[1]
+    assert beats(floor, one, strict=False)[1] and beats(floor, one)[1]
     # more captures at no more collisions is not worse either; fewer captures is
-    assert bp.beats({"a": _cell(15, 0, 151, 0)}, {"a": _cell(15, 0, 150, 0)}, strict=False)[1]
-    assert not bp.beats({"a": _cell(15, 0, 149, 0)}, {"a": _cell(15, 0, 150, 0)}, strict=False)[1]
+    assert beats({"a": _cell(15, 0, 151, 0)}, {"a": _cell(15, 0, 150, 0)}, strict=False)[1]
+    assert not beats({"a": _cell(15, 0, 149, 0)}, {"a": _cell(15, 0, 150, 0)}, strict=False)[1]
 
 
 @pytest.mark.parametrize(

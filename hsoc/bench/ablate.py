@@ -34,8 +34,9 @@ from typing import Any
 
 from hsoc.bench import navigate as nav
 from hsoc.bench.corpus import CorpusError
+from hsoc.bench.files import rewrite_block, write_json
 from hsoc.bench.grid import MAX_WORKERS
-from hsoc.bench.paper import Progress, _write_json, rewrite_block
+from hsoc.bench.progress import Progress
 from hsoc.bench.provenance import code_at_start_and_end, code_version
 from hsoc.controller.parts import CATALOGUE, DEFAULT_PARTS, droppable
 
@@ -300,7 +301,7 @@ def main(
     if out_dir is not None:
         os.makedirs(out_dir, exist_ok=True)
         path = os.path.join(out_dir, "ablate.json")
-        _write_json(path, doc)
+        write_json(path, doc)
         notes.append(f"wrote {path}")
     if doc_file is not None:
         try:

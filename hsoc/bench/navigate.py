@@ -42,11 +42,12 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from hsoc.bench.configs import CONFIGS
+from hsoc.bench.configs import CONFIG_LABELS, CONFIGS
 from hsoc.bench.corpus import SPLIT, CorpusError, WorldSpec, evenly, resolve
 from hsoc.bench.episode import run_episode
+from hsoc.bench.files import rewrite_block, write_json
 from hsoc.bench.grid import MAX_WORKERS, map_cells
-from hsoc.bench.paper import CONFIG_LABELS, Progress, _write_json, rewrite_block
+from hsoc.bench.progress import Progress
 from hsoc.bench.provenance import code_at_start_and_end, code_version
 from hsoc.bench.specs import make_controller, parse_spec
 from hsoc.bench.summary import sign_test
@@ -836,7 +837,7 @@ def main(
         why = write_plot(doc, png)
         doc["plot"] = None if why else os.path.basename(png)
         path = os.path.join(out_dir, "navigate.json")
-        _write_json(path, doc)
+        write_json(path, doc)
         notes.append(f"wrote {path}" + (f" ({why})" if why else f" and {png}"))
     if doc_file is not None:
         png_path = os.path.join(out_dir, "navigate.png") if out_dir and doc.get("plot") else None
