@@ -12,6 +12,18 @@ import pytest
 
 from hsoc.bench import navigate as bn
 from hsoc.bench import provenance
+from hsoc.bench.navigate_plan import CONTROLLERS, make_plan, world_budget
+from hsoc.bench.navigate_runs import episode, score
+from hsoc.bench.navigate_summary import summarise
+from hsoc.bench.navigate_text import (
+    DOC_BEGIN,
+    DOC_END,
+    _header,
+    _pair_rows,
+    format_markdown,
+    format_text,
+    update_doc,
+)
 
 ROOT = Path(__file__).resolve().parent.parent
 BARN = ROOT / "tests" / "data" / "barn"
@@ -29,12 +41,12 @@ BARN = ROOT / "tests" / "data" / "barn"
 )
 def test_barn_score_clips_the_actual_time(time_s: float, expected: float) -> None:
     # reference 10 m at the top speed 0.6 m/s: OT = 100/6 s
-    assert bn.score(True, time_s, 10.0) == pytest.approx(expected)
+    assert score(True, time_s, 10.0) == pytest.approx(expected)
 
 
 def test_a_failed_run_scores_nothing() -> None:
-    assert bn.score(False, 10.0, 10.0) == 0.0
-    assert bn.score(True, None, 10.0) == 0.0
+    assert score(False, 10.0, 10.0) == 0.0
+    assert score(True, None, 10.0) == 0.0
 
 
 def _run(world: str, ctl: str, ok: bool, col: bool, t: float | None) -> dict[str, Any]:
@@ -66,7 +78,7 @@ def test_summaries_count_rates_per_controller_and_band() -> None:
         _run("room", "a", False, False, None),
         _run("barn-0", "b", True, False, 40.0),
     ]
-    s = bn.summarise(worlds, runs)
+    s = summarise(worlds, runs)
     a = s["table"]["a"]["RS/laser"]
     assert (a["runs"], a["success"], a["collision"], a["timeout"]) == (3, 0.3333, 0.3333, 0.3333)
     assert a["time_s_median"] == 30.0 and a["spl"] == 0.3
@@ -115,7 +127,7 @@ def test_the_quick_bench_runs_every_controller_in_two_configurations(
     doc, _, _ = quick
     from hsoc.controller import registry
 
-    expected = [c for c in bn.CONTROLLERS if c in registry.names()]
+    expected = [c for c in CONTROLLERS if c in registry.names()]
     assert doc["meta"]["controllers"] == expected
     assert doc["meta"]["configs"] == ["RS/laser", "SS/sonar"]
     # two BARN worlds run, the walled room does not
@@ -169,7 +181,7 @@ def test_text_and_markdown_show_every_controller(
     quick: tuple[dict[str, Any], Path, str],
 ) -> None:
     doc, _, _ = quick
-    text, md = bn.format_text(doc), bn.format_markdown(doc)
+    text, md = format_text(doc), format_markdown(doc)
     for ctl in doc["meta"]["controllers"]:
         assert f"\n{ctl} " in text
         assert f"| {ctl} |" in md
@@ -199,14 +211,14 @@ def test_doc_rewrites_only_its_own_block_and_refuses_a_file_without_one(
 ) -> None:
     doc, _, _ = quick
     corpus = doc["meta"]["corpus"]
-    begin = bn.DOC_BEGIN.format(corpus=corpus)
-    end = bn.DOC_END.format(corpus=corpus)
+    begin = DOC_BEGIN.format(corpus=corpus)
+    end = DOC_END.format(corpus=corpus)
     page = tmp_path / "RESULTS.md"
     page.write_text(f"# Results\n\nbefore\n{begin}\nstale table\n{end}\nafter\n")
     png = tmp_path / "out" / "navigate.png"
     png.parent.mkdir()
     png.write_bytes(b"\x89PNG\r\n\x1a\nfigure")
-    bn.update_doc(str(page), doc, str(png))
+    update_doc(str(page), doc, str(png))
     text = page.read_text()
     (copied,) = (tmp_path / "img").iterdir()  # beside the page, named by the corpus
     assert copied.name.startswith("navigate_") and copied.read_bytes() == png.read_bytes()
@@ -214,12 +226,12 @@ def test_doc_rewrites_only_its_own_block_and_refuses_a_file_without_one(
     assert "stale table" not in text
     assert text.startswith("# Results\n\nbefore\n") and text.endswith(f"{end}\nafter\n")
     assert "| controller |" in text
-    bn.update_doc(str(page), doc)  # twice: the same block, rewritten in place
+    update_doc(str(page), doc)  # twice: the same block, rewritten in place
     assert page.read_text().count(begin) == 1
     other = tmp_path / "OTHER.md"
     other.write_text("# no block here\n")
     with pytest.raises(ValueError, match="no block"):
-        bn.update_doc(str(other), doc)
+        update_doc(str(other), doc)
     assert other.read_text() == "# no block here\n"
 
 
@@ -228,18 +240,18 @@ def test_a_controller_given_with_parameters_runs_with_them_under_its_own_label()
 
     spec = barn_spec(BARN / "world_0.world.gz")
     assert spec is not None
-    plan = bn.make_plan(str(BARN / "world_0.world.gz"), ["vfhplus", 'vfhplus:{"v_max": 0.1}'])
+    plan = make_plan(str(BARN / "world_0.world.gz"), ["vfhplus", 'vfhplus:{"v_max": 0.1}'])
     assert plan.controllers == ("vfhplus", 'vfhplus:{"v_max": 0.1}')
     world = spec.load()
     runs = [
-        bn.episode(world, ("barn-0", ctl, "laser", "ideal", 0, 200, 10.0, 10.0))
+        episode(world, ("barn-0", ctl, "laser", "ideal", 0, 200, 10.0, 10.0))
         for ctl in plan.controllers
     ]
     assert [r["controller"] for r in runs] == list(plan.controllers)
     # a third of the speed: a third of the path in the same 20 s
     assert runs[1]["path_m"] < 0.5 * runs[0]["path_m"]
     with pytest.raises(ValueError, match="not JSON"):
-        bn.make_plan(str(BARN / "world_0.world.gz"), ["vfhplus:{v_max: 1}"])
+        make_plan(str(BARN / "world_0.world.gz"), ["vfhplus:{v_max: 1}"])
 
 
 def test_cm_and_ramp_are_compared_run_for_run_with_a_sign_test() -> None:
@@ -256,10 +268,10 @@ def test_cm_and_ramp_are_compared_run_for_run_with_a_sign_test() -> None:
         r = _run(w, "ramp", ramp_ok, ramp_col, 30.0 if ramp_ok else None)
         runs.append(r | {"captures": int(ramp_ok)})
     doc = {"meta": {"controllers": ["cm", "ramp"]}, "runs": runs}
-    head, rows = bn._pair_rows(doc)
+    head, rows = _pair_rows(doc)
     assert head[3:6] == ["first better", "second better", "neither"]
     assert rows == [["cm vs ramp", "RS/laser", "4", "3", "0", "1", "0.12"]]
-    assert bn._pair_rows({"meta": {"controllers": ["cm", "dwa"]}, "runs": runs})[1] == []
+    assert _pair_rows({"meta": {"controllers": ["cm", "dwa"]}, "runs": runs})[1] == []
 
 
 def test_a_saved_result_file_prints_and_rewrites_the_doc_without_running(
@@ -269,9 +281,7 @@ def test_a_saved_result_file_prints_and_rewrites_the_doc_without_running(
     saved = out / "navigate.json"
     corpus = json.loads(saved.read_text())["meta"]["corpus"]
     page = tmp_path / "R.md"
-    page.write_text(
-        f"{bn.DOC_BEGIN.format(corpus=corpus)}\nold\n{bn.DOC_END.format(corpus=corpus)}\n"
-    )
+    page.write_text(f"{DOC_BEGIN.format(corpus=corpus)}\nold\n{DOC_END.format(corpus=corpus)}\n")
     proc = subprocess.run(
         [
             sys.executable,
@@ -331,16 +341,16 @@ def test_a_run_whose_code_changed_under_it_says_so(monkeypatch: pytest.MonkeyPat
         },
         "worlds": {},
     }
-    assert "CHANGED DURING THE RUN" in bn._header(doc)
+    assert "CHANGED DURING THE RUN" in _header(doc)
 
 
 def test_a_longer_task_gets_a_longer_budget() -> None:
     """BARN's 10 m keeps BARN's 1000 cycles; 40 m of targets at 0.3 m/s get three times the
     400 s they take; a world with no reference keeps the plan's budget."""
-    assert bn.world_budget(1000, 10.0) == 1000
-    assert bn.world_budget(1000, 40.0) == 4000
-    assert bn.world_budget(1000, None) == 1000
-    assert bn.world_budget(5000, 40.0) == 5000
+    assert world_budget(1000, 10.0) == 1000
+    assert world_budget(1000, 40.0) == 4000
+    assert world_budget(1000, None) == 1000
+    assert world_budget(5000, 40.0) == 5000
 
 
 def test_train_gives_each_learner_an_arm_that_starts_from_its_experience(
@@ -373,7 +383,7 @@ def test_train_gives_each_learner_an_arm_that_starts_from_its_experience(
     learned = load_controller(state)
     assert learned.captures == 1 and learned.ta.size >= 1  # the experience the arm starts from
     assert sorted(r["controller"] for r in doc["runs"]) == sorted(["cm", "ramp", arm])
-    _, rows = bn._pair_rows(doc)
+    _, rows = _pair_rows(doc)
     assert [r[0] for r in rows] == ["cm vs ramp", f"{arm} vs cm", f"{arm} vs ramp"]
     assert bn.main(test, controllers=["cm"], train=test) == 2
     assert "train and test worlds overlap: barn-0" in capsys.readouterr().err

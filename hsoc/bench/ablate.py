@@ -32,10 +32,14 @@ import time
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from hsoc.bench import navigate as nav
-from hsoc.bench.corpus import CorpusError
+from hsoc.bench.corpus import CorpusError, evenly
 from hsoc.bench.files import rewrite_block, write_json
 from hsoc.bench.grid import MAX_WORKERS
+from hsoc.bench.navigate_plan import BUDGET, Plan, make_plan
+from hsoc.bench.navigate_runs import run_local
+from hsoc.bench.navigate_summary import document as navigate_document
+from hsoc.bench.navigate_summary import rates
+from hsoc.bench.navigate_text import md_table, plain_table
 from hsoc.bench.progress import Progress
 from hsoc.bench.provenance import code_at_start_and_end, code_version
 from hsoc.controller.parts import CATALOGUE, DEFAULT_PARTS, droppable
@@ -153,7 +157,7 @@ def effects(
 
 
 def document(
-    plan: nav.Plan,
+    plan: Plan,
     worlds: Mapping[str, Mapping[str, Any]],
     runs: Sequence[Mapping[str, Any]],
     offs: Mapping[str, frozenset[str]],
@@ -163,7 +167,7 @@ def document(
     code: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The results file: the plan, every run, each cell's rates and each part's effect."""
-    meta = nav.document(plan, worlds, runs, wall_s, "2 local processes", code)["meta"]
+    meta = navigate_document(plan, worlds, runs, wall_s, "2 local processes", code)["meta"]
     meta["bench"] = "ablate"
     meta["factors"], meta["others"] = list(factors), list(others)
     meta["worlds_run"] = sum(w["passable"] for w in worlds.values())
@@ -171,7 +175,7 @@ def document(
     for spec, off in offs.items():
         rs = [r for r in runs if r["controller"] == spec]
         if rs:
-            cell_rows.append({"spec": spec, "off": sorted(off)} | nav._rates(rs))
+            cell_rows.append({"spec": spec, "off": sorted(off)} | rates(rs))
     return {
         "bench": "ablate",
         "meta": meta,
@@ -235,7 +239,7 @@ def _header(doc: Mapping[str, Any]) -> str:
 def format_text(doc: Mapping[str, Any]) -> str:
     parts = [_header(doc), ""]
     for head, rows in (_effect_rows(doc), _cell_rows(doc)):
-        parts.append(nav._plain(head, rows))
+        parts.append(plain_table(head, rows))
         parts.append("")
     return "\n".join(parts).rstrip() + "\n"
 
@@ -246,9 +250,9 @@ def format_markdown(doc: Mapping[str, Any]) -> str:
     return (
         _header(doc)
         + "\n\nWhat each part earns (on minus off, percentage points, paired run for run):\n\n"
-        + nav._md(head, rows)
+        + md_table(head, rows)
         + "\n\nEvery cell:\n\n"
-        + nav._md(chead, crows)
+        + md_table(chead, crows)
         + "\n"
     )
 
@@ -263,7 +267,7 @@ def main(
     factors: Sequence[str] | None = None,
     others: Sequence[str] | None = None,
     configs: Sequence[tuple[str, str]] | None = None,
-    budget: int = nav.BUDGET,
+    budget: int = BUDGET,
     quick: bool = False,
     as_json: bool = False,
     markdown: bool = False,
@@ -278,14 +282,14 @@ def main(
         others = () if quick else tuple(p for p in PARTS if p not in fs)
     try:
         offs = cells(fs, others)
-        plan = nav.make_plan(corpus, list(offs), configs or CONFIGS, 1, budget, False, barn_dir)
+        plan = make_plan(corpus, list(offs), configs or CONFIGS, 1, budget, False, barn_dir)
     except (CorpusError, ValueError) as e:
         print(f"hsoc bench ablate: {e}", file=sys.stderr)
         return 2
     if quick:
-        plan = nav.Plan(
+        plan = Plan(
             plan.corpus,
-            tuple(nav.evenly(list(plan.worlds), QUICK_WORLDS)),
+            tuple(evenly(list(plan.worlds), QUICK_WORLDS)),
             plan.controllers,
             plan.configs[:1],
             plan.seeds,
@@ -294,7 +298,7 @@ def main(
         )
     code = code_version()
     t0 = time.monotonic()
-    worlds, runs = nav.run_local(plan, workers, Progress("bench ablate", quiet=as_json))
+    worlds, runs = run_local(plan, workers, Progress("bench ablate", quiet=as_json))
     wall = time.monotonic() - t0
     doc = document(plan, worlds, runs, offs, fs, tuple(others), wall, code_at_start_and_end(code))
     notes = []

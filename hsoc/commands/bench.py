@@ -68,7 +68,7 @@ def _configs(text: str) -> list[tuple[str, str]]:
 
 def cmd_bench_navigate(args: argparse.Namespace) -> int:
     from hsoc.bench.navigate import main as main_navigate
-    from hsoc.bench.navigate import planned
+    from hsoc.bench.navigate_plan import planned
 
     chosen = (args.controllers.split(",") if args.controllers else []) + (args.controller or [])
     return main_navigate(
