@@ -105,18 +105,10 @@ def run_episode(
     (world, ranger, model, controller, seed, steps_budget, learning); ``capture_steps``: the
     step of every capture, in order.
     """
-    from hsoc.client.env import SimEnv
     from hsoc.client.episode import Hooks, RunConfig, run
-    from hsoc.server.sim import Simulator, World, load_world
 
     ctl = make_controller(controller, learning=learning, state=state)
-    w = world if isinstance(world, World) else load_world(world)
-    sim = Simulator(w, ranger=ranger, model=model, seed=seed, caster="compiled")
-
-    def start(s: Any, seed: int) -> Any:
-        return _jitter_start(s, w, seed, start_jitter) if start_jitter and seed > 0 else None
-
-    env = SimEnv(sim, start=start)
+    w, env = _sim_env(world, ranger, model, seed, start_jitter)
     metrics = _Metrics(env, ctl, len(w.targets), trace, stuck_steps, stop_on_collision)
     cfg = RunConfig(steps=steps_budget, seed=seed, until_done=not keep_going)
     t0 = time.perf_counter()
@@ -125,16 +117,38 @@ def run_episode(
     neurons = _neurons(ctl)
     if save_state is not None:
         _save(ctl, save_state)
+    label = spec_label(controller) if isinstance(controller, str | tuple) else ctl.name
     identity: dict[str, Any] = {
         "world": w.name,
         "ranger": ranger,
         "model": model,
-        "controller": spec_label(controller) if isinstance(controller, str | tuple) else ctl.name,
+        "controller": label,
         "seed": seed,
         "steps_budget": steps_budget,
         "learning": bool(getattr(ctl, "learning", False)),
     }
     return _result(identity, r, metrics, ctl, neurons, elapsed)
+
+
+def _sim_env(
+    world: str | World,
+    ranger: str,
+    model: str,
+    seed: int,
+    start_jitter: tuple[float, float] | None,
+) -> tuple[World, Any]:
+    """The world (loaded unless it is one) and the loop's environment: the simulator in it,
+    its start pose jittered for seeds >= 1 (:func:`_jitter_start`)."""
+    from hsoc.client.env import SimEnv
+    from hsoc.server.sim import Simulator, World, load_world
+
+    w = world if isinstance(world, World) else load_world(world)
+    sim = Simulator(w, ranger=ranger, model=model, seed=seed, caster="compiled")
+
+    def start(s: Any, seed: int) -> Any:
+        return _jitter_start(s, w, seed, start_jitter) if start_jitter and seed > 0 else None
+
+    return w, SimEnv(sim, start=start)
 
 
 def _neurons(ctl: Controller) -> dict[str, int]:
