@@ -2,7 +2,7 @@
 carries over, frozen, to a world it has never seen.
 
 Ideal model, laser: the runs are deterministic, and seeds >= 1 start from a jittered pose
-(``hsoc.bench.experiments.START_JITTER``), so the seeds are different approaches to the same
+(``hsoc.bench.episode.START_JITTER``), so the seeds are different approaches to the same
 targets.
 The bounds are the robust ones of docs/RESULTS.md: the learning CM captures all 15 targets in
 every table3 run, with the ideal laser without a collision -- it learns at near misses (its

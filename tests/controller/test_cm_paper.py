@@ -1,6 +1,6 @@
 """``cm-paper``: the paper's events only, the additive output neuron, no hsoc addition, its state.
 
-The closed-loop checks drive the real harness (``hsoc.bench.experiments.run_episode``) through a
+The closed-loop checks drive the real harness (``hsoc.bench.episode.run_episode``) through a
 thin recorder that hands every call on to the real controller and notes what each call changed.
 """
 
