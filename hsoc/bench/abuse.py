@@ -27,6 +27,12 @@ when every phase meets them, 1 when one does not, 2 when the bench could not run
     hsoc bench abuse                           # 30 s a phase, a table (docs/PERFORMANCE.md)
     hsoc bench abuse --seconds 1 --json        # a smoke run, one JSON object
     hsoc bench abuse --attacks oversize,fuzz   # some attacks only
+
+The attacks are in :mod:`~hsoc.bench.abuse_attacks`, the attacker's process in
+:mod:`~hsoc.bench.abuse_attacker`, the holder in :mod:`~hsoc.bench.abuse_holder`, the server and
+its tear-down in :mod:`~hsoc.bench.abuse_rig`, a phase and its figures in
+:mod:`~hsoc.bench.abuse_phase`, the table in :mod:`~hsoc.bench.abuse_report`; this module runs
+the phases in order and judges them against the goals.
 """
 
 from __future__ import annotations

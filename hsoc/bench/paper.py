@@ -1,6 +1,6 @@
 """``hsoc bench paper``: the paper's Tables I-IV, ours beside theirs.
 
-``hsoc bench paper`` runs, with the in-process harness (:mod:`hsoc.bench.experiments`, the client's
+``hsoc bench paper`` runs, with the in-process harness (:mod:`hsoc.bench.episode`, the client's
 sync loop without zenoh), every table of the seed paper in the four configurations (ideal = RS,
 realistic = SS; laser = 361 beams, sonar = 7 Pioneer-1 sonars) over held-out seeds, with the
 same target sequences (the world files') for every controller:
@@ -23,14 +23,20 @@ same target sequences (the world files') for every controller:
   arbitration both sit at the floor (15 captures, no collision, on nearly every seed), where no
   controller can beat another; this is where "fewer collisions at equal or more captures" can
   be measured;
-- the CM decision benchmark (:func:`hsoc.bench.experiments.bench_cm_decision`), after the runs.
+- the CM decision benchmark (:func:`hsoc.bench.decision.bench_cm_decision`), after the runs.
 
 It prints each table with the paper's numbers in the first line (median [min-max] over seeds),
 the issue's targets as checks, and with ``--out DIR`` writes ``DIR/results.json`` (everything,
 every run) and ``DIR/curves_<config>.png`` (cumulative collisions against captures, median and
 range over seeds, per controller; needs matplotlib, the ``plots`` extra). ``--json`` prints the
 same document as ``results.json`` to stdout. Runs are spread over at most two worker processes
-(``hsoc.bench.experiments.MAX_WORKERS``: the machine is shared).
+(``hsoc.bench.grid.MAX_WORKERS``: the machine is shared).
+
+The bench's parts: the tables' worlds, rows and the paper's numbers
+(:mod:`~hsoc.bench.paper_layout`), the summaries and the CM against a baseline
+(:mod:`~hsoc.bench.paper_summary`), the checks (:mod:`~hsoc.bench.paper_checks`), the text and
+Markdown (:mod:`~hsoc.bench.paper_text`) and the plots (:mod:`~hsoc.bench.paper_plots`); this
+module runs the cells, makes the result document and is the command.
 
 ``hsoc bench ablate`` (:mod:`hsoc.bench.ablate`) measures what each part of the ``cm`` earns,
 on worlds nobody tuned on.

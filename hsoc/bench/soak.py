@@ -23,6 +23,10 @@ Reported at the end:
     hsoc bench soak --minutes 30               # the soak (docs/PERFORMANCE.md)
     hsoc bench soak --minutes 30 --router      # the same through an hsoc router
     hsoc bench soak --seconds 20 --json        # a smoke run
+
+The viewers' process is :mod:`~hsoc.bench.soak_viewers`, the listener
+:mod:`~hsoc.bench.soak_listener`, the result and its table :mod:`~hsoc.bench.soak_report`; this
+module starts, watches and stops the processes.
 """
 
 from __future__ import annotations
