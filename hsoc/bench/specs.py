@@ -84,23 +84,10 @@ def make_controller(
 
 
 def parse_spec(text: str) -> ControllerSpec:
-    """A controller spec from the command line: ``cm`` or ``cm:{"monotony.steps": 100}``.
+    """A controller spec from the command line: ``cm`` or ``cm:{"monotony.steps": 100}``
+    (``controller.registry.parse``, as ``hsoc client --controller`` takes it).
 
     ValueError (with the text) if the name is not registered or the JSON is not an object.
     """
-    name, sep, params = text.partition(":")
-    try:
-        registry.split(name)
-    except ValueError as e:
-        raise ValueError(
-            f"{text!r}: {e}, each optionally +{'|+'.join(registry.PLANNERS)}"
-        ) from None
-    if not sep:
-        return name
-    try:
-        kwargs = json.loads(params)
-    except json.JSONDecodeError as e:
-        raise ValueError(f"{text!r}: the parameters are not JSON ({e})") from e
-    if not isinstance(kwargs, dict):
-        raise ValueError(f"{text!r}: the parameters must be a JSON object")
-    return (name, kwargs)
+    name, options = registry.parse(text)
+    return (name, options) if ":" in text else name
