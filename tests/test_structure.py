@@ -1,5 +1,6 @@
-"""The code's shape: everything imports under the one ``hsoc`` namespace, and no floor imports a
-higher one (protocol < controller, server < client < web < the ``hsoc`` command's modules)."""
+"""The code's shape: everything imports under the one ``hsoc`` namespace, no floor imports a
+higher one (protocol < controller, server < client < web < the ``hsoc`` command's modules), no
+module is over 600 lines and no function in web/ or hsoc/ over 80."""
 
 from __future__ import annotations
 
@@ -17,9 +18,10 @@ PACKAGES = set(FLOORS)
 
 def _modules() -> list[tuple[Path, int]]:
     found = [(p, FLOORS[d]) for d in FLOORS for p in sorted((ROOT / d).rglob("*.py"))]
-    found += [(p, TOP) for p in sorted((ROOT / "hsoc").glob("*.py"))]
-    for sub in ("commands", "bench"):
-        found += [(p, TOP) for p in sorted((ROOT / "hsoc" / sub).glob("*.py"))]
+    top = ROOT / "hsoc"  # hsoc/<package> are links to the folders above, walked already
+    found += [
+        (p, TOP) for p in sorted(top.rglob("*.py")) if p.relative_to(top).parts[0] not in FLOORS
+    ]
     return found
 
 
@@ -62,3 +64,37 @@ def test_no_floor_imports_a_higher_one() -> None:
             if got is not None and got > floor:
                 bad.append(f"{path.relative_to(ROOT)}:{line}: {module}")
     assert not bad, "imports from a higher floor:\n" + "\n".join(bad)
+
+
+#: The limits: a module a reader takes in whole, an entry point's function a screen or so.
+MAX_MODULE_LINES = 600
+MAX_FUNCTION_LINES = 80
+
+
+def test_no_module_is_over_600_lines() -> None:
+    long = [
+        f"{p.relative_to(ROOT)}: {n} lines"
+        for p, _ in _modules()
+        if (n := len(p.read_text().splitlines())) > MAX_MODULE_LINES
+    ]
+    assert not long, f"over {MAX_MODULE_LINES} lines; split by concept:\n" + "\n".join(long)
+
+
+def test_no_function_in_web_or_hsoc_is_over_80_lines() -> None:
+    long = []
+    for path, floor in _modules():
+        if floor < FLOORS["web"]:
+            continue
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                n = (node.end_lineno or node.lineno) - node.lineno + 1
+                if n > MAX_FUNCTION_LINES:
+                    long.append(f"{path.relative_to(ROOT)}:{node.lineno}: {node.name}, {n} lines")
+    assert not long, f"over {MAX_FUNCTION_LINES} lines; name the steps:\n" + "\n".join(long)
+
+
+def test_the_limits_see_the_code() -> None:
+    """The checks above walk every package (a new folder is not silently outside them)."""
+    walked = {p.relative_to(ROOT).parts[0] for p, _ in _modules()}
+    assert walked == {*FLOORS, "hsoc"}
+    assert len(_modules()) > 150
