@@ -30,6 +30,7 @@ from typing import IO, Any
 import numpy as np
 
 from hsoc import affinity
+from hsoc.bench.procs import free_port
 from hsoc.protocol.zconf import ZenohOptions, open_session
 
 #: Issue 29's limit: grid update plus replan on a 400 x 400 grid, p99 over a BARN run (ms).
@@ -42,14 +43,6 @@ PLANNING_GRID_M = 20.0
 #: Issue 27's floor: a BARN world must step at >= 3,000 steps/s with the 361-beam laser (30x
 #: real time at 10 Hz, so a 100 s BARN run of the bench's sweep costs ~0.3 s of simulation).
 BARN_FLOOR_STEPS_PER_S = 3000
-
-
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def bench_controllers(decisions: int) -> dict[str, float]:
@@ -106,7 +99,7 @@ def bench_loop_in_process(steps: int, world: str = "clutter30") -> dict[str, flo
     from hsoc.server.sim import Simulator, load_world
     from hsoc.server.simbackend import SimBackend
 
-    port = _free_port()
+    port = free_port()
     session = open_session(ZenohOptions(listen=[f"tcp/127.0.0.1:{port}"], connect=[]))
     stop = threading.Event()
     try:
@@ -132,7 +125,7 @@ def bench_loop_two_processes(
 ) -> dict[str, float]:
     """The lockstep loop with the server in another process. ``cpus``: (the server's CPU,
     this process's CPU) -- both pinned (``--cpus``) for the loop, this one unpinned after."""
-    port = _free_port()
+    port = free_port()
     pinning = ["--cpus", str(cpus[0])] if cpus else []
     server = subprocess.Popen(
         [
@@ -189,7 +182,7 @@ def bench_zenoh_floor(rounds: int) -> dict[str, float]:
     """Round trips to an echo peer that answers like a server but computes nothing."""
     import zenoh
 
-    port = _free_port()
+    port = free_port()
     echo = subprocess.Popen(
         [sys.executable, "-m", "hsoc.bench.echo", str(port)],
         stdout=subprocess.DEVNULL,

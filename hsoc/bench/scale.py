@@ -30,6 +30,7 @@ from typing import IO, Any
 
 import zenoh
 
+from hsoc.bench.procs import free_port
 from hsoc.protocol.zconf import ZenohOptions, open_session
 
 #: The 10 Hz SIP cycle of a Pioneer: the real-time budget per cycle.
@@ -39,14 +40,6 @@ LADDER = (25, 50, 100, 150, 200, 250, 300, 400, 500, 700)
 QUICK_LADDER = (10, 50)
 #: A trial passes while at most this share of its cycles overran the period.
 MAX_OVERRUN_SHARE = 0.01
-
-
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 # ---------------------------------------------------------------- the viewer process
@@ -164,7 +157,7 @@ def trial(
 
 
 def bench_robots(seconds: float, ladder: tuple[int, ...], out: IO[str] | None) -> dict[str, Any]:
-    port = _free_port()
+    port = free_port()
     session = open_session(ZenohOptions(listen=[f"tcp/127.0.0.1:{port}"], connect=[]))
     viewer = _Viewer(f"tcp/127.0.0.1:{port}")
     figures: dict[str, Any] = {"trials": []}
@@ -275,7 +268,7 @@ def bench_latency(steps: int) -> dict[str, Any]:
 
     lock = ("server", "sim", "--robot", "bench", "--world", "clutter30", "--clock", "lockstep")
     out: dict[str, Any] = {}
-    port = _free_port()
+    port = free_port()
     server = _start(*lock, "--listen", f"tcp/127.0.0.1:{port}")
     try:
         session = open_session(ZenohOptions(listen=[], connect=[f"tcp/127.0.0.1:{port}"]))
@@ -289,7 +282,7 @@ def bench_latency(steps: int) -> dict[str, Any]:
     out["p2p_steps_per_s"] = round(rate)
     out["p2p_latency_p50_us"] = stats.get("latency_p50_us")
     out["p2p_latency_p99_us"] = stats.get("latency_p99_us")
-    rport = _free_port()
+    rport = free_port()
     router = _start("router", "--listen", f"tcp/127.0.0.1:{rport}")
     routed: subprocess.Popen[bytes] | None = None
     try:

@@ -22,7 +22,6 @@ import itertools
 import json
 import multiprocessing as mp
 import os
-import socket
 import statistics
 import subprocess
 import sys
@@ -32,14 +31,10 @@ import urllib.request
 from pathlib import Path
 from typing import Any, TextIO
 
+from hsoc.bench.procs import free_port
+
 ROOT = Path(__file__).resolve().parents[2]
 CYCLE_S = 0.1
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _hsoc(*args: str) -> subprocess.Popen[bytes]:
@@ -217,7 +212,7 @@ def run_web_bench(
 ) -> dict[str, Any]:
     from hsoc.protocol.zconf import ZenohOptions, open_session
 
-    zport, hport = _free_port(), _free_port()
+    zport, hport = free_port(), free_port()
     ep = f"tcp/127.0.0.1:{zport}"
     procs = [_hsoc("server", "sim", "--robot", "r1", "--world", "clutter30", "--listen", ep)]
     session = None
