@@ -6,7 +6,7 @@
 
     data = record_to_mcap(record, shipped_world(record.summary.world))  # RunRecord or its dict
     Path("run.mcap").write_bytes(data)
-    export_run(run_id, "run.mcap", data_dir)    # from a history on disk (hsoc client --export-mcap)
+    export_run(run_id, "run.mcap", data_dir)    # from a history on disk (hsoc runs export)
 
 Messages are JSON (``message_encoding`` ``json``) with JSON schemas (``jsonschema``): Foxglove's
 well-known types by their names, so its 3D, Log and Plot panels draw them with nothing to

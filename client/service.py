@@ -1,8 +1,8 @@
 """The client daemon: runs on robots, asked for over zenoh, recorded in the history.
 
 :class:`Runner` is one run from its request to its final record, the one code path of
-``hsoc client`` (a single run) and of :class:`RunService` (the daemon: ``hsoc client --serve``,
-or embedded in ``hsoc up``)::
+``hsoc client`` (a single run) and of :class:`RunService` (the daemon: ``hsoc daemon``, or
+embedded in ``hsoc up``)::
 
     svc = RunService(session, "ctl", data_dir, robots=["r1"])   # HistoryError: unusable dir
     # worlds_dir=DIR: a request may also name a world file in DIR (client/worlds_dir.py)

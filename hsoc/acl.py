@@ -302,7 +302,7 @@ def add_parser(sub: Any) -> None:
         action="append",
         default=[],
         metavar="USER",
-        help="a runs daemon named USER (`hsoc client --serve --name USER`)",
+        help="a runs daemon named USER (`hsoc daemon --name USER`)",
     )
     p.add_argument(
         "-o",

@@ -1,10 +1,13 @@
-"""The ``hsoc`` command: servers, clients, the embedded default, benchmarks.
+"""The ``hsoc`` command: servers, clients, the runs daemon and history, the embedded default,
+benchmarks.
 
 ::
 
     hsoc up                                   # simulator + controller client on loopback
     hsoc server sim --robot r1 --world table1 --ranger laser --model ideal --clock realtime
     hsoc client --robot r1 --controller oa --steps 5000 --json
+    hsoc daemon --name ctl --robots r1,r2     # the runs daemon: runs asked for over zenoh
+    hsoc runs list                            # the recorded runs (`runs export ID FILE`: MCAP)
     hsoc bench perf --json
     hsoc bench abuse                          # fuzz and flood beside a quiet baseline
     hsoc bench paper --out results/           # the paper's Tables I-IV, ours beside theirs
@@ -20,20 +23,22 @@ import sys
 from collections.abc import Sequence
 
 from hsoc.affinity import pin
-from hsoc.commands import bench, client, router, server, up, web
-from hsoc.commands.common import LASER_TYPES, log_level_everywhere, setup_logging
+from hsoc.commands import bench, client, daemon, router, runs, server, up, web
+from hsoc.commands.common import LASER_TYPES, Parser, log_level_everywhere, setup_logging
 
 __all__ = ["LASER_TYPES", "build_parser", "main"]
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="hsoc", description=__doc__.split("\n\n")[0])
+    p = Parser(prog="hsoc", description=__doc__.split("\n\n")[0])
     p.add_argument("--version", action="version", version=f"hsoc {_version()}")
     sub = p.add_subparsers(dest="command", required=True)
     up.add_parser(sub)
     web.add_parser(sub)
     server.add_parser(sub)
     client.add_parser(sub)
+    daemon.add_parser(sub)
+    runs.add_parser(sub)
     router.add_parser(sub)
     from hsoc.acl import add_parser as add_acl_parser
 

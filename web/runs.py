@@ -192,9 +192,7 @@ class Runs:
 
     def _names(self) -> list[str]:
         if not self.daemons:
-            raise RunsError(
-                404, "no runs daemon is running (start `hsoc up` or `hsoc client --serve`)"
-            )
+            raise RunsError(404, "no runs daemon is running (start `hsoc up` or `hsoc daemon`)")
         return sorted(self.daemons)
 
     # ------------------------------------------------------------ operations

@@ -1,8 +1,8 @@
 """The soak run (``hsoc bench soak``): a learning client and dashboard viewers for a long while.
 
 Processes, all real and each its own (loopback, explicit endpoints): a simulator ``hsoc server
-sim`` in real time at 10 Hz (clutter30, 361-beam laser), a client daemon ``hsoc client --serve``
-that runs one CM run with learning on (started over zenoh as the dashboard does, budget far
+sim`` in real time at 10 Hz (clutter30, 361-beam laser), a client daemon ``hsoc daemon`` that
+runs one CM run with learning on (started over zenoh as the dashboard does, budget far
 beyond the soak), the dashboard ``hsoc web``, and ``N`` WebSocket viewers (asyncio, one spawned
 process; they acknowledge frames as the page does and reconnect if dropped). With ``--router``
 an ``hsoc router`` carries everything: every process is a zenoh client behind it. This process
@@ -334,7 +334,7 @@ def run_soak(
             *(via if router else ("--listen", ep)),
         )  # fmt: skip
         start(
-            "client", "client", "--serve", "--name", DAEMON, "--robot", ROBOT,
+            "client", "daemon", "--name", DAEMON, "--robots", ROBOT,
             "--data-dir", str(tmp / "data"), *via,
         )  # fmt: skip
         if not skip_web:

@@ -154,7 +154,7 @@ def _add_perf(bench_sub: Any) -> None:
 def _add_bweb(bench_sub: Any) -> None:
     bweb = bench_sub.add_parser("web", help="dashboard load: WebSocket viewers on a 10 Hz robot")
     bweb.add_argument("--viewers", type=int, default=20, help="concurrent viewers (default 20)")
-    bweb.add_argument("--seconds", type=float, default=20.0, help="seconds per phase")
+    bweb.add_argument("--seconds", type=float, default=20.0, help="seconds per phase (default 20)")
     bweb.add_argument("--quick", action="store_true", help="5 s per phase (a smoke run)")
     bweb.add_argument("--json", action="store_true", help="one JSON document on stdout")
     bweb.set_defaults(func=cmd_bench_web)
@@ -236,7 +236,7 @@ def _add_run_options(b: Any) -> None:
     b.add_argument("--json", action="store_true", help="one JSON document on stdout")
     b.add_argument("--quick", action="store_true", help="few seeds and steps (a smoke run)")
     b.add_argument("--out", metavar="DIR", default=None, help="write the result file here")
-    b.add_argument("--workers", type=int, default=2, help="worker processes (at most 2)")
+    b.add_argument("--workers", type=int, default=2, help="worker processes (at most 2; default 2)")
 
 
 def _add_ablate(bench_sub: Any) -> None:
@@ -301,8 +301,12 @@ def _add_nav(bench_sub: Any) -> None:
     nav.add_argument(
         "--configs", type=_configs, default=None, help="RANGER:MODEL,... (default: all four)"
     )
-    nav.add_argument("--seeds", type=int, default=1, help="runs per world and cell (seeds 0..N-1)")
-    nav.add_argument("--budget", type=int, default=1000, help="steps per run (BARN: 1000 = 100 s)")
+    nav.add_argument(
+        "--seeds", type=int, default=1, help="runs per world and cell (seeds 0..N-1; default 1)"
+    )
+    nav.add_argument(
+        "--budget", type=int, default=1000, help="steps per run (default 1000 = 100 s, BARN's)"
+    )
     nav.add_argument("--barn-dir", default=None, help="BARN's worlds (default $HSOC_BARN_DIR)")
     nav.add_argument("--cluster", default=None, metavar="ADDRESS", help="a Dask scheduler")
     nav.add_argument(
@@ -316,7 +320,9 @@ def _add_nav(bench_sub: Any) -> None:
     nav.add_argument("--markdown", action="store_true", help="print the tables as Markdown")
     nav.add_argument("--quick", action="store_true", help="3 worlds, 2 configurations")
     nav.add_argument("--out", metavar="DIR", default=None, help="write navigate.json and a PNG")
-    nav.add_argument("--workers", type=int, default=2, help="local worker processes (at most 2)")
+    nav.add_argument(
+        "--workers", type=int, default=2, help="local worker processes (at most 2; default 2)"
+    )
     nav.add_argument(
         "--doc", metavar="FILE", default=None, help="rewrite this corpus's block of a Markdown file"
     )

@@ -1,4 +1,5 @@
-"""``hsoc client``: one run, the runs daemon (``--serve``), or a run exported as MCAP."""
+"""``hsoc client``: one run of a controller on a robot, recorded in the run history (the runs
+daemon is ``hsoc daemon``; ``--serve`` and ``--export-mcap`` are its deprecated spellings)."""
 
 from __future__ import annotations
 
@@ -14,10 +15,16 @@ from typing import Any
 
 from hsoc import shutdown
 from hsoc.affinity import add_cpus_arg
+from hsoc.commands import daemon, runs
 from hsoc.commands.common import (
     DEFAULT_ROBOT,
     EXIT_NOT_RECORDED,
+    add_controller_args,
+    add_data_dir_arg,
+    add_worlds_dir_arg,
     data_dir_arg,
+    run_choice,
+    run_request,
     stop_on_signals,
     zenoh_user,
 )
@@ -26,42 +33,15 @@ from hsoc.protocol.zconf import ZenohOptions, add_zenoh_args, open_session
 
 def add_client_args(p: argparse.ArgumentParser, standalone: bool = True) -> None:
     """Client options; ``standalone`` False when the simulator's options (robot, seed) are there."""
-    from hsoc.controller import registry
-
     if standalone:
-        p.add_argument("--robot", default=DEFAULT_ROBOT, help="robot id (default r1)")
-        p.add_argument("--seed", type=int, default=0, help="reset a simulator with this seed")
-
-    def controller_name(text: str) -> str:
-        try:
-            registry.split(text)
-        except ValueError as e:
-            raise argparse.ArgumentTypeError(str(e)) from None
-        return text
-
+        p.add_argument("--robot", default=DEFAULT_ROBOT, help="robot id (default %(default)s)")
+        p.add_argument(
+            "--seed", type=int, default=0, help="reset a simulator with this seed (default 0)"
+        )
+    add_controller_args(p)
     p.add_argument(
-        "--controller",
-        type=controller_name,
-        default="blend",
-        metavar="NAME",
-        help=f"one of {', '.join(registry.names())}; NAME+gradient is short for NAME "
-        "--planner gradient (default blend; cm for hsoc up)",
+        "--steps", type=int, default=5000, help="decision budget; 0 = until done (default 5000)"
     )
-    p.add_argument(
-        "--planner",
-        choices=["none", *registry.PLANNERS],
-        default=None,
-        help="gradient: steer the controller along a gradient plan over the map the client "
-        "builds from the scans (docs/CONTROLLER.md, the planning layer); default none",
-    )
-    p.add_argument(
-        "--map",
-        default=None,
-        metavar="FILE",
-        help="with --planner: start the planner's grid from this map (any world or map file "
-        "the simulator loads, or a shipped world's name), in the frame of the robot's poses",
-    )
-    p.add_argument("--steps", type=int, default=5000, help="decision budget; 0 = until done")
     p.add_argument("--no-reset", action="store_true", help="do not reset a simulator first")
     p.add_argument(
         "--keep-going",
@@ -71,59 +51,27 @@ def add_client_args(p: argparse.ArgumentParser, standalone: bool = True) -> None
     p.add_argument(
         "--name",
         default=None,
-        help="client name (default: USER.<random> with a zenoh --user, else client-<random>; "
-        "with --serve, the daemon's name: default USER, else hsoc-client)",
+        help="client name (default: USER.<random> with a zenoh --user, else client-<random>)"
+        if standalone
+        else "the runs daemon's name (default up)",
     )
     p.add_argument(
         "--state",
         default=None,
         metavar="FILE",
         help="learned state: loaded at start if FILE exists, saved after every learning "
-        "event and at the end (learning controllers only)",
+        "event and at the end (learning controllers only; default: none)",
     )
     p.add_argument("--freeze", action="store_true", help="act without learning")
-    p.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the server")
+    if standalone:
+        p.add_argument(
+            "--timeout",
+            type=float,
+            default=10.0,
+            help="seconds to wait for the server (default 10)",
+        )
     p.add_argument("--json", action="store_true", help="print the result as one JSON line")
-    p.add_argument(
-        "--data-dir",
-        default=None,
-        metavar="DIR",
-        help="run history and learned states (default $HSOC_DATA or ~/.local/share/hsoc)",
-    )
-    p.add_argument(
-        "--worlds-dir",
-        default=None,
-        metavar="DIR",
-        help="the daemon's runs may name a world file in DIR by its file name (world_0.world.gz;"
-        " maps with their <stem>.task.toml), besides the shipped worlds (with --serve; hsoc up)",
-    )
-
-
-def controller_and_planner(args: argparse.Namespace) -> tuple[str, str]:
-    """``--controller`` and ``--planner`` as a run request takes them: ``cm+gradient`` is
-    ``cm`` with the gradient planner; ValueError when the two say different things."""
-    from hsoc.controller import registry
-
-    base, suffix = registry.split(args.controller)
-    planner = getattr(args, "planner", None)
-    if suffix is not None and planner is not None and planner != suffix:
-        raise ValueError(f"--controller {args.controller} and --planner {planner} disagree")
-    return base, planner or suffix or "none"
-
-
-def map_arg(args: argparse.Namespace, planner: str) -> Any:
-    """``--map``'s segments (M, 4), or None; ValueError saying what is wrong."""
-    path = getattr(args, "map", None)
-    if path is None:
-        return None
-    if planner == "none":
-        raise ValueError("--map is the planner's: add --planner gradient")
-    from hsoc.server.sim import WorldError, load_world
-
-    try:
-        return load_world(path).segments
-    except WorldError as e:
-        raise ValueError(f"--map: {e}") from None
+    add_data_dir_arg(p)
 
 
 def _run_client(args: argparse.Namespace, session: object, stop: threading.Event) -> int:
@@ -135,17 +83,16 @@ def _run_client(args: argparse.Namespace, session: object, stop: threading.Event
     from hsoc.client.robot import RobotClient
     from hsoc.client.service import RunFailed, Runner, declare_run_publishers
     from hsoc.controller import registry
-    from hsoc.protocol.runs import RunRequest
 
-    try:
-        controller, planner = controller_and_planner(args)
-        known_map = map_arg(args, planner)
-    except ValueError as e:
-        print(f"hsoc: {e}", file=sys.stderr)
+    choice = run_choice(args)
+    if choice is None:
         return 2
     state = getattr(args, "state", None)
-    if state is not None and not registry.learns(controller):
-        print(f"hsoc: --state: controller {controller!r} has no learned state", file=sys.stderr)
+    if state is not None and not registry.learns(choice.controller):
+        print(
+            f"hsoc: --state: controller {choice.controller!r} has no learned state",
+            file=sys.stderr,
+        )
         return 2
     try:
         history = History(data_dir_arg(args))
@@ -157,16 +104,7 @@ def _run_client(args: argparse.Namespace, session: object, stop: threading.Event
     robot = RobotClient(session, args.robot, name=name)  # type: ignore[arg-type]
     pubs = declare_run_publishers(session, robot.name)  # type: ignore[arg-type]
     try:
-        req = RunRequest(
-            robot=args.robot,
-            controller=controller,
-            planner=planner,
-            seed=None if args.no_reset else args.seed,
-            steps=args.steps,
-            learning=not getattr(args, "freeze", False),
-            until_done=not args.keep_going,
-            operator=os.environ.get("USER", ""),
-        )
+        req = run_request(args, choice, operator=os.environ.get("USER", ""))
         progress = Progress(enabled=not args.json)
         runner = Runner(
             session,  # type: ignore[arg-type]
@@ -178,7 +116,7 @@ def _run_client(args: argparse.Namespace, session: object, stop: threading.Event
             state_file=None if state is None else Path(state),
             publishers=pubs,
             progress=progress,
-            known_map=known_map,
+            known_map=choice.known_map,
         )
         loading = state is not None and os.path.exists(state)
         try:
@@ -292,12 +230,16 @@ class Progress:
 
 
 def cmd_client(args: argparse.Namespace) -> int:
-    if args.export_mcap:
-        return _export_mcap(args)
+    if args.export_mcap:  # deprecated: hsoc runs export
+        print("hsoc: `client --export-mcap` is now `hsoc runs export`", file=sys.stderr)
+        args.run_id, args.file = args.export_mcap
+        return runs.cmd_export(args)
+    if args.serve:  # deprecated: hsoc daemon
+        print("hsoc: `client --serve` is now `hsoc daemon`", file=sys.stderr)
+        args.robots = args.robots or args.robot
+        return daemon.cmd_daemon(args)
     stop = threading.Event()
     stop_on_signals(stop)
-    if args.serve:
-        return _serve(args, stop)
     session = open_session(ZenohOptions.from_args(args, "client"))
     try:
         return _run_client(args, session, stop)
@@ -305,84 +247,14 @@ def cmd_client(args: argparse.Namespace) -> int:
         session.close()
 
 
-def _export_mcap(args: argparse.Namespace) -> int:
-    """``hsoc client --export-mcap RUN_ID FILE``: a run of the history as MCAP (docs/RUNS.md)."""
-    from hsoc.client.history import HistoryError
-    from hsoc.client.mcap_export import ExportError, export_run
-
-    run_id, path = args.export_mcap
-    try:
-        size = export_run(run_id, path, data_dir_arg(args))
-    except (ExportError, HistoryError, ValueError) as e:
-        print(f"hsoc: {e}", file=sys.stderr)
-        return 1
-    print(f"hsoc: run {run_id} written to {path} ({size} bytes, MCAP)")
-    return 0
-
-
-def _serve(args: argparse.Namespace, stop: threading.Event) -> int:
-    """``hsoc client --serve``: the daemon, until SIGTERM/SIGINT (docs/RUNS.md)."""
-    from hsoc.client.history import HistoryError
-    from hsoc.client.service import RunService
-    from hsoc.protocol import keys
-
-    robots = [r.strip() for r in (args.robots or args.robot).split(",") if r.strip()]
-    name = args.name or zenoh_user(args) or "hsoc-client"
-    try:
-        keys.check_id(name, "client name")
-        for r in robots:
-            keys.check_id(r)
-    except ValueError as e:
-        print(f"hsoc: {e}", file=sys.stderr)
-        return 2
-    session = open_session(ZenohOptions.from_args(args, "client"))
-    try:
-        try:
-            svc = RunService(
-                session, name, data_dir_arg(args), robots=robots, worlds_dir=args.worlds_dir
-            )
-        except (HistoryError, ValueError) as e:
-            print(f"hsoc: {e}", file=sys.stderr)
-            return 2
-        try:
-            svc.start()
-            for rid in svc.history.interrupted:
-                print(f"hsoc: run {rid} was interrupted (its process died)", file=sys.stderr)
-            print(
-                f"hsoc: client daemon {name} serving robots {', '.join(robots)}; "
-                f"history {svc.history.db_path}",
-                flush=True,
-            )
-            while not stop.wait(0.5):
-                pass
-        finally:
-            svc.close()
-    finally:
-        session.close()
-    return 0
-
-
 def add_parser(sub: Any) -> None:
-    cl = sub.add_parser("client", help="the controller client daemon for one robot")
+    cl = sub.add_parser("client", help="one run of a controller on a robot (recorded)")
     add_client_args(cl)
-    cl.add_argument(
-        "--serve",
-        action="store_true",
-        help="daemon mode: wait for run requests over zenoh (docs/RUNS.md) instead of one run",
-    )
-    cl.add_argument(
-        "--robots",
-        default=None,
-        metavar="ID,ID",
-        help="with --serve: the robots the daemon may drive (default: --robot)",
-    )
-    cl.add_argument(
-        "--export-mcap",
-        nargs=2,
-        default=None,
-        metavar=("RUN_ID", "FILE"),
-        help="write a recorded run (of --data-dir) as an MCAP file for Foxglove, and exit",
-    )
+    # the old spellings of `hsoc daemon` and `hsoc runs export`, kept one release, not shown
+    cl.add_argument("--serve", action="store_true", help=argparse.SUPPRESS)
+    cl.add_argument("--robots", default=None, help=argparse.SUPPRESS)
+    add_worlds_dir_arg(cl, hidden=True)
+    cl.add_argument("--export-mcap", nargs=2, default=None, help=argparse.SUPPRESS)
     add_zenoh_args(cl)
     add_cpus_arg(cl)
     cl.set_defaults(func=cmd_client)

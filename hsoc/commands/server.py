@@ -18,7 +18,8 @@ def add_sim_args(p: argparse.ArgumentParser) -> None:
         "--world",
         default=DEFAULT_WORLD,
         help="shipped world name, or a world file: TOML, Gazebo .world/.sdf[.gz], map_server "
-        ".yaml, ARIA .map (maps take a start and goal from <stem>.task.toml, --task or below)",
+        ".yaml, ARIA .map (maps take a start and goal from <stem>.task.toml, --task or below; "
+        "default %(default)s)",
     )
     p.add_argument(
         "--start",
@@ -53,11 +54,16 @@ def add_sim_args(p: argparse.ArgumentParser) -> None:
         default="realtime",
         help="realtime cycles, or one cycle per client SIM_STEP (deterministic; default realtime)",
     )
-    p.add_argument("--speedup", type=float, default=1.0, help="realtime speed-up factor")
-    p.add_argument("--seed", type=int, default=0, help="the simulator's first seed (default 0)")
-    p.add_argument("--cycle", type=float, default=0.1, help="seconds per SIP cycle")
     p.add_argument(
-        "--watchdog", type=float, default=2.0, help="seconds; 0 disables (lockstep has none)"
+        "--speedup", type=float, default=1.0, help="realtime speed-up factor (default 1)"
+    )
+    p.add_argument("--seed", type=int, default=0, help="the simulator's first seed (default 0)")
+    p.add_argument("--cycle", type=float, default=0.1, help="seconds per SIP cycle (default 0.1)")
+    p.add_argument(
+        "--watchdog",
+        type=float,
+        default=2.0,
+        help="seconds (default 2); 0 disables (lockstep has none)",
     )
     p.add_argument(
         "--control-lease",
@@ -91,12 +97,13 @@ def _add_tcp_args(p: argparse.ArgumentParser) -> None:
     tcp.add_argument(
         "--pioneer-type",
         default="p3dx",
-        help="SYNC2 subclass and unit table of the TCP Pioneer: p3dx, p2dx, pion1m, ...",
+        help="SYNC2 subclass and unit table of the TCP Pioneer: p3dx, p2dx, pion1m, ... "
+        "(default p3dx)",
     )
     tcp.add_argument(
         "--pioneer-name",
         default="hsoc",
-        help="SYNC2 robot name (ARIA treats a robot named MobileSim as a simulator)",
+        help="SYNC2 robot name (ARIA treats a robot named MobileSim as a simulator; default hsoc)",
     )
     tcp.add_argument(
         "--laser-type",
@@ -104,7 +111,11 @@ def _add_tcp_args(p: argparse.ArgumentParser) -> None:
         default="lms200",
         help="the SICK the laser port speaks: lms200 (8N1, mm) or pls (8E1, cm) (default lms200)",
     )
-    tcp.add_argument("--tcp-host", default="127.0.0.1", help="address the TCP ports listen on")
+    tcp.add_argument(
+        "--tcp-host",
+        default="127.0.0.1",
+        help="address the TCP ports listen on (default %(default)s)",
+    )
 
 
 class _ServerWithEndpoint:
@@ -339,7 +350,7 @@ def add_parser(sub: Any) -> None:
     pio.add_argument(
         "--laser-baud", type=int, default=9600, help="the laser's baud rate (default 9600)"
     )
-    pio.add_argument("--watchdog", type=float, default=2.0, help="seconds; 0 disables")
+    pio.add_argument("--watchdog", type=float, default=2.0, help="seconds (default 2); 0 disables")
     pio.add_argument(
         "--control-lease",
         type=float,

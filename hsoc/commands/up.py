@@ -11,8 +11,15 @@ import time
 from typing import Any
 
 from hsoc.affinity import add_cpus_arg
-from hsoc.commands.client import Progress, add_client_args, controller_and_planner, map_arg
-from hsoc.commands.common import data_dir_arg, stop_on_signals
+from hsoc.commands.client import Progress, add_client_args
+from hsoc.commands.common import (
+    RunChoice,
+    add_worlds_dir_arg,
+    data_dir_arg,
+    run_choice,
+    run_request,
+    stop_on_signals,
+)
 from hsoc.commands.server import add_sim_args, make_sim_server
 from hsoc.commands.web import add_web_args, start_web
 from hsoc.protocol.zconf import DEFAULT_ENDPOINT, ZenohOptions, add_zenoh_args, open_session
@@ -28,11 +35,8 @@ def cmd_up(args: argparse.Namespace) -> int:
     from hsoc.client.service import RunService
     from hsoc.protocol.runs import acting_name
 
-    try:
-        controller, planner = controller_and_planner(args)
-        known_map = map_arg(args, planner)
-    except ValueError as e:
-        print(f"hsoc: {e}", file=sys.stderr)
+    choice = run_choice(args)
+    if choice is None:
         return 2
     if getattr(args, "state", None) is not None:
         print(
@@ -59,16 +63,17 @@ def cmd_up(args: argparse.Namespace) -> int:
                     data_dir_arg(args),
                     robots=[args.robot],
                     worlds_dir=args.worlds_dir,
-                    known_map=known_map,
+                    known_map=choice.known_map,
                 )
             except (HistoryError, ValueError) as e:
                 print(f"hsoc: {e}", file=sys.stderr)
                 return 2
             svc.start()
             where = ", ".join(args.listen or [DEFAULT_ENDPOINT])
+            acting = acting_name(choice.controller, choice.planner)
             print(
                 f"hsoc up: robot {args.robot} in world {args.world} ({args.ranger}, "
-                f"{args.model}), controller {acting_name(controller, planner)}; zenoh on {where}",
+                f"{args.model}), controller {acting}; zenoh on {where}",
                 flush=True,
             )
             if not args.no_web:
@@ -84,7 +89,7 @@ def cmd_up(args: argparse.Namespace) -> int:
                 while not stop.wait(0.5):
                     pass
                 return 0
-            return _run_after_run(args, svc, controller, planner, stop)
+            return _run_after_run(args, svc, choice, stop)
         finally:
             if web is not None:
                 web.stop()
@@ -97,30 +102,19 @@ def cmd_up(args: argparse.Namespace) -> int:
 
 
 def _run_after_run(
-    args: argparse.Namespace, svc: Any, controller: str, planner: str, stop: threading.Event
+    args: argparse.Namespace, svc: Any, choice: RunChoice, stop: threading.Event
 ) -> int:
     """The default runs, one after another (seed + 1; a learning controller from the last
     one's state), until Ctrl-C, ``--once``, or a run that does not finish: the dashboard's
     operators then start the next."""
     from hsoc.client.service import RunFailed
     from hsoc.controller import registry
-    from hsoc.protocol.runs import RunRequest
 
     rc = 0
     first = True
     learned: str | None = None  # the last finished CM run: the next one goes on from it
     while not stop.is_set():
-        req = RunRequest(
-            robot=args.robot,
-            controller=controller,
-            planner=planner,
-            seed=None if args.no_reset else args.seed,
-            steps=args.steps,
-            learning=not args.freeze,
-            operator="hsoc up",
-            until_done=not args.keep_going,
-            initial_state=learned,
-        )
+        req = run_request(args, choice, operator="hsoc up", initial_state=learned)
         try:
             run_id = svc.start_run(req).run_id
         except RunFailed as e:
@@ -145,7 +139,7 @@ def _run_after_run(
         if args.once:
             break
         args.seed += 1
-        if registry.learns(controller):
+        if registry.learns(choice.controller):
             learned = run_id
         print(
             f"hsoc up: next run, seed {args.seed}"
@@ -182,6 +176,7 @@ def add_parser(sub: Any) -> None:
     up = sub.add_parser("up", help="simulator + controller client on loopback (the default job)")
     add_sim_args(up)
     add_client_args(up, standalone=False)
+    add_worlds_dir_arg(up)
     up.add_argument("--once", action="store_true", help="exit after one run")
     up.add_argument("--no-run", action="store_true", help="start no run (the dashboard will)")
     up.add_argument("--no-web", action="store_true", help="without the dashboard")

@@ -16,7 +16,9 @@ from hsoc.protocol.zconf import ZenohOptions, add_zenoh_args
 
 def add_web_args(p: argparse.ArgumentParser, prefix: str = "") -> None:
     g = p.add_argument_group("dashboard (docs/WEB.md)")
-    g.add_argument(f"--{prefix}host", default="127.0.0.1", help="address to serve on")
+    g.add_argument(
+        f"--{prefix}host", default="127.0.0.1", help="address to serve on (default %(default)s)"
+    )
     g.add_argument(
         f"--{prefix}port", type=int, default=8080, help="HTTP port (default 8080; busy: the next)"
     )

@@ -1,5 +1,5 @@
-"""A folder of world files that a run may name by file name (``--worlds-dir`` of ``hsoc client
---serve``, ``hsoc server sim`` and ``hsoc up``).
+"""A folder of world files that a run may name by file name (``--worlds-dir`` of ``hsoc daemon``,
+``hsoc server sim`` and ``hsoc up``).
 
 A run request names a world; without a worlds folder only the shipped worlds (``table1``, ...)
 may be named, because a request comes from the network (the dashboard, any zenoh client) and must

@@ -294,7 +294,7 @@ def test_write_to_a_file(exported: Exported, tmp_path: Path) -> None:
 
 def _cli(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [sys.executable, "-m", "hsoc", "client", *args],
+        [sys.executable, "-m", "hsoc", *args],
         cwd=Path(__file__).resolve().parents[2],
         capture_output=True,
         text=True,
@@ -304,18 +304,44 @@ def _cli(*args: str) -> subprocess.CompletedProcess[str]:
 
 def test_the_cli_exports_a_run_from_the_history(exported: Exported, tmp_path: Path) -> None:
     run_id = exported.record.summary.run_id
+    data = ("--data-dir", str(exported.data_dir))
     out = tmp_path / "run.mcap"
-    p = _cli("--data-dir", str(exported.data_dir), "--export-mcap", run_id, str(out))
+    p = _cli("runs", "export", run_id, str(out), *data)
     assert p.returncode == 0, p.stderr
     assert out.read_bytes() == exported.data and "MCAP" in p.stdout
-    p = _cli("--data-dir", str(exported.data_dir), "--export-mcap", "nope", str(tmp_path / "x"))
+    p = _cli("runs", "export", "nope", str(tmp_path / "x"), *data)
     assert p.returncode == 1 and "no run 'nope'" in p.stderr and not (tmp_path / "x").exists()
     bad = tmp_path / "missing-dir" / "run.mcap"
-    p = _cli("--data-dir", str(exported.data_dir), "--export-mcap", run_id, str(bad))
+    p = _cli("runs", "export", run_id, str(bad), *data)
     assert p.returncode == 1 and "cannot write" in p.stderr
     assert sorted(q.name for q in tmp_path.iterdir()) == ["run.mcap"]  # no temporary left
-    p = _cli("--data-dir", str(exported.data_dir), "--export-mcap", "a/b", str(out))
+    p = _cli("runs", "export", "a/b", str(out), *data)
     assert p.returncode == 1 and "run id" in p.stderr
+
+
+def test_the_old_spelling_still_exports_and_says_what_it_is_now(
+    exported: Exported, tmp_path: Path
+) -> None:
+    out = tmp_path / "run.mcap"
+    run_id = exported.record.summary.run_id
+    p = _cli("client", "--data-dir", str(exported.data_dir), "--export-mcap", run_id, str(out))
+    assert p.returncode == 0, p.stderr
+    assert p.stderr == "hsoc: `client --export-mcap` is now `hsoc runs export`\n"
+    assert out.read_bytes() == exported.data
+
+
+def test_the_cli_lists_the_runs_of_the_history(exported: Exported) -> None:
+    summary = exported.record.summary
+    p = _cli("runs", "list", "--data-dir", str(exported.data_dir))
+    assert p.returncode == 0, p.stderr
+    (line,) = p.stdout.splitlines()
+    assert line.startswith(f"{summary.run_id}  ") and f"  {summary.status}  " in line
+    assert f"{summary.steps} steps" in line and f"{summary.collisions} collisions" in line
+    p = _cli("runs", "list", "--json", "--data-dir", str(exported.data_dir))
+    got = json.loads(p.stdout)
+    assert got["total"] == 1 and got["runs"][0]["run_id"] == summary.run_id
+    p = _cli("runs", "list", "--status", "failed", "--data-dir", str(exported.data_dir))
+    assert p.returncode == 0 and p.stdout == "", p.stderr
 
 
 @pytest.fixture(scope="module")

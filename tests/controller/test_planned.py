@@ -144,7 +144,7 @@ def test_the_planning_layer_takes_its_settings_from_a_spec() -> None:
 
 def test_the_command_line_takes_the_planner_as_an_option_or_a_suffix() -> None:
     from hsoc.cli import build_parser
-    from hsoc.commands.client import controller_and_planner as _controller_and_planner
+    from hsoc.commands.common import controller_and_planner as _controller_and_planner
 
     def pick(*argv: str) -> tuple[str, str]:
         return _controller_and_planner(build_parser().parse_args(["client", *argv]))
@@ -190,7 +190,7 @@ def test_a_known_map_seeds_the_grid_so_the_first_plan_goes_around_what_it_has_no
 
 def test_the_command_line_loads_a_map_only_for_a_planner() -> None:
     from hsoc.cli import build_parser
-    from hsoc.commands.client import map_arg as _known_map
+    from hsoc.commands.common import map_arg as _known_map
 
     args = build_parser().parse_args(["client", "--planner", "gradient", "--map", "trap"])
     assert _known_map(args, "gradient").shape[1] == 4

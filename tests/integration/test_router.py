@@ -313,7 +313,7 @@ def test_role_acl_lets_the_system_run_and_stops_every_forgery(tmp_path: Path) ->
             "server", "sim", *LOCKSTEP, *via(port, "--user", "robot", "--password", "robot-secret")
         )
         daemon = start(
-            "client", "--serve", "--data-dir", str(tmp_path / "data"),
+            "daemon", "--data-dir", str(tmp_path / "data"),
             *via(port, "--user", "lab", "--password", "lab-secret"),
         )  # fmt: skip
         op = ("--user", "operator", "--password", "operator-secret")

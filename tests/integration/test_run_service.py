@@ -65,9 +65,7 @@ class Rig:
 
 
 def _start_daemon(port: int, data: Path) -> subprocess.Popen[str]:
-    return start(
-        "client", "--serve", "--name", NAME, "--connect", endpoint(port), "--data-dir", str(data)
-    )
+    return start("daemon", "--name", NAME, "--connect", endpoint(port), "--data-dir", str(data))
 
 
 def _ask(s: zenoh.Session, key: str, payload: bytes | None = None, timeout: float = 15.0) -> Any:
@@ -431,9 +429,9 @@ def test_an_unusable_data_dir_is_refused_at_start_with_the_reason(
 ) -> None:
     not_a_dir = tmp_path / "file"
     not_a_dir.write_text("mine")
-    args = ["client", "--connect", endpoint(free_port()), "--data-dir", str(not_a_dir)]
+    args = ["--connect", endpoint(free_port()), "--data-dir", str(not_a_dir)]
     proc = subprocess.run(
-        hsoc_cmd(*args, *(["--serve"] if serve else ["--timeout", "1"])),
+        hsoc_cmd(*(["daemon", *args] if serve else ["client", *args, "--timeout", "1"])),
         cwd=ROOT,
         capture_output=True,
         text=True,

@@ -35,7 +35,7 @@ def test_killing_the_dashboard_mid_run_loses_nothing(tmp_path: Path) -> None:
         log_level="warning",
     )  # fmt: skip
     daemon = start(
-        "client", "--serve", "--name", "d1", "--robots", "r1", "--data-dir", str(tmp_path),
+        "daemon", "--name", "d1", "--robots", "r1", "--data-dir", str(tmp_path),
         "--connect", endpoint(zport), log_level="warning",
     )  # fmt: skip
     web, base = _web(zport)

@@ -1,4 +1,4 @@
-"""A runs daemon with a worlds folder (``hsoc client --serve --worlds-dir DIR``), through the
+"""A runs daemon with a worlds folder (``hsoc daemon --worlds-dir DIR``), through the
 dashboard's API: the daemon lists the folder's world files, a run may name one by its file name
 and drives in it, and every other name is refused saying why -- never a path on the machine.
 Also: the run form's controllers are the run protocol's (the newer baselines start)."""

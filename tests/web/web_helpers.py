@@ -70,8 +70,7 @@ class Stack:
 
     def start_daemon(self, name: str = "d1", robots: str = "r1", *extra: str) -> Any:
         proc = start(
-            "client",
-            "--serve",
+            "daemon",
             "--name",
             name,
             "--robots",

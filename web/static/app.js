@@ -112,7 +112,7 @@ async function refreshDaemons() {
   setWorldFiles([...new Set(ds.flatMap((d) => d.worlds || []))].sort());
 }
 
-// the world files a daemon may load (hsoc client --serve --worlds-dir), after the shipped worlds
+// the world files a daemon may load (hsoc daemon --worlds-dir), after the shipped worlds
 function setWorldFiles(files) {
   const sel = $("#run-world");
   let group = $("#run-world-files");
