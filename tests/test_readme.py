@@ -83,8 +83,9 @@ def readme_lines() -> list[Line]:
 #: real parser (``make -n`` for a make target). The quick benches need BARN's worlds
 #: (``--barn-dir``, ``$HSOC_BARN_DIR`` or ../shared/barn) besides their time.
 NOT_RUN: dict[str, str] = {
-    "make run": "creates .venv and installs hsoc, then serves until Ctrl-C: 30-50 s to the "
-    "dashboard's address (docs/PERFORMANCE.md, Start-up); `hsoc up` itself runs below",
+    "make run": "creates .venv and installs hsoc, then serves until Ctrl-C: 17-24 s to the "
+    "dashboard's address on a fresh clone (docs/PERFORMANCE.md, Start-up); `hsoc up` itself "
+    "runs below",
     "make test": "the whole suite, this test among it (about 16 min)",
     "hsoc client --robot r1 --zenoh-mode client --connect tcp/hub:7447 --user operator "
     "--password operator-secret --steps 300": "needs a robot behind the router, from a third "
