@@ -23,7 +23,7 @@ import sys
 from collections.abc import Sequence
 
 from hsoc.affinity import pin
-from hsoc.commands import bench, client, daemon, router, runs, server, up, web
+from hsoc.commands import bench, client, controllers, daemon, router, runs, server, up, web
 from hsoc.commands.common import LASER_TYPES, Parser, log_level_everywhere, setup_logging
 
 __all__ = ["LASER_TYPES", "build_parser", "main"]
@@ -40,6 +40,7 @@ def build_parser() -> argparse.ArgumentParser:
     daemon.add_parser(sub)
     runs.add_parser(sub)
     router.add_parser(sub)
+    controllers.add_parser(sub)
     from hsoc.acl import add_parser as add_acl_parser
 
     add_acl_parser(sub)

@@ -81,7 +81,8 @@ def _run_client(args: argparse.Namespace, session: object, stop: threading.Event
 
     from hsoc.client.history import History, HistoryError
     from hsoc.client.robot import RobotClient
-    from hsoc.client.service import RunFailed, Runner, declare_run_publishers
+    from hsoc.client.run_controller import RunFailed
+    from hsoc.client.runner import Runner, declare_run_publishers
     from hsoc.controller import registry
 
     choice = run_choice(args)
@@ -169,6 +170,8 @@ def _report(
             status=summary.status,
             recorded=runner.record_error is None,
             record_error=runner.record_error,
+            options=runner.req.options,
+            values=runner.telemetry().values,
         )
         print(json.dumps(out), flush=True)
     if runner.record_error is not None:

@@ -134,7 +134,7 @@ def add_controller_args(p: argparse.ArgumentParser) -> None:
 
     def controller_name(text: str) -> str:
         try:
-            registry.split(text)
+            registry.parse(text)
         except ValueError as e:
             raise argparse.ArgumentTypeError(str(e)) from None
         return text
@@ -143,9 +143,10 @@ def add_controller_args(p: argparse.ArgumentParser) -> None:
         "--controller",
         type=controller_name,
         default="blend",
-        metavar="NAME",
+        metavar="NAME[:OPTIONS]",
         help=f"one of {', '.join(registry.names())}; NAME+gradient is short for NAME "
-        "--planner gradient (default %(default)s)",
+        "--planner gradient; NAME:{JSON} sets its options (`hsoc controllers NAME` lists them) "
+        "(default %(default)s)",
     )
     p.add_argument(
         "--planner",
@@ -169,7 +170,7 @@ def controller_and_planner(args: argparse.Namespace) -> tuple[str, str]:
     ``cm`` with the gradient planner; ValueError when the two say different things."""
     from hsoc.controller import registry
 
-    base, suffix = registry.split(args.controller)
+    base, suffix = registry.split(registry.parse(args.controller)[0])
     planner = getattr(args, "planner", None)
     if suffix is not None and planner is not None and planner != suffix:
         raise ValueError(f"--controller {args.controller} and --planner {planner} disagree")
@@ -216,6 +217,7 @@ def run_request(
     args: argparse.Namespace, choice: RunChoice, operator: str, initial_state: str | None = None
 ) -> Any:
     """The RunRequest of a run started from the command line (``hsoc client``, ``hsoc up``)."""
+    from hsoc.controller import registry
     from hsoc.protocol.runs import RunRequest
 
     return RunRequest(
@@ -228,4 +230,5 @@ def run_request(
         until_done=not args.keep_going,
         operator=operator,
         initial_state=initial_state,
+        options=registry.parse(args.controller)[1],
     )
