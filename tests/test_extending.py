@@ -113,6 +113,8 @@ def test_its_options_are_listed_and_taken(plugin: dict[str, str], tmp_path: Path
                     "--data-dir", str(tmp_path))  # fmt: skip
         bad = _hsoc(plugin, "client", "--connect", endpoint(port), "--controller",
                     'toy:{"sped": 0.15}', "--steps", "40", "--data-dir", str(tmp_path))  # fmt: skip
+        text = _hsoc(plugin, "client", "--connect", endpoint(port), "--controller", "toy",
+                     "--steps", "40", "--data-dir", str(tmp_path))  # fmt: skip
     finally:
         stop(server)
     assert got.returncode == 0, got.stderr[-2000:]
@@ -120,6 +122,7 @@ def test_its_options_are_listed_and_taken(plugin: dict[str, str], tmp_path: Path
     assert result["controller"] == "toy" and result["options"] == {"speed": 0.15}
     assert 0 < result["values"]["speed"] <= 0.15  # Toy(speed=0.15) drove
     assert bad.returncode != 0 and "sped" in bad.stderr, bad.stderr[-800:]
+    assert re.search(r"^toy: slowdowns \d+$", text.stdout, re.M), text.stdout  # its counters
 
 
 def test_the_dashboard_shows_its_numbers_and_plot(plugin: dict[str, str], tmp_path: Path) -> None:

@@ -201,6 +201,16 @@ def _passable(out: str, _b: Block) -> None:
     assert "passable" in out, out
 
 
+def _controllers_listed(out: str, _b: Block) -> None:
+    rows = {line.split()[0]: line for line in out.splitlines() if line.strip()}
+    assert {"cm", "dwa", "oa", "vfhplus"} <= set(rows) and " learns " in rows["cm"], out
+    assert "learns" not in rows["dwa"], out
+
+
+def _dwa_described(out: str, _b: Block) -> None:
+    assert re.search(r"^  margin +0\.02$", out, re.M) and "options (defaults)" in out, out
+
+
 def _worlds_listed(out: str, _b: Block) -> None:
     assert "table3" in out and "barn" in out, out
 
@@ -250,6 +260,8 @@ RUN: dict[str, Run] = {
     "hsoc worlds generate --family barn --seed 7 --out barn-7.toml": Run(),
     "hsoc worlds check barn-7.toml": Run(claim="passable?", check=_passable),
     "hsoc worlds list": Run(claim="the shipped worlds and the families", check=_worlds_listed),
+    "hsoc controllers": Run(claim="whether it learns", check=_controllers_listed),
+    "hsoc controllers dwa": Run(claim="its options with their defaults", check=_dwa_described),
     "hsoc server sim --robots 2 --clock lockstep": Run(ready="serving"),
     "hsoc daemon --name ctl --robots r1,r2 --data-dir /tmp/hsoc-data": Run(ready="serving robots"),
     "hsoc client --robot r1 --controller cm --steps 2000 --data-dir /tmp/hsoc-data --json": Run(
@@ -267,7 +279,7 @@ RUN: dict[str, Run] = {
 # ------------------------------------------------------------------ the substitutions
 
 _LISTENERS = (("server",), ("up",), ("router",))
-_NO_ZENOH = ("worlds", "runs", "bench")
+_NO_ZENOH = ("worlds", "runs", "bench", "controllers")
 _PORT_OPTIONS = ("--port", "--web-port", "--pioneer-tcp", "--laser-tcp")
 
 

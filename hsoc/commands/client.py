@@ -138,6 +138,14 @@ def _run_client(args: argparse.Namespace, session: object, stop: threading.Event
         history.close()
 
 
+def _say_counters(runner: Any) -> None:
+    """The counts the run's controller reports (its ``telemetry_counters``), on one line."""
+    t = runner.telemetry()
+    shown = [f"{k} {round(t.values[k])}" for k in t.counters if k in t.values]
+    if shown:
+        print(f"{t.controller}: {'  '.join(shown)}", flush=True)
+
+
 def _report(
     args: argparse.Namespace,
     runner: Any,
@@ -160,6 +168,8 @@ def _report(
     result = runner.result
     assert result is not None
     progress.finish(result)
+    if progress.enabled:
+        _say_counters(runner)
     signum = shutdown.first_signal() if stop.is_set() else None
     if signum is not None:
         _say_interrupted(signum, summary.run_id, result.steps, runner, history, state)
