@@ -11,7 +11,7 @@ import sys
 import threading
 import time
 import uuid
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from hsoc import shutdown
 from hsoc.affinity import add_cpus_arg
@@ -28,6 +28,11 @@ from hsoc.commands.common import (
     stop_on_signals,
     zenoh_user,
 )
+
+if TYPE_CHECKING:
+    import zenoh
+
+    from hsoc.client.daemon import RunResult
 from hsoc.protocol.zconf import ZenohOptions, add_zenoh_args, open_session
 
 
@@ -74,7 +79,7 @@ def add_client_args(p: argparse.ArgumentParser, standalone: bool = True) -> None
     add_data_dir_arg(p)
 
 
-def _run_client(args: argparse.Namespace, session: object, stop: threading.Event) -> int:
+def _run_client(args: argparse.Namespace, session: zenoh.Session, stop: threading.Event) -> int:
     """One run (``hsoc client``, and each of ``hsoc up``'s), recorded in the history of
     ``--data-dir`` and published as telemetry, through the daemon's own code path."""
     from pathlib import Path
@@ -102,13 +107,13 @@ def _run_client(args: argparse.Namespace, session: object, stop: threading.Event
         return 2
     user = zenoh_user(args)
     name = args.name or (f"{user}.{uuid.uuid4().hex[:8]}" if user else None)
-    robot = RobotClient(session, args.robot, name=name)  # type: ignore[arg-type]
-    pubs = declare_run_publishers(session, robot.name)  # type: ignore[arg-type]
+    robot = RobotClient(session, args.robot, name=name)
+    pubs = declare_run_publishers(session, robot.name)
     try:
         req = run_request(args, choice, operator=os.environ.get("USER", ""))
         progress = Progress(enabled=not args.json)
         runner = Runner(
-            session,  # type: ignore[arg-type]
+            session,
             robot,
             req,
             client=robot.name,
@@ -217,27 +222,24 @@ class Progress:
         self.tty = sys.stdout.isatty()
         self._last_line = ""
 
-    def __call__(self, r: object) -> None:
+    def __call__(self, r: RunResult) -> None:
         now = time.monotonic()
-        if not self.enabled or now < self._next or not r.steps:  # type: ignore[attr-defined]
+        if not self.enabled or now < self._next or not r.steps:
             return
         self._next = now + self.interval
         self._print(r, final=False)
 
-    def _print(self, r: object, final: bool) -> None:
+    def _print(self, r: RunResult, final: bool) -> None:
         total = getattr(r, "targets_total", None)
-        caps = f"{r.captures}/{total}" if total else f"{r.captures}"  # type: ignore[attr-defined]
-        line = (
-            f"step {r.steps:6d}  captures {caps:>7}  "  # type: ignore[attr-defined]
-            f"collisions {r.collisions:4d}"  # type: ignore[attr-defined]
-        )
+        caps = f"{r.captures}/{total}" if total else f"{r.captures}"
+        line = f"step {r.steps:6d}  captures {caps:>7}  collisions {r.collisions:4d}"
         if self.tty:
             print("\r" + line, end="\n" if final else "", flush=True)
         elif line != self._last_line:
             print(line, flush=True)
         self._last_line = line
 
-    def finish(self, r: object) -> None:
+    def finish(self, r: RunResult) -> None:
         if self.enabled:
             self._print(r, final=True)
 

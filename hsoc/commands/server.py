@@ -4,12 +4,25 @@ from __future__ import annotations
 
 import argparse
 import threading
-from typing import Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 from hsoc.affinity import add_cpus_arg
 from hsoc.commands.common import DEFAULT_ROBOT, DEFAULT_WORLD, LASER_TYPES, stop_on_signals
 from hsoc.protocol.zconf import ZenohOptions, add_zenoh_args, open_session
 from hsoc.worlds import comma_numbers
+
+if TYPE_CHECKING:
+    import zenoh
+
+    from hsoc.server.core import RobotServer
+    from hsoc.server.emu import MobileSimEndpoint
+    from hsoc.server.sim import Simulator, World
+
+
+class Serving(Protocol):
+    """What ``hsoc server sim`` and ``hsoc up`` run: a robot server (or several) until ``stop``."""
+
+    def run(self, stop: threading.Event) -> None: ...
 
 
 def add_sim_args(p: argparse.ArgumentParser) -> None:
@@ -121,19 +134,21 @@ def _add_tcp_args(p: argparse.ArgumentParser) -> None:
 class _ServerWithEndpoint:
     """A robot server and its MobileSim endpoint, started and stopped together."""
 
-    def __init__(self, server: object, endpoint: object) -> None:
+    def __init__(self, server: RobotServer, endpoint: MobileSimEndpoint) -> None:
         self.server = server
         self.endpoint = endpoint
 
     def run(self, stop: threading.Event) -> None:
-        self.endpoint.start()  # type: ignore[attr-defined]
+        self.endpoint.start()
         try:
-            self.server.run(stop)  # type: ignore[attr-defined]
+            self.server.run(stop)
         finally:
-            self.endpoint.stop()  # type: ignore[attr-defined]
+            self.endpoint.stop()
 
 
-def _make_endpoint(args: argparse.Namespace, server: object, sim: object) -> object:
+def _make_endpoint(
+    args: argparse.Namespace, server: RobotServer, sim: Simulator
+) -> MobileSimEndpoint:
     """The MobileSim endpoint of ``--pioneer-tcp``/``--laser-tcp``, wired to ``server``."""
     from hsoc.server.emu import MobileSimEndpoint
 
@@ -146,7 +161,7 @@ def _make_endpoint(args: argparse.Namespace, server: object, sim: object) -> obj
     try:
         ep = MobileSimEndpoint.for_server(
             server,
-            sim,  # type: ignore[arg-type]
+            sim,
             pioneer_port=args.pioneer_tcp,
             laser_port=laser_port,
             host=args.tcp_host,
@@ -195,8 +210,8 @@ def _server_worlds_dir(args: argparse.Namespace) -> Any:
 
 
 def _make_multi_server(
-    args: argparse.Namespace, session: object, world: object, worlds_dir: Any = None
-) -> object:
+    args: argparse.Namespace, session: zenoh.Session, world: World, worlds_dir: Any = None
+) -> Serving:
     from hsoc.server.multi import MultiSimServer, make_sims
     from hsoc.server.sim import WorldError
 
@@ -204,7 +219,7 @@ def _make_multi_server(
         raise SystemExit("hsoc: --pioneer-tcp/--laser-tcp serve one robot; not with --robots")
     try:
         sims = make_sims(
-            world,  # type: ignore[arg-type]
+            world,
             args.robots,
             shared=args.shared_world,
             prefix=args.robot_prefix,
@@ -217,7 +232,7 @@ def _make_multi_server(
     except (WorldError, ValueError) as e:
         raise SystemExit(f"hsoc: {e}") from None
     return MultiSimServer(
-        session,  # type: ignore[arg-type]
+        session,
         sims,
         clock=args.clock,
         speedup=args.speedup,
@@ -228,7 +243,7 @@ def _make_multi_server(
     )
 
 
-def make_sim_server(args: argparse.Namespace, session: object) -> object:
+def make_sim_server(args: argparse.Namespace, session: zenoh.Session) -> Serving:
     from hsoc.server.core import RobotServer
     from hsoc.server.sim import Simulator, WorldError, load_world
     from hsoc.server.simbackend import SimBackend
@@ -254,7 +269,7 @@ def make_sim_server(args: argparse.Namespace, session: object) -> object:
         step_budget=args.step_budget,
     )
     server = RobotServer(
-        session,  # type: ignore[arg-type]
+        session,
         args.robot,
         SimBackend(sim, worlds_dir),
         clock=args.clock,
@@ -279,7 +294,7 @@ def cmd_server_sim(args: argparse.Namespace) -> int:
             f"hsoc: {who} ({args.world}, {args.ranger}, {args.model}, {args.clock}) serving",
             flush=True,
         )
-        server.run(stop)  # type: ignore[attr-defined]
+        server.run(stop)
     finally:
         session.close()
     return 0

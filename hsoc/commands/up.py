@@ -53,7 +53,7 @@ def cmd_up(args: argparse.Namespace) -> int:
     web = None
     try:
         server = make_sim_server(args, session)
-        t = threading.Thread(target=server.run, args=(server_stop,), name="robot-server")  # type: ignore[attr-defined]
+        t = threading.Thread(target=server.run, args=(server_stop,), name="robot-server")
         t.start()
         try:
             try:
