@@ -5,23 +5,20 @@ And :class:`RunFailed`, the error of a run that cannot start."""
 from __future__ import annotations
 
 import logging
+import math
 import time
 import uuid
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from hsoc.controller.state import StateError
 from hsoc.protocol.runs import (
     MAX_NAME,
     MAX_PLOT_NAMES,
-    MAX_PLOTS,
     MAX_VALUES,
     RunError,
 )
-
-if TYPE_CHECKING:
-    pass
 
 log = logging.getLogger(__name__)
 
@@ -75,8 +72,10 @@ def controller_with_state(
         raise RunFailed(f"{', '.join(prefix + k for k in steer)}: no planner", field="options")
     try:
         controller: Any = registry.make(name, **own)
-    except (TypeError, ValueError) as e:
-        raise RunFailed(f"controller {name!r} options: {e}", field="options") from None
+    except RunFailed:
+        raise
+    except Exception as e:  # a constructor's own check, or a setting it could not take
+        raise RunFailed(f"controller {name!r} options: {e!r}"[:500], field="options") from None
     if load_from is not None:
         if not hasattr(controller, "load"):
             raise ValueError(f"controller {name!r} has no learned state to load")
@@ -87,9 +86,22 @@ def controller_with_state(
     if not learning and hasattr(controller, "learning"):
         controller.learning = False
     try:
+        if steer:
+            from hsoc.controller.planned import Planned
+
+            registry.check_options(Planned.defaults(), steer, "planner.")
         return registry.with_planner(controller, planner, steer)
-    except (TypeError, ValueError) as e:
-        raise RunFailed(f"planner {planner!r} options: {e}", field="options") from None
+    except Exception as e:
+        raise RunFailed(f"planner {planner!r} options: {e!r}"[:500], field="options") from None
+
+
+class IntrospectError(Exception):
+    """A controller's ``introspect()`` raised or gave no map."""
+
+
+def _fits(name: object) -> bool:
+    """A name telemetry carries (the decoder's rule, protocol.run_fields.short_name)."""
+    return isinstance(name, str) and 0 < len(name) <= MAX_NAME and name.isprintable()
 
 
 def telemetry_layout(controller: Any) -> tuple[dict[str, list[str]], list[str]]:
@@ -97,14 +109,33 @@ def telemetry_layout(controller: Any) -> tuple[dict[str, list[str]], list[str]]:
     (``protocol.runs.MAX_*``): what does not fit is left out, not an error."""
     from hsoc.controller import registry
 
-    plots, counters = registry.layout(controller)
-    fits = [n for n in counters if len(n) <= MAX_NAME][:MAX_VALUES]
-    kept = {
-        t: [n for n in names if len(n) <= MAX_NAME][:MAX_PLOT_NAMES]
-        for t, names in list(plots.items())
-        if len(t) <= MAX_NAME
-    }
-    return dict(list(kept.items())[:MAX_PLOTS]), fits
+    try:
+        plots, counters = registry.layout(controller)
+    except Exception as e:  # a controller's declaration is its own; the run goes on without
+        log.warning("%s: its telemetry_plots/counters are unusable: %r", controller, e)
+        return {}, []
+    fits = [n for n in counters if _fits(n)][:MAX_VALUES]
+    kept = {t: [n for n in names if _fits(n)][:MAX_PLOT_NAMES] for t, names in plots.items()}
+    return {t: names for t, names in kept.items() if _fits(t)}, fits
+
+
+def reported_values(controller: Any) -> dict[str, float]:
+    """What ``controller.introspect()`` reports, as telemetry carries it: finite numbers under
+    names that fit, at most MAX_VALUES; {} if it raises or returns no map (the caller's
+    :class:`IntrospectError` says why)."""
+    try:
+        values = controller.introspect() if hasattr(controller, "introspect") else {}
+        items = list(values.items())
+    except Exception as e:
+        raise IntrospectError(f"{type(controller).__name__}.introspect() failed: {e!r}") from e
+    out: dict[str, float] = {}
+    for k, v in items:
+        number = isinstance(v, int | float) and not isinstance(v, bool)
+        if _fits(k) and number and math.isfinite(v):
+            out[k] = float(v)
+            if len(out) == MAX_VALUES:
+                break
+    return out
 
 
 class StateCheckpoint:

@@ -29,8 +29,6 @@ from hsoc.client.recorder import RunRecorder
 from hsoc.client.robot import Back, ClientError, ControlRefused, Lost, NoServerError, RobotClient
 from hsoc.protocol import Event, EventKind, RobotInfo, keys
 from hsoc.protocol.runs import (
-    MAX_NAME,
-    MAX_VALUES,
     ActiveRun,
     RunEvent,
     RunRequest,
@@ -44,11 +42,13 @@ if TYPE_CHECKING:
     from hsoc.server.sim.worlds_dir import WorldsDir
 
 from hsoc.client.run_controller import (
+    IntrospectError,
     RunFailed,
     StateCheckpoint,
     controller_with_state,
     learns_or_fail,
     new_run_id,
+    reported_values,
     telemetry_layout,
 )
 from hsoc.client.run_plan import PlanPublisher
@@ -127,6 +127,7 @@ class Runner:
         self.controller: Any = None
         #: what the controller asks the dashboard to plot, and its counts (bounded)
         self._layout: tuple[dict[str, list[str]], list[str]] = ({}, [])
+        self._introspect_failed = False  # logged once
         self.recorder: RunRecorder | None = None
         #: Why the run's last write to the history failed (the record then says less than the
         #: run did: "interrupted" if it never got its end); None when it went in.
@@ -496,12 +497,12 @@ class Runner:
             targets_total=self._targets_total,
             server_losses=live.server_losses,
         )
-        values = self.controller.introspect() if hasattr(self.controller, "introspect") else {}
-        t.values = {
-            k: float(v)
-            for k, v in list(values.items())[:MAX_VALUES]
-            if len(k) <= MAX_NAME and isinstance(v, int | float) and math.isfinite(v)
-        }
+        try:
+            t.values = reported_values(self.controller)
+        except IntrospectError as e:  # the run goes on; telemetry without the controller's
+            if not self._introspect_failed:
+                log.warning("%s (telemetry goes on without its values)", e)
+            self._introspect_failed = True
         t.plots, t.counters = self._layout
         return t
 

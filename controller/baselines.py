@@ -140,9 +140,9 @@ class VFH:
         mu: tuple[float, float, float] = VFH_MU,
         speed: float = DEFAULT_SPEED,
     ) -> None:
-        n = round(360.0 / sector_deg)
-        if n < 8 or abs(n * sector_deg - 360.0) > 1e-9:
-            raise ValueError(f"sector_deg must divide 360 into >= 8 sectors, got {sector_deg!r}")
+        n = round(360.0 / sector_deg) if sector_deg > 0 else 0
+        if not 8 <= n <= 720 or abs(n * sector_deg - 360.0) > 1e-9:
+            raise ValueError(f"sector_deg must divide 360 in 8 to 720 sectors, got {sector_deg!r}")
         if window <= 0.0 or smoothing < 0 or threshold <= 0.0 or s_max < 1:
             raise ValueError("need window > 0, smoothing >= 0, threshold > 0 and s_max >= 1")
         self.sector_deg = sector_deg

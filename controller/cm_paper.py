@@ -54,7 +54,7 @@ the raw beams (``Fields(od_sensors=0)``); and the module's own extinction and de
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 from .base import DEFAULT_SPEED, Observation
 from .cm import CoordinationModule
@@ -122,6 +122,12 @@ class PaperCM(CoordinationModule):
     """
 
     name = "CM-paper"
+    telemetry_counters: ClassVar[tuple[str, ...]] = (
+        *CoordinationModule.telemetry_counters,
+        "turn_guards",
+        "oa_reversals_kept",
+        "oa_memory_folded",
+    )
 
     def __init__(
         self,

@@ -298,6 +298,10 @@ class DWA:
     ) -> None:
         if profile not in PROFILES:
             raise ValueError(f"unknown profile {profile!r}; known: {', '.join(sorted(PROFILES))}")
+        if not (1 <= v_samples <= 101 and 1 <= w_samples <= 201 and 0 <= memory <= 1000):
+            raise ValueError("need 1 <= v_samples <= 101, 1 <= w_samples <= 201, memory <= 1000")
+        if not (0.01 <= dt <= 1.0 and 0.0 < horizon <= 10.0):
+            raise ValueError(f"need 0.01 <= dt <= 1 s and 0 < horizon <= 10 s, got {dt}, {horizon}")
         base = PROFILES[profile]
         self.profile = profile
         self.limits = RobotLimits(

@@ -357,6 +357,12 @@ class GradientPlanner:
             raise ValueError("need radius > 0, margin >= 0, safe > 0 and weight >= 0")
         if not lookahead > 0.0:
             raise ValueError(f"lookahead must be > 0 m, got {lookahead!r}")
+        # the cost kernel is (radius + margin + safe) / cell wide: bounded, so a setting cannot
+        # ask for gigabytes
+        if not (radius <= 2.0 and margin <= 2.0 and safe <= 5.0 and weight <= 1e3):
+            raise ValueError("need radius <= 2 m, margin <= 2 m, safe <= 5 m and weight <= 1000")
+        if not lookahead <= 20.0:
+            raise ValueError(f"lookahead must be <= 20 m, got {lookahead!r}")
         self.radius, self.margin = float(radius), float(margin)
         self.safe, self.weight = float(safe), float(weight)
         self.lookahead = float(lookahead)

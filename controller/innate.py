@@ -10,7 +10,8 @@ geometry in ``controller/oa_geometry.py`` and its :class:`ScanMemory` in
 ``controller/scanmemory.py``), ``controller/ts.py`` (:class:`TargetSeeking`) and
 ``controller/proposal.py`` (:class:`Proposal`, :func:`resolve` and the tie rules). This module
 holds :class:`FixedBlend`, the untrained baseline with fixed equal weights, and gathers the
-layer's names as they have always been imported from here.
+layer's main names (its ``__all__``) where docs/CONTROLLER.md points; the helpers live in their
+own modules.
 
 Typical use::
 

@@ -64,8 +64,8 @@ class Planned:
         near: float = NEAR,
         recovery: Recovery | None = DEFAULT,
     ) -> None:
-        if replan < 1 or not near >= 0.0:
-            raise ValueError(f"need replan >= 1 and near >= 0, got {replan}, {near}")
+        if not 1 <= replan <= 1000 or not 0.0 <= near <= 20.0:
+            raise ValueError(f"need 1 <= replan <= 1000, 0 <= near <= 20 m; got {replan}, {near}")
         self.inner = inner
         self.name = f"{inner.name}+gradient"
         self.grid = grid if grid is not None else OccupancyGrid()

@@ -94,7 +94,7 @@ def split(name: str) -> tuple[str, str | None]:
     return base, planner
 
 
-def make(name: str, **params: Any) -> Controller:
+def make(name: str, /, **params: Any) -> Controller:
     """A fresh controller called ``name`` built with ``params`` (a ``+gradient`` name: wrapped
     in the planning layer, whose settings are the ``planner.*`` params); ValueError for an
     unknown name."""
@@ -105,16 +105,27 @@ def make(name: str, **params: Any) -> Controller:
         raise TypeError(f"{name!r} has no planner for {', '.join(prefix + k for k in settings)}")
     own = {k: v for k, v in params.items() if not k.startswith(prefix)}
     cls = factory(base)
-    _check_kinds(cls, own)
+    check_options(_defaults(cls), own)
+    if settings:
+        from .planned import Planned
+
+        check_options(Planned.defaults(), settings, prefix)
     return with_planner(cls(**own), planner, settings)
 
 
-def _check_kinds(cls: Callable[..., Any], params: dict[str, Any]) -> None:
+#: The largest magnitude an option's number may have (each controller bounds its own further).
+MAX_NUMBER = 1e9
+
+
+def check_options(defaults: dict[str, Any], params: dict[str, Any], prefix: str = "") -> None:
     """TypeError naming an option given a value of another kind than its default's (a number
-    for a number, true/false for a flag, text for text); options without a default in the
-    signature are the class's own to check."""
-    defaults = _defaults(cls)
+    for a number, true/false for a flag, text for text), or a number that is not finite or
+    beyond +-MAX_NUMBER; options without a default in ``defaults`` are the class's own to
+    check (and ValueError its ranges)."""
     for k, v in params.items():
+        number = isinstance(v, int | float) and not isinstance(v, bool)
+        if number and not (math.isfinite(v) and abs(v) <= MAX_NUMBER):
+            raise TypeError(f"option '{prefix}{k}' must be a finite number within 1e9")
         d = defaults.get(k)
         if d is None:
             continue
@@ -122,7 +133,9 @@ def _check_kinds(cls: Callable[..., Any], params: dict[str, Any]) -> None:
             if isinstance(d, kind):
                 ok = isinstance(v, kind) and (kind is bool or not isinstance(v, bool))
                 if not ok:
-                    raise TypeError(f"option {k!r} must be {what} (default {d!r}), got {v!r}")
+                    raise TypeError(
+                        f"option '{prefix}{k}' must be {what} (default {d!r}), got {v!r}"
+                    )
                 break
 
 
@@ -152,12 +165,16 @@ def parse(spec: str) -> tuple[str, dict[str, Any]]:
     if not sep:
         return name, {}
     try:
-        options = json.loads(text)
+        options = json.loads(text, parse_constant=_no_constant)
     except json.JSONDecodeError as e:
         raise ValueError(f"{spec!r}: the options are not JSON ({e})") from e
     if not isinstance(options, dict):
         raise ValueError(f"{spec!r}: the options must be a JSON object")
     return name, options
+
+
+def _no_constant(word: str) -> Any:
+    raise json.JSONDecodeError(f"{word} is not a number JSON has", word, 0)
 
 
 @dataclass(slots=True)
@@ -228,7 +245,12 @@ def layout(ctl: Controller) -> tuple[dict[str, tuple[str, ...]], tuple[str, ...]
         return layout(inner)
     plots = getattr(ctl, "telemetry_plots", None) or {}
     counters = getattr(ctl, "telemetry_counters", None) or ()
-    return {str(k): tuple(map(str, v)) for k, v in plots.items()}, tuple(map(str, counters))
+    return {str(k): _names(v) for k, v in plots.items()}, _names(counters)
+
+
+def _names(v: Any) -> tuple[str, ...]:
+    """A tuple of names; a lone string is one name (``("speed")`` written without its comma)."""
+    return (v,) if isinstance(v, str) else tuple(map(str, v))
 
 
 def _defaults(cls: Callable[..., Any]) -> dict[str, Any]:

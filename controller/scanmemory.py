@@ -49,8 +49,8 @@ class ScanMemory:
     """
 
     def __init__(self, cycles: int, half_width: float) -> None:
-        if cycles < 0:
-            raise ValueError(f"memory cycles must be >= 0, got {cycles!r}")
+        if not 0 <= cycles <= 1000:
+            raise ValueError(f"memory cycles must be 0 to 1000, got {cycles!r}")
         self.cycles = int(cycles)
         self.half_width = float(half_width)
         self._points: deque[np.ndarray] = deque(maxlen=max(self.cycles, 1))

@@ -24,6 +24,8 @@ class TargetSeeking:
     name = "TS"
 
     def __init__(self, speed: float = DEFAULT_SPEED, n_direction: int = N_SENSORS) -> None:
+        if not 2 <= n_direction <= 1000:
+            raise ValueError(f"n_direction must be 2 to 1000, got {n_direction!r}")
         self.speed = speed
         self.n_direction = n_direction
         self.reset()

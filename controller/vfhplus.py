@@ -276,11 +276,15 @@ class VFHPlus:
         miss: int = HIMM_MISS,
         c_max: int = HIMM_MAX,
     ) -> None:
-        n = round(360.0 / sector_deg)
-        if n < 8 or abs(n * sector_deg - 360.0) > 1e-9:
-            raise ValueError(f"sector_deg must divide 360 into >= 8 sectors, got {sector_deg!r}")
-        if window < 3 or window % 2 == 0 or grid < window:
-            raise ValueError(f"need an odd window >= 3 and grid >= window, got {window}, {grid}")
+        n = round(360.0 / sector_deg) if sector_deg > 0 else 0
+        if not 8 <= n <= 720 or abs(n * sector_deg - 360.0) > 1e-9:
+            raise ValueError(f"sector_deg must divide 360 in 8 to 720 sectors, got {sector_deg!r}")
+        if window < 3 or window % 2 == 0 or grid < window or grid > 401:
+            raise ValueError(
+                f"need an odd window >= 3 and window <= grid <= 401, got {window}, {grid}"
+            )
+        if not 0.01 <= cell <= 1.0:
+            raise ValueError(f"cell must be 0.01 to 1 m, got {cell!r}")
         if (tau_low is None) != (tau_high is None):
             raise ValueError("give both tau_low and tau_high, or neither (by ranger)")
         if tau_low is not None and tau_high is not None and not 0 <= tau_low <= tau_high:

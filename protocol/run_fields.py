@@ -7,11 +7,14 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import msgpack
+
 from .codec import _Reader, _tname
 from .errors import ProtocolError
 from .keys import check_id
 from .run_packets import (
     MAX_NAME,
+    MAX_OPTION_BYTES,
     MAX_OPTIONS,
     MAX_PLOT_NAMES,
     MAX_PLOTS,
@@ -103,18 +106,36 @@ def rows_of(r: _Reader, key: str, width: int, kinds: str) -> list[tuple[Any, ...
 
 def options_of(r: _Reader, key: str) -> dict[str, Any]:
     m = map_of(r, key)
-    if len(m) > MAX_OPTIONS:
-        raise fail(r, key, f"must hold at most {MAX_OPTIONS} options, got {len(m)}")
-    for k, v in m.items():
-        name = short_name(r, key, k)
-        if not json_value(v, OPTION_DEPTH):
-            why = f"must be JSON (numbers, text, true/false, null, lists, maps) {OPTION_DEPTH} deep"
-            raise fail(r, f"{key}.{name}", why)
+    why = options_problem(m)
+    if why is not None:
+        where, _, what = why.partition(": ")
+        raise fail(r, f"{key}{where}", what)
     return m
 
 
+def options_problem(m: dict[Any, Any]) -> str | None:
+    """What is wrong with a run request's options, as ``".name: why"`` (``": why"`` for the
+    whole map), or None: at most MAX_OPTIONS, names of 1 to MAX_NAME printable characters,
+    values JSON OPTION_DEPTH deep with 64-bit integers, MAX_OPTION_BYTES encoded in all."""
+    if len(m) > MAX_OPTIONS:
+        return f": must hold at most {MAX_OPTIONS} options, got {len(m)}"
+    for k, v in m.items():
+        if not isinstance(k, str) or not 0 < len(k) <= MAX_NAME or not k.isprintable():
+            return f": must hold printable names of 1 to {MAX_NAME} characters"
+        if not json_value(v, OPTION_DEPTH):
+            return (
+                f".{k}: must be JSON (finite numbers, integers within 64 bits, text, "
+                f"true/false, null, lists, maps) {OPTION_DEPTH} deep"
+            )
+    if len(msgpack.packb(m, use_bin_type=True)) > MAX_OPTION_BYTES:
+        return f": must take at most {MAX_OPTION_BYTES} bytes in all"
+    return None
+
+
 def json_value(v: Any, depth: int) -> bool:
-    if v is None or isinstance(v, bool | int | str):
+    if isinstance(v, int) and not isinstance(v, bool):
+        return -(2**63) <= v < 2**64
+    if v is None or isinstance(v, bool | str):
         return True
     if isinstance(v, float):
         return math.isfinite(v)

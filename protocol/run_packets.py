@@ -61,6 +61,8 @@ class RunRequest:
 #: (numbers, text, true/false, nil, lists and maps of them) nested at most OPTION_DEPTH deep.
 MAX_OPTIONS = 64
 OPTION_DEPTH = 4
+#: ... and at most this many bytes in all, encoded (a record keeps them in its metrics).
+MAX_OPTION_BYTES = 8192
 
 
 @dataclass(slots=True)

@@ -9,11 +9,19 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
 from hsoc.controller import registry
 from hsoc.protocol.names import unknown
+from hsoc.protocol.run_fields import options_problem
 from hsoc.protocol.runs import MAX_LIMIT, MAX_OPTIONS, MAX_STEPS
 
 #: One zenoh key chunk (robot ids, run ids, world and daemon names): protocol.keys.check_id.
 ID_PATTERN = r"^[A-Za-z0-9_.\-]{1,64}$"
 Ident = Annotated[str, Field(pattern=ID_PATTERN, description="letters, digits, _ - . (1-64)")]
+
+
+def _wire_options(options: dict[str, Any]) -> dict[str, Any]:
+    why = options_problem(options)
+    if why is not None:
+        raise ValueError(f"options{why}")
+    return options
 
 
 def _known_controller(name: str) -> str:
@@ -73,7 +81,9 @@ class RunBody(_Body):
     until_done: bool = True
     daemon: Ident | None = None
     #: the controller's settings (``GET /api/controllers/{name}`` lists them with defaults)
-    options: Annotated[dict[str, Any], Field(max_length=MAX_OPTIONS)] = {}
+    options: Annotated[
+        dict[str, Any], Field(max_length=MAX_OPTIONS), AfterValidator(_wire_options)
+    ] = {}
 
 
 class StopBody(_Body):

@@ -134,7 +134,8 @@ def add_controller_args(p: argparse.ArgumentParser) -> None:
 
     def controller_name(text: str) -> str:
         try:
-            registry.parse(text)
+            _, options = registry.parse(text)
+            wire_options(options)
         except ValueError as e:
             raise argparse.ArgumentTypeError(str(e)) from None
         return text
@@ -213,12 +214,29 @@ def run_choice(args: argparse.Namespace) -> RunChoice | None:
         return None
 
 
+def wire_options(options: dict[str, Any]) -> dict[str, Any]:
+    """``options`` as a run request carries them, checked as the daemon checks a request's
+    (protocol.runs: their number, names, depth, size); ValueError saying what is wrong."""
+    from hsoc.protocol.run_fields import options_problem
+
+    why = options_problem(options)
+    if why is not None:
+        raise ValueError(f"the options{why}")
+    return options
+
+
 def run_request(
     args: argparse.Namespace, choice: RunChoice, operator: str, initial_state: str | None = None
 ) -> Any:
-    """The RunRequest of a run started from the command line (``hsoc client``, ``hsoc up``)."""
+    """The RunRequest of a run started from the command line (``hsoc client``, ``hsoc up``).
+    A run from a learned state (``initial_state``) keeps that state's settings: of the options
+    it takes only the planner's."""
     from hsoc.controller import registry
     from hsoc.protocol.runs import RunRequest
+
+    options = registry.parse(args.controller)[1]
+    if initial_state is not None:
+        options = {k: v for k, v in options.items() if k.startswith("planner.")}
 
     return RunRequest(
         robot=args.robot,
@@ -230,5 +248,5 @@ def run_request(
         until_done=not args.keep_going,
         operator=operator,
         initial_state=initial_state,
-        options=registry.parse(args.controller)[1],
+        options=options,
     )

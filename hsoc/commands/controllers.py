@@ -19,6 +19,9 @@ def cmd_controllers(args: argparse.Namespace) -> int:
     except ValueError as e:
         print(f"hsoc controllers: {e}", file=sys.stderr)
         return 2
+    except Exception as e:  # another package's controller that cannot be built alone
+        print(f"hsoc controllers: {args.name} cannot describe itself: {e!r}", file=sys.stderr)
+        return 1
     if args.json:
         print(json.dumps(d.as_dict(), indent=2))
         return 0
@@ -38,8 +41,11 @@ def cmd_controllers(args: argparse.Namespace) -> int:
 def _list(as_json: bool) -> int:
     rows: list[dict[str, Any]] = []
     for name in registry.names():
-        summary = registry.summary(name)
-        rows.append({"name": name, "learns": registry.learns(name), "summary": summary})
+        try:
+            learns, summary = registry.learns(name), registry.summary(name)
+        except Exception as e:  # another package's controller that does not load
+            learns, summary = False, f"(cannot load: {e!r})"
+        rows.append({"name": name, "learns": learns, "summary": summary})
     if as_json:
         print(json.dumps(rows, indent=2))
         return 0

@@ -14,6 +14,7 @@ import os
 import signal
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
 from hsoc.commands.common import add_data_dir_arg, data_dir_arg
@@ -38,12 +39,17 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 def cmd_list(args: argparse.Namespace) -> int:
     """``hsoc runs list``: the recorded runs, newest first, one a line (or one JSON object)."""
-    from hsoc.client.history import History, HistoryError
+    from hsoc.client.history import DB_NAME, History, HistoryError, default_data_dir
     from hsoc.protocol.runs import RunQuery, summary_dict
 
     q = RunQuery(robot=args.robot, status=args.status, limit=args.limit or 1_000_000_000)
+    given = data_dir_arg(args)
+    where = Path(given) if given else default_data_dir()
+    if not (where / DB_NAME).is_file():  # listing never makes a history
+        print(f"hsoc: no run history in {where}", file=sys.stderr)
+        return EXIT_ERROR
     try:
-        history = History(data_dir_arg(args))
+        history = History(where)
         try:
             page = history.list_runs(q)
         finally:

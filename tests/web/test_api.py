@@ -381,17 +381,36 @@ def test_run_refusals_from_the_daemon_are_clear_4xx(client: TestClient) -> None:
     assert client.post("/api/runs/stop", json={}, headers=AUTH).status_code == 400
     gone = client.get("/api/runs/20200101T000000-00000000")
     assert gone.status_code == 404 and gone.json()["code"] == "not_found"
-    for options, words in [
-        ({"sped": 0.2}, "sped"),  # not one of the controller's options
-        ({"speed": "fast"}, "speed"),
-        ({"planner.safe": 0.5}, "no planner"),
-        ({"x": {"a": {"b": {"c": {"d": [1]}}}}}, "options.x"),  # too deep for the wire
+    for name, options, words in [
+        ("ts", {"sped": 0.2}, "sped"),  # not one of the controller's options
+        ("ts", {"speed": "fast"}, "speed"),
+        ("ts", {"planner.safe": 0.5}, "no planner"),
+        ("ts", {"n_direction": 10**9}, "n_direction"),  # the controller's own bound
+        ("blend+gradient", {"planner.radius": 1000.0}, "radius"),  # no gigabyte cost map
+        ("vfhplus", {"grid": 20001}, "grid"),
+        ("blend", {"oa": 1}, "AttributeError"),  # any constructor error is a bad request
     ]:
-        bad = client.post(
-            "/api/runs", json={"robot": "r1", "controller": "ts", "options": options}, headers=AUTH
-        )
-        assert bad.status_code == 400 and bad.json()["field"].startswith("options"), bad.text
+        base, _, planner = name.partition("+")
+        body = {"robot": "r1", "controller": base, "planner": planner or "none", "options": options}
+        bad = client.post("/api/runs", json=body, headers=AUTH)
+        assert bad.status_code == 400 and bad.json()["field"] == "options", bad.text
         assert words in bad.json()["message"], bad.text
+    wait_for(lambda: _robot(client)["holder"] is None, 10, "r1 free")
+
+
+@pytest.mark.parametrize(
+    "options",
+    [
+        {"x": {"a": {"b": {"c": {"d": [1]}}}}},  # too deep for the wire
+        {"x": 2**70},  # beyond 64 bits
+        {"x": "y" * 9000},  # beyond the options' 8 KiB
+        {"": 1},
+    ],
+)
+def test_options_the_wire_cannot_carry_are_422(client: TestClient, options: object) -> None:
+    body = {"robot": "r1", "controller": "ts", "options": options}
+    r = client.post("/api/runs", json=body, headers=AUTH)
+    assert r.status_code == 422 and "options" in r.text, r.text
     wait_for(lambda: _robot(client)["holder"] is None, 10, "r1 free")
 
 

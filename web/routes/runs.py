@@ -49,6 +49,8 @@ def controller(name: Annotated[str, PathParam(pattern=r"^[A-Za-z0-9_.+\-]{1,64}$
         return _described(name)
     except ValueError as e:
         raise ApiError(404, str(e)) from None
+    except Exception as e:  # another package's controller that cannot be built alone
+        raise ApiError(422, f"controller {name!r} cannot describe itself: {e!r}"[:500]) from None
 
 
 @functools.lru_cache(maxsize=64)

@@ -416,12 +416,12 @@ function drawPlots() {
   const plots = (run && run.plots) || {};
   const counts = new Set((run && run.counters) || []);
   const box = $("#controller-plots");
-  const titles = Object.keys(plots);
-  if (box.dataset.titles !== JSON.stringify(titles)) {  // another controller: its own cards
-    box.replaceChildren(...titles.map((t) => el("div", { class: "card" },
+  const layout = JSON.stringify(plots);
+  if (box.dataset.layout !== layout) {  // another controller (or another layout): its own cards
+    box.replaceChildren(...Object.keys(plots).map((t) => el("div", { class: "card" },
       el("h2", { text: t + " " }, el("span", { class: "muted small", text: plots[t].join(" ") })),
       el("canvas", { width: "420", height: "180", "data-plot": t }))));
-    box.dataset.titles = JSON.stringify(titles);
+    box.dataset.layout = layout;
   }
   for (const c of box.querySelectorAll("canvas")) {
     const names = plots[c.dataset.plot] || [];
@@ -456,6 +456,7 @@ async function loadOptions() {
     for (const c of o.controllers) { sc.append(el("option", { value: c, text: c })); fc.append(el("option", { value: c, text: c })); }
     sc.value = "cm";
     sc.addEventListener("change", describeController);
+    $("#run-planner").addEventListener("change", describeController);
     describeController();
     const sp = $("#run-planner");
     for (const p of o.planners || []) if (p !== "none") sp.append(el("option", { value: p, text: p }));
@@ -476,9 +477,12 @@ async function loadInitialStates() {
 
 // the chosen controller's options and defaults, as the hint of the options field
 async function describeController() {
-  const name = $("#run-controller").value, input = $("#run-options");
+  const planner = $("#run-planner").value, input = $("#run-options");
+  const name = $("#run-controller").value + (planner && planner !== "none" ? `+${planner}` : "");
+  input.dataset.describing = name;
   try {
     const d = await api("GET", `/api/controllers/${encodeURIComponent(name)}`);
+    if (input.dataset.describing !== name) return;  // another choice since: its answer wins
     const names = Object.keys(d.options);
     input.title = `${d.summary}\n\noptions (defaults): ` + names.map((k) => `${k}=${JSON.stringify(d.options[k])}`).join(", ");
     input.dataset.options = names.join(",");
