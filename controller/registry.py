@@ -105,12 +105,28 @@ def make(name: str, /, **params: Any) -> Controller:
         raise TypeError(f"{name!r} has no planner for {', '.join(prefix + k for k in settings)}")
     own = {k: v for k, v in params.items() if not k.startswith(prefix)}
     cls = factory(base)
+    _check_names(cls, own)
     check_options(_defaults(cls), own)
     if settings:
         from .planned import Planned
 
         check_options(Planned.defaults(), settings, prefix)
     return with_planner(cls(**own), planner, settings)
+
+
+def _check_names(cls: Callable[..., Any], params: dict[str, Any]) -> None:
+    """TypeError naming an option the class does not take, with the nearest it does (a class
+    that takes any keyword, as the coordination module's parts do, checks its own)."""
+    try:
+        sig = inspect.signature(cls)
+    except (TypeError, ValueError):
+        return
+    if any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values()):
+        return
+    taken = [p.name for p in sig.parameters.values() if p.kind is not p.VAR_POSITIONAL]
+    for k in params:
+        if k not in taken:
+            raise TypeError(unknown("option", k, taken))
 
 
 #: The largest magnitude an option's number may have (each controller bounds its own further).

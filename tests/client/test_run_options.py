@@ -87,3 +87,8 @@ def test_what_telemetry_cannot_carry_is_left_out() -> None:
 def test_an_introspect_that_raises_is_an_introspect_error() -> None:
     with pytest.raises(IntrospectError, match="broken"):
         reported_values(_Odd(fail=True))
+
+
+def test_a_misspelt_option_gets_the_nearest_name() -> None:
+    with pytest.raises(TypeError, match="did you mean 'v_samples'"):
+        registry.make("dwa", v_sample=3)

@@ -187,6 +187,7 @@ def _tel(**fields: object) -> bytes:
         ({"plots": {"a": "y_OD"}}, "at most 8 names"),
         ({"plots": {f"p{i}": [] for i in range(9)}}, "at most 8 plots"),
         ({"counters": ["n", 3]}, "printable names"),
+        ({"client": "c" * 201}, "longer than 200"),  # every viewer gets it in every frame
     ],
 )
 def test_bad_telemetry_values_are_refused_by_name(fields: dict[str, object], words: str) -> None:
