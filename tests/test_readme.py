@@ -117,7 +117,8 @@ NOT_RUN: dict[str, str] = {
     "'dwa:{\"margin\":0.05}'": "336 s (load 6.5)",
     ".venv/bin/hsoc bench navigate --worlds generated:rooms:20 --quick": "209 s (load 7.2)",
     ".venv/bin/hsoc bench experiments grid --worlds table3 --spec cm --spec priority --seeds 100 "
-    "110": "118 s (load 4.0; ~30 s says the README); tests/test_experiments.py runs the grid",
+    "110": "45 s (quiet machine, 2 cores; 118 s at load 4); tests/test_experiments.py runs "
+    "the grid",
 }
 
 
