@@ -30,6 +30,7 @@ import zenoh
 from hsoc.client.history import History, HistoryError
 from hsoc.client.robot import RobotClient
 from hsoc.protocol import ProtocolError, keys
+from hsoc.protocol.run_packets import FEATURES
 from hsoc.protocol.runs import (
     ClientStatus,
     RunError,
@@ -236,6 +237,7 @@ class RunService:
             history_errors=self.history.errors,
             last_error=self.history.last_error,
             worlds=self.worlds.names() if self.worlds is not None else [],
+            features=list(FEATURES),
         )
 
     def _answer_status(self, query: zenoh.Query) -> None:

@@ -236,7 +236,9 @@ class ClientStatus:
     ``history_errors`` counts failed writes to the history store (disk full, read-only) since
     the daemon started; ``last_error`` is the last one's message. ``worlds`` are the world files
     of its worlds folder that a run request may name besides the shipped worlds (``--worlds-dir``;
-    optional: none from older senders).
+    optional: none from older senders). ``features``: what of the interface it takes beyond
+    version 1's first form (:data:`FEATURES`; none from older senders, which ignore a run
+    request's ``options``: the dashboard then refuses to send them).
     """
 
     name: str
@@ -246,6 +248,11 @@ class ClientStatus:
     history_errors: int = 0
     last_error: str | None = None
     worlds: list[str] = field(default_factory=list)
+    features: list[str] = field(default_factory=list)
+
+
+#: What a daemon of this build takes: ``options`` (a run request's controller settings).
+FEATURES = ("options",)
 
 
 @dataclass(slots=True)

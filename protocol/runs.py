@@ -390,6 +390,7 @@ def _enc_status(p: ClientStatus) -> dict[str, Any]:
         "history_errors": p.history_errors,
         "last_error": p.last_error,
         "worlds": list(p.worlds),
+        "features": list(p.features),
     }
 
 
@@ -416,6 +417,7 @@ def _dec_status(r: _Reader) -> ClientStatus:
         history_errors=r.integer("history_errors", 0, lo=0),
         last_error=r.opt_text("last_error"),
         worlds=list(worlds),
+        features=f.names_of(r, "features", 32),
     )
 
 

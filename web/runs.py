@@ -246,6 +246,16 @@ class Runs:
 
     async def start_run(self, req: RunRequest, daemon: str | None = None) -> dict[str, Any]:
         name = await self._daemon_for(req.robot, daemon)
+        if req.options:  # an older daemon would drop them silently and run the defaults
+            st = await self._ask(keys.client_status(name), None, ClientStatus)
+            if "options" not in st.features:
+                raise RunsError(
+                    400,
+                    f"runs daemon {name!r} is of an older hsoc and takes no options: "
+                    "upgrade it, or start the run without options",
+                    "bad_request",
+                    "options",
+                )
         started = await self._ask(keys.run_start(name), req, RunStarted, START_TIMEOUT_S)
         return {"run_id": started.run_id, "robot": started.robot, "daemon": name}
 

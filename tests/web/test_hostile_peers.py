@@ -16,6 +16,7 @@ from web_helpers import start_web, wait_for
 from zenoh_helpers import endpoint, free_port, stop
 
 from hsoc.protocol import RobotInfo, encode, keys
+from hsoc.protocol.runs import RunStarted, encode_run
 from hsoc.protocol.zconf import ZenohOptions, open_session
 
 pytestmark = pytest.mark.timeout(120)
@@ -79,6 +80,43 @@ def test_a_daemon_token_that_is_no_name_and_a_robot_with_nan_stats_get_no_500(
             assert answers["daemons"].json() == [] or "x!y" not in answers["daemons"].text
             got = answers["stats"].json()
             assert got["steps"] is None and got["late"] is None, got
+    finally:
+        for ent in held:
+            ent.undeclare()
+
+
+def test_an_older_daemon_gets_no_options_it_would_drop(
+    peer_and_web: tuple[zenoh.Session, str],
+) -> None:
+    """A runs daemon whose status names no features (an older hsoc ignores ``options``): the
+    dashboard refuses a run with options rather than let it run on the defaults."""
+    peer, base = peer_and_web
+    status = msgpack.packb(
+        {"v": 1, "type": "client_status", "name": "old", "robots": ["r1"], "running": []}
+    )
+    started = encode_run(RunStarted(run_id="20261224T000000-00000000", robot="r1"))
+    asked: list[str] = []
+
+    def on_start(q: zenoh.Query) -> None:
+        asked.append(str(q.key_expr))
+        q.reply(q.key_expr, started)
+
+    held: list[Any] = [
+        peer.declare_queryable(keys.client_status("old"), lambda q: q.reply(q.key_expr, status)),
+        peer.declare_queryable(keys.run_start("old"), on_start),
+        peer.liveliness().declare_token(keys.client_alive("old")),
+    ]
+    try:
+        with httpx2.Client(base_url=base, timeout=10) as h:
+            wait_for(lambda: "old" in h.get("/api/daemons").text, 30, "the old daemon listed")
+            body = {"robot": "r1", "controller": "ts", "daemon": "old"}
+            refused = h.post("/api/runs", json={**body, "options": {"speed": 0.2}}, headers=AUTH)
+            assert refused.status_code == 400, refused.text
+            assert refused.json()["field"] == "options" and "older" in refused.json()["message"]
+            assert asked == []  # the request never reached it
+            plain = h.post("/api/runs", json=body, headers=AUTH)
+            assert plain.status_code == 200 and plain.json()["daemon"] == "old", plain.text
+            assert len(asked) == 1
     finally:
         for ent in held:
             ent.undeclare()
