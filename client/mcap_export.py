@@ -64,6 +64,7 @@ from hsoc.client.mcap_schemas import (
 )
 from hsoc.protocol import keys
 from hsoc.protocol.errors import ProtocolError
+from hsoc.protocol.finite import finite
 from hsoc.protocol.packets import PROTOCOL_VERSION
 from hsoc.protocol.plan import map_from_dict
 from hsoc.protocol.runs import RunRecord, decode_run, record_dict
@@ -213,7 +214,7 @@ def _log_message(e: Mapping[str, Any]) -> str:
 def _as_dict(record: RunRecord | Mapping[str, Any]) -> dict[str, Any]:
     """The record in its wire form, validated field by field (ProtocolError names the field)."""
     if isinstance(record, RunRecord):
-        return record_dict(record)
+        return finite(record_dict(record))  # a metric may be infinite; JSON takes none
     if not isinstance(record, Mapping):
         raise TypeError(f"expected a RunRecord or its dict, got {type(record).__name__}")
     body = {**record, "v": PROTOCOL_VERSION, "type": "run_record"}
@@ -221,7 +222,7 @@ def _as_dict(record: RunRecord | Mapping[str, Any]) -> dict[str, Any]:
         data = msgpack.packb(body, use_bin_type=True)
     except (TypeError, ValueError) as e:
         raise ValueError(f"run_record: not serialisable: {e}") from None
-    return record_dict(decode_run(data, RunRecord))
+    return finite(record_dict(decode_run(data, RunRecord)))
 
 
 def write_mcap(

@@ -75,7 +75,7 @@ def controller_with_state(
     except RunFailed:
         raise
     except Exception as e:  # a constructor's own check, or a setting it could not take
-        raise RunFailed(f"controller {name!r} options: {e!r}"[:500], field="options") from None
+        raise RunFailed(f"controller {name!r}: {_why(e)}"[:500], field="options") from None
     if load_from is not None:
         if not hasattr(controller, "load"):
             raise ValueError(f"controller {name!r} has no learned state to load")
@@ -92,7 +92,12 @@ def controller_with_state(
             registry.check_options(Planned.defaults(), steer, "planner.")
         return registry.with_planner(controller, planner, steer)
     except Exception as e:
-        raise RunFailed(f"planner {planner!r} options: {e!r}"[:500], field="options") from None
+        raise RunFailed(f"planner {planner!r}: {_why(e)}"[:500], field="options") from None
+
+
+def _why(e: Exception) -> str:
+    """An option's error as one line: a check's own message, another error with its kind."""
+    return str(e) if isinstance(e, TypeError | ValueError) else f"{type(e).__name__}: {e}"
 
 
 class IntrospectError(Exception):

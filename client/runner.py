@@ -314,11 +314,8 @@ class Runner:
             metrics = {k: v for k, v in r.summary().items() if k not in ("robot", "controller")}
         if self.req.options:
             metrics["options"] = dict(self.req.options)
-        if hasattr(self.controller, "introspect"):
-            with contextlib.suppress(Exception):
-                metrics["controller"] = {
-                    k: float(v) for k, v in self.controller.introspect().items()
-                }
+        with contextlib.suppress(IntrospectError):
+            metrics["controller"] = reported_values(self.controller)  # finite, as telemetry
         if self.events_dropped:
             metrics["events_dropped"] = self.events_dropped
         if self.checkpoint is not None:

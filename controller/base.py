@@ -68,6 +68,13 @@ class Action:
     rvel: float | None = None
 
 
+def within(name: str, value: float, lo: float, hi: float, unit: str = "") -> None:
+    """ValueError ``"<name> must be <lo> to <hi><unit>, got <value>"`` unless lo <= value <= hi:
+    a controller's bound on one of its settings (an operator's options must not exhaust it)."""
+    if not lo <= value <= hi:
+        raise ValueError(f"{name} must be {lo:g} to {hi:g}{unit}, got {value!r}")
+
+
 class SameAngles:
     """Recognises the beam angles last remembered, for the caches built per beam geometry.
 

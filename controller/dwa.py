@@ -51,7 +51,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base import DEFAULT_ROBOT_RADIUS, DEFAULT_SPEED, MAX_TURN, Action, Observation
+from .base import DEFAULT_ROBOT_RADIUS, DEFAULT_SPEED, MAX_TURN, Action, Observation, within
 from .dwa_kernel import V_STAND, W_STRAIGHT, arc_clearance_min, arc_contact_min
 from .gridplanner import GP_LOOKAHEAD, GP_RESETS, GridPlanner
 from .scanpoints import PointMemory, median_ranges, scan_points
@@ -298,10 +298,11 @@ class DWA:
     ) -> None:
         if profile not in PROFILES:
             raise ValueError(f"unknown profile {profile!r}; known: {', '.join(sorted(PROFILES))}")
-        if not (1 <= v_samples <= 101 and 1 <= w_samples <= 201 and 0 <= memory <= 1000):
-            raise ValueError("need 1 <= v_samples <= 101, 1 <= w_samples <= 201, memory <= 1000")
-        if not (0.01 <= dt <= 1.0 and 0.0 < horizon <= 10.0):
-            raise ValueError(f"need 0.01 <= dt <= 1 s and 0 < horizon <= 10 s, got {dt}, {horizon}")
+        within("v_samples", v_samples, 1, 101)
+        within("w_samples", w_samples, 1, 201)
+        within("memory", memory, 0, 1000, " cycles")
+        within("dt", dt, 0.01, 1.0, " s")
+        within("horizon", horizon, 0.0, 10.0, " s")
         base = PROFILES[profile]
         self.profile = profile
         self.limits = RobotLimits(

@@ -34,7 +34,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .base import DEFAULT_ROBOT_RADIUS
+from .base import DEFAULT_ROBOT_RADIUS, within
 from .occupancy import OccupancyGrid
 
 #: Added to the robot's radius for the lethal distance (m): the cells the body cannot enter.
@@ -359,10 +359,11 @@ class GradientPlanner:
             raise ValueError(f"lookahead must be > 0 m, got {lookahead!r}")
         # the cost kernel is (radius + margin + safe) / cell wide: bounded, so a setting cannot
         # ask for gigabytes
-        if not (radius <= 2.0 and margin <= 2.0 and safe <= 5.0 and weight <= 1e3):
-            raise ValueError("need radius <= 2 m, margin <= 2 m, safe <= 5 m and weight <= 1000")
-        if not lookahead <= 20.0:
-            raise ValueError(f"lookahead must be <= 20 m, got {lookahead!r}")
+        within("radius", radius, 0.0, 2.0, " m")
+        within("margin", margin, 0.0, 2.0, " m")
+        within("safe", safe, 0.0, 5.0, " m")
+        within("weight", weight, 0.0, 1e3)
+        within("lookahead", lookahead, 0.0, 20.0, " m")
         self.radius, self.margin = float(radius), float(margin)
         self.safe, self.weight = float(safe), float(weight)
         self.lookahead = float(lookahead)

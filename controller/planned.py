@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from .base import Action, Controller, Observation
+from .base import Action, Controller, Observation, within
 from .gradient import GradientPlanner
 from .occupancy import OccupancyGrid
 from .recovery import Recovery
@@ -64,8 +64,8 @@ class Planned:
         near: float = NEAR,
         recovery: Recovery | None = DEFAULT,
     ) -> None:
-        if not 1 <= replan <= 1000 or not 0.0 <= near <= 20.0:
-            raise ValueError(f"need 1 <= replan <= 1000, 0 <= near <= 20 m; got {replan}, {near}")
+        within("replan", replan, 1, 1000, " cycles")
+        within("near", near, 0.0, 20.0, " m")
         self.inner = inner
         self.name = f"{inner.name}+gradient"
         self.grid = grid if grid is not None else OccupancyGrid()

@@ -247,8 +247,10 @@ def describe(name: str) -> Description:
 
 
 def summary(name: str) -> str:
-    """The first paragraph of the controller class's docstring, on one line, without markup."""
-    doc = inspect.getdoc(factory(split(name)[0])) or ""
+    """The first paragraph of the controller class's docstring (else its module's), on one line,
+    without markup."""
+    cls = factory(split(name)[0])
+    doc = inspect.getdoc(cls) or inspect.getdoc(inspect.getmodule(cls)) or ""
     return doc.split("\n\n")[0].replace("\n", " ").replace("``", "")
 
 

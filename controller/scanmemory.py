@@ -13,7 +13,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from .base import Observation
+from .base import Observation, within
 from .oa_geometry import BeamGeometry
 
 #: The scan memory (``memory_cycles``, on by default; docs/notes/controller-history.md §6.15): a
@@ -49,8 +49,7 @@ class ScanMemory:
     """
 
     def __init__(self, cycles: int, half_width: float) -> None:
-        if not 0 <= cycles <= 1000:
-            raise ValueError(f"memory cycles must be 0 to 1000, got {cycles!r}")
+        within("memory_cycles", cycles, 0, 1000)
         self.cycles = int(cycles)
         self.half_width = float(half_width)
         self._points: deque[np.ndarray] = deque(maxlen=max(self.cycles, 1))

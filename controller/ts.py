@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import DEFAULT_SPEED, MAX_TURN, Action, Observation
+from .base import DEFAULT_SPEED, MAX_TURN, Action, Observation, within
 from .fields import N_SENSORS, decode_bearing, target_direction_field
 from .proposal import Proposal
 
@@ -24,8 +24,7 @@ class TargetSeeking:
     name = "TS"
 
     def __init__(self, speed: float = DEFAULT_SPEED, n_direction: int = N_SENSORS) -> None:
-        if not 2 <= n_direction <= 1000:
-            raise ValueError(f"n_direction must be 2 to 1000, got {n_direction!r}")
+        within("n_direction", n_direction, 2, 1000)
         self.speed = speed
         self.n_direction = n_direction
         self.reset()

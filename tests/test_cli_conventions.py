@@ -179,3 +179,9 @@ def test_a_taken_port_is_one_line_with_the_fix() -> None:
 def _listening(port: int) -> bool:
     with socket.socket() as s:
         return s.connect_ex(("127.0.0.1", port)) == 0
+
+
+def test_up_checks_the_dashboards_tokens_before_it_starts_anything(tmp_path: Path) -> None:
+    got = _hsoc("up", "--no-run", "--token", "me:secret", "--data-dir", str(tmp_path))
+    assert got.returncode == 1 and "shorter than 8 characters" in got.stderr, got.stderr
+    assert "hsoc up: robot" not in got.stdout  # no simulator, no daemon was started

@@ -104,6 +104,7 @@ def test_its_options_are_listed_and_taken(plugin: dict[str, str], tmp_path: Path
     assert d["options"] == {"speed": 0.3, "caution": 0.6} and d["plots"] == {
         "Toy": ["nearest", "speed"]
     }
+    assert d["summary"] == "Head for the target; a third of the speed when something is near."
     assert "toy" in _hsoc(plugin, "controllers").stdout
     port = free_port()
     server = start_server(port, "--world", "table2", "--clock", "lockstep")

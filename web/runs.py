@@ -15,12 +15,12 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-import math
 from typing import Any, TypeVar
 
 import zenoh
 
 from hsoc.protocol import ProtocolError, keys
+from hsoc.protocol.finite import finite
 from hsoc.protocol.runs import (
     ClientStatus,
     RunError,
@@ -71,22 +71,6 @@ class RunsError(Exception):
 
     def detail(self) -> dict[str, Any]:
         return {"message": self.message, "code": self.code or None, "field": self.field}
-
-
-def finite(obj: Any, where: str = "", bad: list[str] | None = None) -> Any:
-    """``obj`` with every NaN/infinity replaced by None (JSON has neither); ``bad`` collects where
-    they were."""
-    if isinstance(obj, float):
-        if math.isfinite(obj):
-            return obj
-        if bad is not None:
-            bad.append(f"{where}={obj}")
-        return None
-    if isinstance(obj, dict):
-        return {k: finite(v, f"{where}.{k}", bad) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [finite(v, f"{where}[{i}]", bad) for i, v in enumerate(obj)]
-    return obj
 
 
 def _json_ready(d: dict[str, Any], what: str) -> dict[str, Any]:

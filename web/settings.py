@@ -45,7 +45,8 @@ def parse_tokens(entries: Iterable[str]) -> dict[str, str]:
                 )
             if len(secret) < MIN_TOKEN_LEN:
                 raise SettingsError(
-                    f"the token of operator {name!r} is shorter than {MIN_TOKEN_LEN} characters"
+                    f"the token of operator {name!r} is shorter than {MIN_TOKEN_LEN} characters: "
+                    "give a longer one (a short token could be guessed)"
                 )
             out[secret] = name
     return out

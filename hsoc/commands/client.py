@@ -176,6 +176,8 @@ def _report(
     if progress.enabled:
         _say_counters(runner)
     signum = shutdown.first_signal() if stop.is_set() else None
+    if progress.enabled and signum is None and runner.record_error is None:
+        print(f"hsoc: run {summary.run_id} {summary.status}, recorded in {history.data_dir}")
     if signum is not None:
         _say_interrupted(signum, summary.run_id, result.steps, runner, history, state)
     if args.json:

@@ -21,7 +21,7 @@ from hsoc.commands.common import (
     stop_on_signals,
 )
 from hsoc.commands.server import add_sim_args, make_sim_server
-from hsoc.commands.web import add_web_args, start_web
+from hsoc.commands.web import add_web_args, check_web_args, start_web
 from hsoc.protocol.zconf import DEFAULT_ENDPOINT, ZenohOptions, add_zenoh_args, open_session
 
 
@@ -45,6 +45,8 @@ def cmd_up(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 2
+    if not args.no_web:
+        check_web_args(args)  # a bad token stops here, before anything has started
     stop = threading.Event()
     stop_on_signals(stop)
     session = open_session(ZenohOptions.from_args(args, "server"))
@@ -71,9 +73,10 @@ def cmd_up(args: argparse.Namespace) -> int:
             svc.start()
             where = ", ".join(args.listen or [DEFAULT_ENDPOINT])
             acting = acting_name(choice.controller, choice.planner)
+            runs = "no run (--no-run): start one from the dashboard" if args.no_run else acting
             print(
                 f"hsoc up: robot {args.robot} in world {args.world} ({args.ranger}, "
-                f"{args.model}), controller {acting}; zenoh on {where}",
+                f"{args.model}), controller {runs}; zenoh on {where}",
                 flush=True,
             )
             if not args.no_web:

@@ -27,8 +27,8 @@ def add_web_args(p: argparse.ArgumentParser, prefix: str = "") -> None:
         action="append",
         default=[],
         metavar="[NAME:]TOKEN",
-        help="an operator token (repeatable; also $HSOC_WEB_TOKENS, comma-separated); it shows "
-        "in `ps`: prefer --token-file",
+        help="an operator token, at least 8 characters (repeatable; also $HSOC_WEB_TOKENS, "
+        "comma-separated); it shows in `ps`: prefer --token-file",
     )
     g.add_argument(
         "--token-file",
@@ -133,6 +133,12 @@ def _web_settings(args: argparse.Namespace, session: Any, login_token: str | Non
         )
     except SettingsError as e:
         raise SystemExit(f"hsoc: {e}") from None
+
+
+def check_web_args(args: argparse.Namespace) -> None:
+    """The dashboard's settings checked (tokens, hosts, origins) without starting anything:
+    SystemExit saying what is wrong."""
+    _web_settings(args, None, None)
 
 
 def _uvicorn(app: Any, args: argparse.Namespace) -> Any:

@@ -4,6 +4,7 @@ record and its MCAP fetched over the daemon's queryables, read back with mcap's 
 from __future__ import annotations
 
 import base64
+import dataclasses
 import io
 import json
 import math
@@ -258,6 +259,14 @@ def test_the_record_and_its_dict_give_the_same_file(exported: Exported) -> None:
     assert shipped_world("no-such-world") is None and shipped_world(None) is None
     bare = make_reader(io.BytesIO(record_to_mcap(rec))).get_summary()
     assert bare is not None and "/world" not in {c.topic for c in bare.channels.values()}
+
+
+def test_a_record_with_an_infinite_metric_exports_with_it_as_null(exported: Exported) -> None:
+    """A record written before the daemon kept only finite values (a DWA run's ``dist`` to
+    nothing within its horizon) still exports: JSON has no infinity, the export says null."""
+    rec = dataclasses.replace(exported.record, metrics={"controller": {"dist": math.inf}})
+    summary = [m for _, c, m in _messages(record_to_mcap(rec)) if c.topic == "/run/summary"]
+    assert json.loads(summary[0].data)["metrics"]["controller"] == {"dist": None}
 
 
 def test_bad_input_is_refused_before_anything_is_written(exported: Exported) -> None:

@@ -10,9 +10,9 @@ import pytest
 from starlette.requests import Request
 
 from hsoc.protocol import RangeScan, Sip
+from hsoc.protocol.finite import finite
 from hsoc.web.auth import Auth
 from hsoc.web.robot_state import RobotState, Series
-from hsoc.web.runs import finite
 from hsoc.web.settings import SettingsError, parse_tokens
 
 
