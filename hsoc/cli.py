@@ -30,7 +30,7 @@ __all__ = ["LASER_TYPES", "build_parser", "main"]
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = Parser(prog="hsoc", description=__doc__.split("\n\n")[0])
+    p = Parser(prog="hsoc", description=__doc__.split("\n\n")[0].replace("``", "`"))
     p.add_argument("--version", action="version", version=f"hsoc {_version()}")
     sub = p.add_subparsers(dest="command", required=True)
     up.add_parser(sub)
@@ -91,7 +91,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         from hsoc.bench.experiments import main as main_experiments
 
         return main_experiments(argv[2:])
-    args = build_parser().parse_args(_glue_coordinates(argv))
+    parser = build_parser()
+    if not argv:  # bare `hsoc`: what it can do, not an error
+        parser.print_help()
+        return 0
+    args = parser.parse_args(_glue_coordinates(argv))
     setup_logging(args.log_level)
     # `kill -USR1 PID` prints every thread's Python stack to stderr, even while the main thread
     # is blocked inside zenoh: how a daemon that will not stop tells where it is stuck.

@@ -185,3 +185,10 @@ def test_up_checks_the_dashboards_tokens_before_it_starts_anything(tmp_path: Pat
     got = _hsoc("up", "--no-run", "--token", "me:secret", "--data-dir", str(tmp_path))
     assert got.returncode == 1 and "shorter than 8 characters" in got.stderr, got.stderr
     assert "hsoc up: robot" not in got.stdout  # no simulator, no daemon was started
+
+
+def test_bare_hsoc_shows_its_help_and_no_help_shows_markup() -> None:
+    got = _hsoc()
+    assert got.returncode == 0 and "usage: hsoc" in got.stdout
+    marked = [path for path, p in _parsers(build_parser()) if "``" in p.format_help()]
+    assert not marked, marked

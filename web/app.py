@@ -130,7 +130,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         lifespan=_lifespan(settings),
         docs_url=None,  # FastAPI's /docs and /redoc pages load their scripts from a CDN
         redoc_url=None,
-        description="Robots, live views, teleoperation, runs and their history (issue 5).",
+        description="Robots, live views, teleoperation, runs and their history.",
     )
     app.state.auth = Auth(
         settings.tokens,

@@ -62,7 +62,7 @@ def add_parser(sub: Any) -> None:
     p = sub.add_parser(
         "controllers",
         help="the controllers, and one's options and defaults",
-        description=__doc__.split("\n\n")[0] if __doc__ else None,
+        description=__doc__.split("\n\n")[0].replace("``", "`") if __doc__ else None,
     )
     p.add_argument(
         "name",

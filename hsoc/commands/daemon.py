@@ -66,7 +66,10 @@ def cmd_daemon(args: argparse.Namespace) -> int:
 
 def add_parser(sub: Any) -> None:
     d = sub.add_parser(
-        "daemon", help="the runs daemon: runs robots when asked over zenoh (the dashboard's)"
+        "daemon",
+        help="the runs daemon: runs robots when asked over zenoh (the dashboard's)",
+        description="The runs daemon: starts, stops and records runs on its robots when a "
+        "dashboard or any zenoh peer asks (docs/RUNS.md); runs until SIGTERM or Ctrl-C.",
     )
     d.add_argument(
         "--name",
