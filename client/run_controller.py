@@ -86,10 +86,6 @@ def controller_with_state(
     if not learning and hasattr(controller, "learning"):
         controller.learning = False
     try:
-        if steer:
-            from hsoc.controller.planned import Planned
-
-            registry.check_options(Planned.defaults(), steer, "planner.")
         return registry.with_planner(controller, planner, steer)
     except Exception as e:
         raise RunFailed(f"planner {planner!r}: {_why(e)}"[:500], field="options") from None

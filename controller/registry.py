@@ -107,10 +107,6 @@ def make(name: str, /, **params: Any) -> Controller:
     cls = factory(base)
     _check_names(cls, own)
     check_options(_defaults(cls), own)
-    if settings:
-        from .planned import Planned
-
-        check_options(Planned.defaults(), settings, prefix)
     return with_planner(cls(**own), planner, settings)
 
 
@@ -159,13 +155,15 @@ def with_planner(
     ctl: Controller, planner: str | None, settings: dict[str, Any] | None = None
 ) -> Controller:
     """``ctl`` steered by ``planner`` (one of :data:`PLANNERS`; None or "none": as it is),
-    with the planning layer's ``settings`` (``controller.planned.Planned.from_settings``)."""
+    with the planning layer's ``settings`` (``controller.planned.Planned.from_settings``),
+    checked by kind as every option is (:func:`check_options`)."""
     if planner is None or planner == "none":
         return ctl
     if planner not in PLANNERS:
         raise ValueError(f"unknown planner {planner!r}; known: none, {', '.join(PLANNERS)}")
     from .planned import Planned
 
+    check_options(Planned.defaults(), settings or {}, "planner.")
     return Planned.from_settings(ctl, settings or {})
 
 
